@@ -1,0 +1,341 @@
+"""The station file: one TOML document, loaded into frozen dataclasses and validated on load.
+
+Each section is a dataclass owned by the part that uses it (``DoughParams`` lives beside the dough
+physics); this module only composes them and checks what a user wrote. The shipped defaults
+(``pinsa/data/station.toml``, equal to ``StationConfig()``) reproduce the paper's station.
+
+Example:
+    >>> cfg = StationConfig()
+    >>> cfg.task.height_threshold_m
+    0.025
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import tomllib
+import types
+import typing
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, TypeVar
+
+from pinsa.errors import ConfigError
+
+T = TypeVar("T")
+
+
+@dataclass(frozen=True)
+class BoardConfig:
+    """The board and where it stands in front of the robot.
+
+    Attributes:
+        size_m: board extent (x, y), centred on the board-frame origin.
+        workspace_m: (xmin, xmax, ymin, ymax) board-frame box where a press may land.
+        origin_world_m: board-frame origin in the world (robot base) frame.
+        yaw_deg: board rotation about world z.
+    """
+
+    size_m: tuple[float, float] = (0.60, 0.50)
+    workspace_m: tuple[float, float, float, float] = (-0.19, 0.19, -0.19, 0.19)
+    origin_world_m: tuple[float, float, float] = (0.45, 0.0, 0.0)
+    yaw_deg: float = 0.0
+
+    def validate(self) -> None:
+        """Check the workspace lies on the board."""
+        x0, x1, y0, y1 = self.workspace_m
+        if not (x0 < x1 and y0 < y1):
+            raise ValueError("workspace_m must be (xmin, xmax, ymin, ymax) with min < max")
+        hx, hy = self.size_m[0] / 2, self.size_m[1] / 2
+        if x0 < -hx or x1 > hx or y0 < -hy or y1 > hy:
+            raise ValueError(
+                f"workspace_m {self.workspace_m} extends beyond the board {self.size_m}"
+            )
+
+
+@dataclass(frozen=True)
+class MarkerConfig:
+    """One square ArUco marker lying flat, pose given by its centre and yaw in its parent frame."""
+
+    id: int
+    size_m: float
+    center_m: tuple[float, float, float]
+    yaw_deg: float = 0.0
+
+    def validate(self) -> None:
+        """Check the marker is physically possible."""
+        if not (0.01 <= self.size_m <= 0.5):
+            raise ValueError(f"size_m {self.size_m} must be between 0.01 and 0.5 m")
+        if self.id < 0:
+            raise ValueError("id must be >= 0")
+
+
+@dataclass(frozen=True)
+class MarkersConfig:
+    """The two fiducials: one on the board (board frame), one by the robot base (world frame)."""
+
+    dictionary: str = "DICT_4X4_50"
+    board: MarkerConfig = MarkerConfig(id=0, size_m=0.08, center_m=(0.25, 0.0, 0.0))
+    base: MarkerConfig = MarkerConfig(id=1, size_m=0.10, center_m=(0.10, -0.32, 0.0))
+
+    def validate(self) -> None:
+        """Check the ids differ."""
+        if self.board.id == self.base.id:
+            raise ValueError("board and base markers need different ids")
+
+
+@dataclass(frozen=True)
+class CameraConfig:
+    """The fixed depth camera (Azure Kinect NFOV unbinned) and where it looks from.
+
+    Attributes:
+        width, height, fx, fy, cx, cy: depth intrinsics, pixels.
+        position_world_m: optical centre in the world frame.
+        target_world_m: a point on the optical axis.
+        fps: frame rate.
+    """
+
+    width: int = 640
+    height: int = 576
+    fx: float = 504.0
+    fy: float = 504.0
+    cx: float = 319.5
+    cy: float = 287.5
+    position_world_m: tuple[float, float, float] = (1.02, 0.0, 0.70)
+    target_world_m: tuple[float, float, float] = (0.42, 0.0, 0.0)
+    fps: float = 30.0
+
+    def validate(self) -> None:
+        """Check the intrinsics are sane."""
+        if self.width <= 0 or self.height <= 0 or self.fx <= 0 or self.fy <= 0:
+            raise ValueError("width, height, fx and fy must be positive")
+        if not (0 <= self.cx < self.width and 0 <= self.cy < self.height):
+            raise ValueError("the principal point (cx, cy) must lie inside the image")
+        if self.position_world_m[2] <= 0.05:
+            raise ValueError("the camera must be above the board (position_world_m z > 0.05 m)")
+
+
+@dataclass(frozen=True)
+class PerceptionConfig:
+    """Segmentation settings (paper 3.1).
+
+    Attributes:
+        roi_m: board-frame crop (xmin, xmax, ymin, ymax, zmin, zmax).
+        above_plane_m: a point is dough if it lies this far above the fitted board plane.
+        ransac_inlier_m: RANSAC inlier distance for the board plane.
+        ransac_iterations: plane hypotheses tried.
+        ransac_sample: points subsampled for hypothesis scoring.
+    """
+
+    roi_m: tuple[float, float, float, float, float, float] = (-0.22, 0.22, -0.22, 0.22, -0.03, 0.15)
+    above_plane_m: float = 0.003
+    ransac_inlier_m: float = 0.003
+    ransac_iterations: int = 64
+    ransac_sample: int = 4000
+
+    def validate(self) -> None:
+        """Check the ROI and thresholds."""
+        x0, x1, y0, y1, z0, z1 = self.roi_m
+        if not (x0 < x1 and y0 < y1 and z0 < z1):
+            raise ValueError("roi_m must be (xmin, xmax, ymin, ymax, zmin, zmax) with min < max")
+        if self.above_plane_m <= 0 or self.ransac_inlier_m <= 0:
+            raise ValueError("above_plane_m and ransac_inlier_m must be positive")
+        if self.ransac_iterations < 1 or self.ransac_sample < 3:
+            raise ValueError("ransac_iterations >= 1 and ransac_sample >= 3")
+
+
+@dataclass(frozen=True)
+class TaskConfig:
+    """When the dough is done and when to give up (paper 2; DESIGN.md 6).
+
+    Attributes:
+        height_threshold_m: H_th, flat when H <= this.
+        max_presses: press budget.
+        stall_scans: end as ``stalled`` when H fell less than ``stall_min_drop_m`` over this many
+            scans.
+        stall_min_drop_m: see ``stall_scans``.
+        capture_retries: extra captures tried when a frame is unusable.
+    """
+
+    height_threshold_m: float = 0.025
+    max_presses: int = 100
+    stall_scans: int = 6
+    stall_min_drop_m: float = 0.0005
+    capture_retries: int = 2
+
+    def validate(self) -> None:
+        """Check the thresholds."""
+        if not (0.0 < self.height_threshold_m < 0.2):
+            raise ValueError("height_threshold_m must be in (0, 0.2) m")
+        if self.max_presses < 1 or self.stall_scans < 2 or self.capture_retries < 0:
+            raise ValueError("max_presses >= 1, stall_scans >= 2, capture_retries >= 0")
+
+
+def _dough_params() -> Any:
+    from pinsa.sim.dough import DoughParams
+
+    return DoughParams()
+
+
+def _robot_config() -> Any:
+    from pinsa.sim.robot import RobotConfig
+
+    return RobotConfig()
+
+
+def _camera_noise() -> Any:
+    from pinsa.sim.camera import DepthNoise
+
+    return DepthNoise()
+
+
+@dataclass(frozen=True)
+class StationConfig:
+    """The whole station: board, markers, camera, perception, task, robot, simulated dough."""
+
+    board: BoardConfig = BoardConfig()
+    markers: MarkersConfig = MarkersConfig()
+    camera: CameraConfig = CameraConfig()
+    perception: PerceptionConfig = PerceptionConfig()
+    task: TaskConfig = TaskConfig()
+    robot: Any = field(default_factory=_robot_config)
+    noise: Any = field(default_factory=_camera_noise)
+    dough: Any = field(default_factory=_dough_params)
+
+    def replace(self, **changes: Any) -> StationConfig:
+        """A copy with whole sections replaced."""
+        return dataclasses.replace(self, **changes)
+
+
+def _section_types() -> dict[str, type]:
+    from pinsa.sim.camera import DepthNoise
+    from pinsa.sim.dough import DoughParams
+    from pinsa.sim.robot import RobotConfig
+
+    return {
+        "board": BoardConfig,
+        "markers": MarkersConfig,
+        "camera": CameraConfig,
+        "perception": PerceptionConfig,
+        "task": TaskConfig,
+        "robot": RobotConfig,
+        "noise": DepthNoise,
+        "dough": DoughParams,
+    }
+
+
+def _convert(value: Any, hint: Any, where: str) -> Any:
+    """Convert a TOML value to the annotated type, or raise ConfigError naming ``where``."""
+    origin = typing.get_origin(hint)
+    if dataclasses.is_dataclass(hint) and isinstance(hint, type):
+        if not isinstance(value, dict):
+            raise ConfigError(f"{where}: expected a table, got {type(value).__name__}")
+        return from_table(hint, value, where)
+    if origin is tuple:
+        args = typing.get_args(hint)
+        if not isinstance(value, list):
+            raise ConfigError(f"{where}: expected an array, got {type(value).__name__}")
+        if len(args) == 2 and args[1] is Ellipsis:
+            return tuple(_convert(v, args[0], f"{where}[{i}]") for i, v in enumerate(value))
+        if len(value) != len(args):
+            raise ConfigError(f"{where}: expected {len(args)} values, got {len(value)}")
+        return tuple(
+            _convert(v, a, f"{where}[{i}]")
+            for i, (v, a) in enumerate(zip(value, args, strict=True))
+        )
+    if origin in (typing.Union, types.UnionType):
+        args = [a for a in typing.get_args(hint) if a is not type(None)]
+        return _convert(value, args[0], where)
+    if hint is float:
+        if isinstance(value, bool) or not isinstance(value, int | float):
+            raise ConfigError(f"{where}: expected a number, got {value!r}")
+        if not math.isfinite(value):
+            raise ConfigError(f"{where}: expected a finite number, got {value!r}")
+        return float(value)
+    if hint is int:
+        if isinstance(value, bool) or not isinstance(value, int):
+            raise ConfigError(f"{where}: expected an integer, got {value!r}")
+        return value
+    if hint is bool:
+        if not isinstance(value, bool):
+            raise ConfigError(f"{where}: expected true or false, got {value!r}")
+        return value
+    if hint is str:
+        if not isinstance(value, str):
+            raise ConfigError(f"{where}: expected a string, got {value!r}")
+        return value
+    raise ConfigError(f"{where}: unsupported field type {hint!r}")  # a bug in pinsa, not the user
+
+
+def from_table(cls: type[T], table: dict[str, Any], where: str) -> T:
+    """Build dataclass ``cls`` from a TOML table, checking keys, types and ``cls.validate()``.
+
+    Args:
+        cls: a frozen dataclass whose fields all have defaults.
+        table: the parsed TOML table; missing keys keep their defaults.
+        where: a location for messages, e.g. ``station.toml [camera]``.
+
+    Raises:
+        ConfigError: an unknown key, a wrong type, or a value ``validate`` rejects.
+    """
+    hints = typing.get_type_hints(cls)
+    names = [f.name for f in dataclasses.fields(cls)]  # type: ignore[arg-type]
+    unknown = sorted(set(table) - set(names))
+    if unknown:
+        raise ConfigError(f"{where}: unknown key {unknown[0]!r}; known keys: {', '.join(names)}")
+    kwargs = {k: _convert(v, hints[k], f"{where}.{k}") for k, v in table.items()}
+    try:
+        obj = cls(**kwargs)
+    except (TypeError, ValueError) as exc:
+        raise ConfigError(f"{where}: {exc}") from None
+    validate = getattr(obj, "validate", None)
+    if validate is not None:
+        try:
+            validate()
+        except ValueError as exc:
+            raise ConfigError(f"{where}: {exc}") from None
+    return obj
+
+
+def load_station(path: str | Path | None = None) -> StationConfig:
+    """Load and validate a station file; ``None`` gives the shipped defaults.
+
+    Raises:
+        ConfigError: the file is missing, not TOML, or has an invalid section or value.
+    """
+    if path is None:
+        cfg = StationConfig()
+        _validate_all(cfg, "default station")
+        return cfg
+    path = Path(path)
+    try:
+        doc = tomllib.loads(path.read_text(encoding="utf-8"))
+    except FileNotFoundError:
+        raise ConfigError(f"{path}: station file not found") from None
+    except (OSError, UnicodeDecodeError) as exc:
+        raise ConfigError(f"{path}: cannot read station file ({exc})") from None
+    except tomllib.TOMLDecodeError as exc:
+        raise ConfigError(f"{path}: not valid TOML ({exc})") from None
+    sections = _section_types()
+    unknown = sorted(set(doc) - set(sections))
+    if unknown:
+        raise ConfigError(
+            f"{path}: unknown section [{unknown[0]}]; known sections: {', '.join(sections)}"
+        )
+    parts = {}
+    for name, table in doc.items():
+        if not isinstance(table, dict):
+            raise ConfigError(f"{path}: {name} must be a table [{name}]")
+        parts[name] = from_table(sections[name], table, f"{path} [{name}]")
+    cfg = StationConfig(**parts)
+    _validate_all(cfg, str(path))
+    return cfg
+
+
+def _validate_all(cfg: StationConfig, where: str) -> None:
+    """Cross-section checks: things that are only wrong together."""
+    x0, x1, y0, y1 = cfg.board.workspace_m
+    rx0, rx1, ry0, ry1, _, _ = cfg.perception.roi_m
+    if x0 < rx0 or x1 > rx1 or y0 < ry0 or y1 > ry1:
+        raise ConfigError(f"{where}: [board] workspace_m must lie inside [perception] roi_m")

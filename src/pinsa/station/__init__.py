@@ -1,0 +1,1 @@
+"""Hardware seams: the Camera and Robot contracts, the safety envelope, and their registries."""

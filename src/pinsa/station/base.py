@@ -1,0 +1,267 @@
+"""The Camera and Robot contracts. The simulated station and real hardware implement the same ones.
+
+A Robot's public ``press`` and ``home`` are concrete: they check every target against the safety
+envelope *before* calling the backend's ``_press``/``_home``, so no backend can skip the check.
+"""
+
+from __future__ import annotations
+
+import abc
+import math
+from types import TracebackType
+from typing import Self
+
+import numpy as np
+
+from pinsa.errors import HardwareError, SafetyError
+from pinsa.geometry import apply
+from pinsa.station.safety import SafetyEnvelope
+from pinsa.types import Frame, MotionResult, PressPoint, PressResult
+
+
+class Camera(abc.ABC):
+    """A fixed depth camera. Use as a context manager: ``with cam: frame = cam.capture()``."""
+
+    def __init__(self) -> None:
+        self._connected = False
+
+    @property
+    def connected(self) -> bool:
+        """Whether ``connect`` succeeded and ``close`` was not yet called."""
+        return self._connected
+
+    def connect(self) -> None:
+        """Open the device (idempotent)."""
+        if not self._connected:
+            self._connect()
+            self._connected = True
+
+    def close(self) -> None:
+        """Release the device (idempotent)."""
+        if self._connected:
+            self._connected = False
+            self._close()
+
+    def capture(self, timeout_s: float = 1.0) -> Frame:
+        """Grab one frame.
+
+        Raises:
+            HardwareError: not connected, or no frame within ``timeout_s``.
+        """
+        if not self._connected:
+            raise HardwareError(f"{type(self).__name__}: capture() before connect()")
+        return self._capture(timeout_s)
+
+    @abc.abstractmethod
+    def _connect(self) -> None: ...
+
+    @abc.abstractmethod
+    def _close(self) -> None: ...
+
+    @abc.abstractmethod
+    def _capture(self, timeout_s: float) -> Frame: ...
+
+    def __enter__(self) -> Self:
+        self.connect()
+        return self
+
+    def __exit__(
+        self, et: type[BaseException] | None, ev: BaseException | None, tb: TracebackType | None
+    ) -> None:
+        self.close()
+
+
+class Robot(abc.ABC):
+    """A cobot with a hand end-effector that presses at board-frame points.
+
+    The robot needs ``T_world_board`` (from calibration) before it can press: targets arrive in
+    the board frame and are sent to the controller in the world (base) frame.
+    """
+
+    def __init__(self, envelope: SafetyEnvelope) -> None:
+        self.envelope = envelope
+        self.T_world_board: np.ndarray | None = None
+        self._connected = False
+
+    @property
+    def connected(self) -> bool:
+        """Whether ``connect`` succeeded and ``close`` was not yet called."""
+        return self._connected
+
+    def connect(self) -> None:
+        """Open the controller connection (idempotent)."""
+        if not self._connected:
+            self._connect()
+            self._connected = True
+
+    def close(self) -> None:
+        """Release the controller (idempotent)."""
+        if self._connected:
+            self._connected = False
+            self._close()
+
+    def set_board_frame(self, T_world_board: np.ndarray) -> None:
+        """Tell the robot where the board is (from the camera calibration)."""
+        self.T_world_board = np.asarray(T_world_board, dtype=float)
+
+    def press(self, point: PressPoint) -> PressResult:
+        """Run the press primitive: reach above ``point``, descend to the board, clear.
+
+        Raises:
+            SafetyError: the point or a motion target lies outside the envelope; nothing moved.
+            HardwareError: not connected or no board frame.
+        """
+        self._ready()
+        x, y = point.xy_m
+        self.envelope.check_press_xy(x, y, point.yaw_rad)
+        assert self.T_world_board is not None
+        bottom_world = apply(self.T_world_board, [x, y, 0.0])
+        approach_world = apply(self.T_world_board, [x, y, self.envelope.approach_height_m])
+        yaw_world = point.yaw_rad + math.atan2(self.T_world_board[1, 0], self.T_world_board[0, 0])
+        for target in (approach_world, bottom_world):
+            self.envelope.check_world_target(target, self.T_world_board)
+        return self._press(point, approach_world, bottom_world, yaw_world)
+
+    def home(self) -> MotionResult:
+        """Move to Home, where the camera sees the board unoccluded."""
+        self._ready(need_board=False)
+        return self._home()
+
+    def _ready(self, need_board: bool = True) -> None:
+        if not self._connected:
+            raise HardwareError(f"{type(self).__name__}: motion before connect()")
+        if need_board and self.T_world_board is None:
+            raise HardwareError(f"{type(self).__name__}: press before set_board_frame()")
+
+    @abc.abstractmethod
+    def _connect(self) -> None: ...
+
+    @abc.abstractmethod
+    def _close(self) -> None: ...
+
+    @abc.abstractmethod
+    def _press(
+        self,
+        point: PressPoint,
+        approach_world: np.ndarray,
+        bottom_world: np.ndarray,
+        yaw_world_rad: float,
+    ) -> PressResult:
+        """Backend press, called only with targets the envelope accepted."""
+
+    @abc.abstractmethod
+    def _home(self) -> MotionResult: ...
+
+    @property
+    @abc.abstractmethod
+    def at_home(self) -> bool:
+        """Whether the arm is at Home (out of the camera's view)."""
+
+    def __enter__(self) -> Self:
+        self.connect()
+        return self
+
+    def __exit__(
+        self, et: type[BaseException] | None, ev: BaseException | None, tb: TracebackType | None
+    ) -> None:
+        self.close()
+
+
+def check_finite(*values: float, what: str) -> None:
+    """Raise SafetyError when any value is NaN or infinite."""
+    if not all(math.isfinite(v) for v in values):
+        raise SafetyError(f"{what}: non-finite target {values}; nothing moved")
+
+
+class Clock(abc.ABC):
+    """The station's time base: the wall clock on hardware, a simulated clock in the sim."""
+
+    @abc.abstractmethod
+    def now_s(self) -> float:
+        """Seconds since the station started."""
+
+    @abc.abstractmethod
+    def charge_processing(self, measured_s: float) -> float:
+        """Account for perception and planning that took ``measured_s`` of real time.
+
+        Returns:
+            The time charged to the episode (on hardware: what really passed).
+        """
+
+
+class WallClock(Clock):
+    """Real time: processing is charged as it happened."""
+
+    def __init__(self) -> None:
+        import time
+
+        self._time = time.perf_counter
+        self._t0 = self._time()
+
+    def now_s(self) -> float:
+        """Seconds since construction."""
+        return self._time() - self._t0
+
+    def charge_processing(self, measured_s: float) -> float:
+        """Real time already passed; nothing to add."""
+        return measured_s
+
+
+class SimClock(Clock):
+    """A simulated clock advanced by the simulated robot and camera.
+
+    Args:
+        processing_s: fixed time charged per scan for processing (the ``paper`` profile); ``None``
+            charges what processing really took (the ``measured`` profile).
+    """
+
+    def __init__(self, processing_s: float | None = None) -> None:
+        self._now_s = 0.0
+        self.processing_s = processing_s
+
+    def now_s(self) -> float:
+        """Simulated seconds since the station started."""
+        return self._now_s
+
+    def advance(self, dt_s: float) -> None:
+        """Move simulated time forward by ``dt_s`` >= 0."""
+        if not dt_s >= 0.0:
+            raise ValueError(f"cannot advance the clock by {dt_s}")
+        self._now_s += dt_s
+
+    def charge_processing(self, measured_s: float) -> float:
+        """Charge the fixed latency, or the measured time when none is set."""
+        dt = measured_s if self.processing_s is None else self.processing_s
+        self.advance(dt)
+        return dt
+
+
+class Station:
+    """What the loop runs on: a camera, a robot and a clock, sim or real alike.
+
+    ``truth`` is the simulator's ground truth (the dough model) for reports and checks only; the
+    loop never decides anything from it. It is ``None`` on hardware.
+    """
+
+    def __init__(self, camera: Camera, robot: Robot, clock: Clock, truth: object | None = None):
+        self.camera = camera
+        self.robot = robot
+        self.clock = clock
+        self.truth = truth
+
+    def __enter__(self) -> Self:
+        self.camera.connect()
+        try:
+            self.robot.connect()
+        except BaseException:
+            self.camera.close()
+            raise
+        return self
+
+    def __exit__(
+        self, et: type[BaseException] | None, ev: BaseException | None, tb: TracebackType | None
+    ) -> None:
+        try:
+            self.robot.close()
+        finally:
+            self.camera.close()

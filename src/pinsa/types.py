@@ -1,0 +1,164 @@
+"""Frozen values that cross a seam: camera frames, dough clouds and states, presses, results.
+
+Frames (DESIGN.md 2): ``camera`` is the depth camera's optical frame (OpenCV convention: x right,
+y down, z forward, as pyk4a's point cloud); ``board`` has its origin at the centre of the working
+area, z up and the board surface at z = 0; ``world`` is the robot base.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+from numpy.typing import NDArray
+
+FloatArray = NDArray[np.floating]
+
+
+@dataclass(frozen=True)
+class Intrinsics:
+    """Pinhole intrinsics of a depth image, pixels."""
+
+    width: int
+    height: int
+    fx: float
+    fy: float
+    cx: float
+    cy: float
+
+    @property
+    def K(self) -> NDArray[np.float64]:
+        """The 3x3 camera matrix."""
+        return np.array([[self.fx, 0.0, self.cx], [0.0, self.fy, self.cy], [0.0, 0.0, 1.0]])
+
+
+@dataclass(frozen=True, eq=False)
+class Frame:
+    """One capture of the depth camera.
+
+    Attributes:
+        depth_m: (H, W) float32 depth along the optical axis, metres; 0 where invalid.
+        points_m: (H, W, 3) float32 point cloud in the camera frame, metres; 0 where invalid.
+        image: (H, W) uint8 IR/intensity image, registered with the depth (marker detection).
+        intrinsics: the depth camera's intrinsics.
+        timestamp_s: capture time on the station clock.
+    """
+
+    depth_m: FloatArray
+    points_m: FloatArray
+    image: NDArray[np.uint8]
+    intrinsics: Intrinsics
+    timestamp_s: float
+
+
+@dataclass(frozen=True)
+class Plane:
+    """A plane ``normal . p + offset_m = 0`` with a unit normal pointing up (+z of the board)."""
+
+    normal: tuple[float, float, float]
+    offset_m: float
+
+    def distance_m(self, points: FloatArray) -> NDArray[np.float64]:
+        """Signed distance of (N, 3) points above the plane."""
+        return np.asarray(points, dtype=float) @ np.asarray(self.normal) + self.offset_m
+
+
+@dataclass(frozen=True, eq=False)
+class DoughCloud:
+    """The dough's points in the board frame, after ROI crop and board-plane removal.
+
+    Attributes:
+        points_m: (N, 3) board-frame points, z measured above the fitted board plane.
+        plane: the board plane fitted in the ROI (board frame, before levelling).
+        n_roi_points: valid points in the ROI before plane removal.
+    """
+
+    points_m: NDArray[np.float64]
+    plane: Plane
+    n_roi_points: int
+
+
+@dataclass(frozen=True, eq=False)
+class DoughState:
+    """What a strategy knows about the dough after one scan.
+
+    Attributes:
+        height_m: dough height H (robust max of z, see ``perception.measure``).
+        highest_xy_m: board-frame xy of the highest point.
+        centroid_xy_m: board-frame xy centroid of the dough's footprint.
+        axis_xy: unit principal axis of the footprint (the spine).
+        n_points: number of dough points.
+        cloud: the segmented cloud it was measured from.
+    """
+
+    height_m: float
+    highest_xy_m: tuple[float, float]
+    centroid_xy_m: tuple[float, float]
+    axis_xy: tuple[float, float]
+    n_points: int
+    cloud: DoughCloud
+
+    @property
+    def yaw_rad(self) -> float:
+        """Yaw of the spine in the board frame (the hand's orientation for every press)."""
+        return float(np.arctan2(self.axis_xy[1], self.axis_xy[0]))
+
+
+@dataclass(frozen=True)
+class PressPoint:
+    """One press a strategy asks for, in the board frame.
+
+    Attributes:
+        xy_m: board-frame xy of the TCP (middle fingertip) at the bottom of the press.
+        yaw_rad: hand yaw about board z (fingers along the spine).
+        source: why this point (``highest``, ``predicted``, ``random``, ``spine``...).
+        note: a remark of the planner, e.g. that the point was clipped into the workspace.
+    """
+
+    xy_m: tuple[float, float]
+    yaw_rad: float
+    source: str = "highest"
+    note: str = ""
+
+
+@dataclass(frozen=True)
+class PressResult:
+    """What the robot reports after one press primitive (reach, press, clear).
+
+    Attributes:
+        point: the press that was asked for.
+        ok: False when the press stopped part-way (protective stop, timeout).
+        duration_s: time the primitive took on the station clock.
+        message: why it failed, when it did.
+    """
+
+    point: PressPoint
+    ok: bool
+    duration_s: float
+    message: str = ""
+
+
+@dataclass(frozen=True)
+class MotionResult:
+    """A move (e.g. to Home) and its duration on the station clock."""
+
+    ok: bool
+    duration_s: float
+    message: str = ""
+
+
+@dataclass(frozen=True)
+class Calibration:
+    """Camera extrinsics found from the markers.
+
+    Attributes:
+        T_board_camera: maps camera-frame points to the board frame.
+        T_world_camera: maps camera-frame points to the robot base frame.
+        reprojection_px: RMS reprojection error of the marker corners.
+        markers_seen: ids of the markers used.
+    """
+
+    T_board_camera: NDArray[np.float64]
+    T_world_camera: NDArray[np.float64]
+    reprojection_px: float
+    markers_seen: tuple[int, ...] = field(default=())

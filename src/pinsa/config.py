@@ -245,8 +245,8 @@ def _convert(value: Any, hint: Any, where: str) -> Any:
             for i, (v, a) in enumerate(zip(value, args, strict=True))
         )
     if origin in (typing.Union, types.UnionType):
-        args = [a for a in typing.get_args(hint) if a is not type(None)]
-        return _convert(value, args[0], where)
+        members = [a for a in typing.get_args(hint) if a is not type(None)]
+        return _convert(value, members[0], where)
     if hint is float:
         if isinstance(value, bool) or not isinstance(value, int | float):
             raise ConfigError(f"{where}: expected a number, got {value!r}")
@@ -323,7 +323,7 @@ def load_station(path: str | Path | None = None) -> StationConfig:
         raise ConfigError(
             f"{path}: unknown section [{unknown[0]}]; known sections: {', '.join(sections)}"
         )
-    parts = {}
+    parts: dict[str, Any] = {}
     for name, table in doc.items():
         if not isinstance(table, dict):
             raise ConfigError(f"{path}: {name} must be a table [{name}]")

@@ -41,6 +41,89 @@ def _cmd_segment(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_run(args: argparse.Namespace) -> int:
+    from pinsa.run import RunJob, run_flattening
+
+    result = run_flattening(
+        RunJob(
+            strategy=args.strategy,
+            seed=args.seed,
+            timing=args.timing,
+            out_dir=args.out,
+            station_path=args.station,
+            model_path=args.model,
+            max_presses=args.max_presses,
+            progress=not args.quiet,
+        )
+    )
+    print(result.summary())
+    return 0
+
+
+def _cmd_collect(args: argparse.Namespace) -> int:
+    from pinsa.learning.collect import CollectJob, run_collect
+
+    result = run_collect(
+        CollectJob(
+            out_path=args.out,
+            presses=args.presses,
+            seed=args.seed,
+            resume=args.resume,
+            station_path=args.station,
+            progress=not args.quiet,
+        )
+    )
+    print(result.summary())
+    return 0
+
+
+def _cmd_analyze(args: argparse.Namespace) -> int:
+    from pinsa.learning.analysis import AnalyzeJob, run_analyze
+
+    result = run_analyze(AnalyzeJob(dataset_path=args.dataset, out_dir=args.out))
+    print(result.summary())
+    return 0
+
+
+def _cmd_train(args: argparse.Namespace) -> int:
+    from pinsa.learning.train import TrainJob, run_train
+
+    result = run_train(
+        TrainJob(dataset_path=args.dataset, model_path=args.out, epochs=args.epochs, seed=args.seed)
+    )
+    print(result.summary())
+    return 0
+
+
+def _cmd_bench(args: argparse.Namespace) -> int:
+    from pinsa.bench.table1 import BenchJob, run_bench
+
+    result = run_bench(
+        BenchJob(
+            strategies=tuple(s for s in args.strategies.split(",") if s),
+            seeds=args.seeds,
+            timing=args.timing,
+            workers=args.workers,
+            out_dir=args.out,
+            station_path=args.station,
+            model_path=args.model,
+            progress=not args.quiet,
+        )
+    )
+    print(result.summary())
+    return 0
+
+
+def _positive_int(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a positive integer, got {text!r}") from None
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"expected a positive integer, got {value}")
+    return value
+
+
 class _Parser(argparse.ArgumentParser):
     """argparse that reports a usage mistake in one line (exit 2), like every other error."""
 
@@ -64,6 +147,66 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.add_argument("--seed", type=int, default=0, help="RANSAC seed")
     p.set_defaults(func=_cmd_segment)
+
+    timing = {
+        "choices": ("paper", "measured"),
+        "default": "paper",
+        "help": "paper: speeds and scan latency fitted to the paper; measured: cobot limits",
+    }
+    station = {"default": None, "help": "station TOML file (default: the paper's station)"}
+    quiet = {"action": "store_true", "help": "no live progress display"}
+
+    p = sub.add_parser("run", help="one simulated flattening episode: summary, episode.json/png")
+    p.add_argument("--strategy", default="greedy", help="press-point strategy (default greedy)")
+    p.add_argument("--seed", type=int, default=0, help="seed of the dough and all noise")
+    p.add_argument("--timing", **timing)
+    p.add_argument("--out", default="out/run", help="output folder (default out/run)")
+    p.add_argument("--station", **station)
+    p.add_argument("--model", default=None, help="predictor for nn-greedy (from 'pinsa train')")
+    p.add_argument("--max-presses", type=_positive_int, default=None, help="press budget")
+    p.add_argument("--quiet", **quiet)
+    p.set_defaults(func=_cmd_run)
+
+    p = sub.add_parser("collect", help="collect a press-effect dataset on the simulated station")
+    p.add_argument("--out", required=True, help="dataset file (.h5)")
+    p.add_argument("--presses", type=_positive_int, default=2000, help="presses to record")
+    p.add_argument("--seed", type=int, default=0, help="seed of the doughs and the press choice")
+    p.add_argument("--resume", action="store_true", help="continue an interrupted collection")
+    p.add_argument("--station", **station)
+    p.add_argument("--quiet", **quiet)
+    p.set_defaults(func=_cmd_collect)
+
+    p = sub.add_parser("analyze", help="the paper's press-effect analysis (Fig. 3)")
+    p.add_argument("dataset", help="dataset file from 'pinsa collect'")
+    p.add_argument("--out", required=True, help="output folder")
+    p.set_defaults(func=_cmd_analyze)
+
+    p = sub.add_parser("train", help="train the one-step highest-point predictor")
+    p.add_argument("dataset", help="dataset file from 'pinsa collect'")
+    p.add_argument("--out", required=True, help="model file (.pt); MODEL.json is written beside it")
+    p.add_argument("--epochs", type=_positive_int, default=200, help="training epochs")
+    p.add_argument("--seed", type=int, default=0, help="seed of the split and the initial weights")
+    p.set_defaults(func=_cmd_train)
+
+    p = sub.add_parser("bench", help="every strategy on the same seeded doughs: Table 1")
+    p.add_argument(
+        "--strategies",
+        default="greedy,nn-greedy,human-like,greedy-random",
+        help="comma-separated strategy names",
+    )
+    p.add_argument("--seeds", type=_positive_int, default=20, help="number of doughs")
+    p.add_argument("--timing", **timing)
+    p.add_argument(
+        "--workers",
+        type=_positive_int,
+        default=None,
+        help="parallel processes (default: the machine's cores)",
+    )
+    p.add_argument("--out", default="out/bench", help="output folder (default out/bench)")
+    p.add_argument("--station", **station)
+    p.add_argument("--model", default=None, help="predictor for nn-greedy (default: train one)")
+    p.add_argument("--quiet", **quiet)
+    p.set_defaults(func=_cmd_bench)
     return parser
 
 

@@ -1,0 +1,306 @@
+"""``pinsa run``: one simulated flattening episode with a live display, a summary and a picture."""
+
+from __future__ import annotations
+
+import io
+import math
+import sys
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from pinsa.atomic import write_bytes_atomic, write_json_atomic
+from pinsa.config import StationConfig, load_station
+from pinsa.errors import InputError
+from pinsa.loop import Episode, ScanRecord, run_episode
+from pinsa.strategies import StrategyContext, make_strategy
+
+EPISODE_FORMAT_VERSION = 1
+
+
+@dataclass(frozen=True)
+class RunJob:
+    """What ``pinsa run`` does.
+
+    Attributes:
+        strategy: registered strategy name.
+        seed: seeds the dough, the sensor noise and the strategy.
+        timing: ``paper`` or ``measured`` timing profile.
+        out_dir: where episode.json and episode.png go (None: write nothing).
+        station_path: a station TOML file (None: the paper's station).
+        model_path: predictor for nn-greedy.
+        max_presses: overrides the station file's press budget.
+        progress: show a live line per scan on stderr.
+    """
+
+    strategy: str = "greedy"
+    seed: int = 0
+    timing: str = "paper"
+    out_dir: str | Path | None = "out/run"
+    station_path: str | Path | None = None
+    model_path: str | Path | None = None
+    max_presses: int | None = None
+    progress: bool = False
+
+
+@dataclass(frozen=True, eq=False)
+class RunResult:
+    """An episode and what the simulator knows about it."""
+
+    job: RunJob
+    episode: Episode
+    volume_start_m3: float
+    volume_end_m3: float
+    true_final_height_m: float
+    out_dir: Path | None
+
+    @property
+    def volume_rel_error(self) -> float:
+        """Relative change of the dough's volume over the episode (physics check, ~1e-12)."""
+        return abs(self.volume_end_m3 - self.volume_start_m3) / self.volume_start_m3
+
+    def summary(self) -> str:
+        """The human-readable summary printed by the CLI."""
+        ep = self.episode
+        lines = [
+            f"pinsa run: strategy {self.job.strategy}, seed {self.job.seed}, "
+            f"timing {self.job.timing}",
+            f"  outcome        {ep.outcome} ({ep.reason})",
+            f"  presses N_a    {ep.presses}",
+            f"  scans          {ep.n_scans}",
+            f"  time T         {ep.duration_s:.1f} s "
+            f"(presses {ep.press_time_s:.1f} s, scans {ep.scan_time_s:.1f} s)",
+            f"  N_a/s          {ep.presses_per_s:.4f} Hz",
+            f"  height         {ep.initial_height_m * 1000:.1f} -> "
+            f"{ep.final_height_m * 1000:.1f} mm measured "
+            f"({self.true_final_height_m * 1000:.1f} mm true)",
+            f"  volume check   {self.volume_start_m3 * 1e6:.1f} cm^3, "
+            f"relative change {self.volume_rel_error:.1e}",
+        ]
+        if ep.events:
+            lines.append(f"  events         {len(ep.events)} (see episode.json)")
+        if self.out_dir is not None:
+            lines.append(
+                f"  wrote          {self.out_dir / 'episode.json'}, {self.out_dir / 'episode.png'}"
+            )
+        return "\n".join(lines)
+
+
+def run_flattening(job: RunJob) -> RunResult:
+    """Run one episode on the simulated station and write its log and picture.
+
+    Raises:
+        InputError: bad strategy, timing, station file or output folder.
+    """
+    from pinsa.sim.station import build_sim_station
+
+    config = load_station(job.station_path)
+    if job.max_presses is not None:
+        config = config.replace(task=_replace(config.task, max_presses=job.max_presses))
+    context = StrategyContext(
+        workspace_m=config.board.workspace_m,
+        height_threshold_m=config.task.height_threshold_m,
+        model_path=Path(job.model_path) if job.model_path is not None else None,
+    )
+    strategy = make_strategy(job.strategy, context)
+    out_dir = Path(job.out_dir) if job.out_dir is not None else None
+    if out_dir is not None:
+        _check_writable(out_dir)
+    rng = np.random.default_rng(job.seed)
+    station = build_sim_station(config, rng, timing=job.timing)
+    dough = station.truth
+    volume_start = float(dough.volume_m3())  # type: ignore[attr-defined]
+    with station:
+        episode = run_episode(
+            station, strategy, config, rng, on_scan=_progress(config) if job.progress else None
+        )
+    if job.progress:
+        print(file=sys.stderr)
+    result = RunResult(
+        job=job,
+        episode=episode,
+        volume_start_m3=volume_start,
+        volume_end_m3=float(dough.volume_m3()),  # type: ignore[attr-defined]
+        true_final_height_m=float(dough.height_m()),  # type: ignore[attr-defined]
+        out_dir=out_dir,
+    )
+    if out_dir is not None:
+        write_json_atomic(out_dir / "episode.json", episode_to_dict(episode, job, result))
+        write_bytes_atomic(out_dir / "episode.png", episode_png(episode, config))
+    return result
+
+
+def _replace(obj: Any, **kw: Any) -> Any:
+    from dataclasses import replace
+
+    return replace(obj, **kw)
+
+
+def _check_writable(out_dir: Path) -> None:
+    if out_dir.exists() and not out_dir.is_dir():
+        raise InputError(f"--out {out_dir}: exists and is not a folder; choose another path")
+    try:
+        out_dir.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise InputError(f"--out {out_dir}: cannot create the folder ({exc.strerror})") from None
+
+
+def _progress(config: StationConfig):  # type: ignore[no-untyped-def]
+    tty = sys.stderr.isatty()
+    th_mm = config.task.height_threshold_m * 1000
+
+    def show(record: ScanRecord, presses: int) -> None:
+        line = (
+            f"scan {record.index:3d}  H {record.height_m * 1000:5.1f} mm (target {th_mm:.0f})  "
+            f"presses {presses:3d}  t {record.time_s:6.1f} s"
+        )
+        print(("\r" + line) if tty else line, end="" if tty else "\n", file=sys.stderr, flush=True)
+
+    return show
+
+
+def _finite(x: float) -> float | None:
+    return float(x) if math.isfinite(x) else None
+
+
+def episode_to_dict(
+    episode: Episode, job: RunJob, result: RunResult | None = None
+) -> dict[str, Any]:
+    """The episode log (``episode.json``), versioned."""
+    cal = episode.calibration
+    doc: dict[str, Any] = {
+        "format_version": EPISODE_FORMAT_VERSION,
+        "strategy": episode.strategy,
+        "seed": job.seed,
+        "timing": job.timing,
+        "outcome": episode.outcome,
+        "reason": episode.reason,
+        "presses": episode.presses,
+        "scans": episode.n_scans,
+        "duration_s": episode.duration_s,
+        "press_time_s": episode.press_time_s,
+        "scan_time_s": episode.scan_time_s,
+        "presses_per_s": episode.presses_per_s,
+        "initial_height_m": _finite(episode.initial_height_m),
+        "final_height_m": _finite(episode.final_height_m),
+        "calibration": None
+        if cal is None
+        else {
+            "T_board_camera": cal.T_board_camera.tolist(),
+            "T_world_camera": cal.T_world_camera.tolist(),
+            "reprojection_px": cal.reprojection_px,
+            "markers_seen": list(cal.markers_seen),
+        },
+        "per_scan": [
+            {
+                "index": s.index,
+                "time_s": s.time_s,
+                "height_m": s.height_m,
+                "n_points": s.state.n_points,
+                "centroid_xy_m": list(s.state.centroid_xy_m),
+                "axis_xy": list(s.state.axis_xy),
+                "home_s": s.home_s,
+                "capture_s": s.capture_s,
+                "processing_s": s.processing_s,
+                "presses": [
+                    {
+                        "xy_m": list(p.xy_m),
+                        "yaw_rad": p.yaw_rad,
+                        "source": p.source,
+                        "note": p.note,
+                        "ok": p.ok,
+                        "duration_s": p.duration_s,
+                        "message": p.message,
+                    }
+                    for p in s.presses
+                ],
+            }
+            for s in episode.scans
+        ],
+        "events": [
+            {"time_s": e.time_s, "kind": e.kind, "message": e.message} for e in episode.events
+        ],
+    }
+    if result is not None:
+        doc["truth"] = {
+            "volume_start_m3": result.volume_start_m3,
+            "volume_end_m3": result.volume_end_m3,
+            "final_height_m": result.true_final_height_m,
+        }
+    return doc
+
+
+def episode_png(episode: Episode, config: StationConfig, title: str | None = None) -> bytes:
+    """Height maps of the first and last scans (as the camera saw them), presses numbered."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from pinsa.perception.heightmap import height_map
+
+    x0, x1, y0, y1 = config.board.workspace_m
+    cell_m = 0.002
+    n = round(max(x1 - x0, y1 - y0) / cell_m)
+    centre = ((x0 + x1) / 2, (y0 + y1) / 2)
+    half = n * cell_m / 2
+    extent = (centre[0] - half, centre[0] + half, centre[1] - half, centre[1] + half)
+    th_mm = config.task.height_threshold_m * 1000
+    fig, axes = plt.subplots(1, 3, figsize=(15, 4.6), constrained_layout=True)
+    if not episode.scans:
+        axes[0].text(0.5, 0.5, "no scan succeeded", ha="center")
+    else:
+        first, last = episode.scans[0], episode.scans[-1]
+        vmax = first.height_m * 1000
+        for ax, scan, label in ((axes[0], first, "before"), (axes[1], last, "after")):
+            hm = height_map(scan.state.cloud.points_m, centre, n, cell_m) * 1000
+            im = ax.imshow(
+                np.ma.masked_less_equal(hm, 0.0),
+                origin="lower",
+                extent=extent,
+                cmap="viridis",
+                vmin=0,
+                vmax=vmax,
+            )
+            ax.contour(
+                hm, levels=[th_mm], origin="lower", extent=extent, colors="red", linewidths=0.8
+            )
+            ax.set_title(f"{label}: H = {scan.height_m * 1000:.1f} mm (scan {scan.index})")
+            ax.set_xlabel("board x [m]")
+            ax.set_ylabel("board y [m]")
+            ax.set_aspect("equal")
+        fig.colorbar(im, ax=axes[:2], label="height [mm] (red: H_th)", shrink=0.9)
+        k = 0
+        for scan in episode.scans:
+            for p in scan.presses:
+                k += 1
+                colour = {"highest": "white", "predicted": "orange", "random": "magenta"}.get(
+                    p.source, "cyan"
+                )
+                axes[0].plot(*p.xy_m, "o", ms=3, color=colour)
+                axes[0].annotate(
+                    str(k),
+                    p.xy_m,
+                    fontsize=6,
+                    color=colour,
+                    xytext=(2, 2),
+                    textcoords="offset points",
+                )
+        presses = np.cumsum([0] + [len(s.presses) for s in episode.scans[:-1]])
+        axes[2].plot(presses, [s.height_m * 1000 for s in episode.scans], "o-", ms=3)
+        axes[2].axhline(th_mm, color="red", lw=0.8, label="H_th")
+        axes[2].set_xlabel("presses")
+        axes[2].set_ylabel("measured H [mm]")
+        axes[2].legend()
+        axes[2].grid(alpha=0.3)
+    default_title = (
+        f"{episode.strategy}: {episode.outcome}, "
+        f"N_a = {episode.presses}, T = {episode.duration_s:.0f} s"
+    )
+    fig.suptitle(title or default_title)
+    buf = io.BytesIO()
+    fig.savefig(buf, format="png", dpi=110)
+    plt.close(fig)
+    return buf.getvalue()

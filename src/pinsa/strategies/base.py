@@ -1,0 +1,98 @@
+"""The Strategy contract, the registry, and the workspace clipping every plan goes through."""
+
+from __future__ import annotations
+
+import abc
+import importlib
+from dataclasses import dataclass, replace
+from pathlib import Path
+
+import numpy as np
+
+from pinsa.errors import InputError
+from pinsa.types import DoughState, PressPoint
+
+
+@dataclass(frozen=True)
+class StrategyContext:
+    """What a strategy may know besides the dough state.
+
+    Attributes:
+        workspace_m: board-frame (xmin, xmax, ymin, ymax) where a press may land.
+        height_threshold_m: H_th; the dough is flat below it.
+        model_path: a predictor file, for the strategies that need one.
+    """
+
+    workspace_m: tuple[float, float, float, float]
+    height_threshold_m: float = 0.025
+    model_path: Path | None = None
+
+
+class Strategy(abc.ABC):
+    """Chooses the presses to make before the next scan."""
+
+    name: str = ""
+
+    def __init__(self, context: StrategyContext) -> None:
+        self.context = context
+
+    @abc.abstractmethod
+    def plan(self, state: DoughState, rng: np.random.Generator) -> list[PressPoint]:
+        """Press points for this scan, in order; at least one while the dough is not flat."""
+
+    def safe_plan(self, state: DoughState, rng: np.random.Generator) -> list[PressPoint]:
+        """``plan`` with every point clipped into the workspace (and a note saying so)."""
+        return [clip_to_workspace(p, self.context.workspace_m) for p in self.plan(state, rng)]
+
+
+def clip_to_workspace(
+    point: PressPoint, workspace_m: tuple[float, float, float, float]
+) -> PressPoint:
+    """Move a press point into the workspace box; note it when it moved. NaN points are kept.
+
+    A non-finite point stays non-finite, so the robot's envelope refuses it loudly instead of a
+    press landing at an arbitrary clipped place.
+    """
+    x, y = point.xy_m
+    if not (np.isfinite(x) and np.isfinite(y)):
+        return point
+    x0, x1, y0, y1 = workspace_m
+    cx, cy = float(np.clip(x, x0, x1)), float(np.clip(y, y0, y1))
+    if (cx, cy) == (x, y):
+        return point
+    note = f"clipped from ({x:.3f}, {y:.3f}) into the workspace"
+    return replace(point, xy_m=(cx, cy), note=(point.note + "; " if point.note else "") + note)
+
+
+# name -> "module:Class", resolved lazily so an optional dependency (torch) loads only when chosen.
+_REGISTRY: dict[str, str] = {
+    "greedy": "pinsa.strategies.greedy:Greedy",
+    "nn-greedy": "pinsa.strategies.nn_greedy:NNGreedy",
+    "human-like": "pinsa.strategies.human_like:HumanLike",
+    "greedy-random": "pinsa.strategies.greedy:GreedyRandom",
+}
+
+
+def known_strategies() -> list[str]:
+    """Names accepted by ``make_strategy``."""
+    return list(_REGISTRY)
+
+
+def make_strategy(name: str, context: StrategyContext) -> Strategy:
+    """Build the strategy registered under ``name``.
+
+    Raises:
+        InputError: unknown name (the message lists the known ones).
+
+    Example:
+        >>> s = make_strategy("greedy", StrategyContext(workspace_m=(-0.2, 0.2, -0.2, 0.2)))
+        >>> s.name
+        'greedy'
+    """
+    target = _REGISTRY.get(name)
+    if target is None:
+        raise InputError(f"unknown strategy {name!r}; known: {', '.join(known_strategies())}")
+    module_name, cls_name = target.split(":")
+    cls = getattr(importlib.import_module(module_name), cls_name)
+    strategy: Strategy = cls(context)
+    return strategy

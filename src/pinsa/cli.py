@@ -124,6 +124,23 @@ def _positive_int(text: str) -> int:
     return value
 
 
+def _timing(p: argparse.ArgumentParser) -> None:
+    p.add_argument(
+        "--timing",
+        choices=("paper", "measured"),
+        default="paper",
+        help="paper: speeds and scan latency fitted to the paper; measured: the cobot's limits",
+    )
+
+
+def _station(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--station", default=None, help="station TOML file (default: the paper's)")
+
+
+def _quiet(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--quiet", action="store_true", help="no live progress display")
+
+
 class _Parser(argparse.ArgumentParser):
     """argparse that reports a usage mistake in one line (exit 2), like every other error."""
 
@@ -148,23 +165,15 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--seed", type=int, default=0, help="RANSAC seed")
     p.set_defaults(func=_cmd_segment)
 
-    timing = {
-        "choices": ("paper", "measured"),
-        "default": "paper",
-        "help": "paper: speeds and scan latency fitted to the paper; measured: cobot limits",
-    }
-    station = {"default": None, "help": "station TOML file (default: the paper's station)"}
-    quiet = {"action": "store_true", "help": "no live progress display"}
-
     p = sub.add_parser("run", help="one simulated flattening episode: summary, episode.json/png")
     p.add_argument("--strategy", default="greedy", help="press-point strategy (default greedy)")
     p.add_argument("--seed", type=int, default=0, help="seed of the dough and all noise")
-    p.add_argument("--timing", **timing)
+    _timing(p)
     p.add_argument("--out", default="out/run", help="output folder (default out/run)")
-    p.add_argument("--station", **station)
+    _station(p)
     p.add_argument("--model", default=None, help="predictor for nn-greedy (from 'pinsa train')")
     p.add_argument("--max-presses", type=_positive_int, default=None, help="press budget")
-    p.add_argument("--quiet", **quiet)
+    _quiet(p)
     p.set_defaults(func=_cmd_run)
 
     p = sub.add_parser("collect", help="collect a press-effect dataset on the simulated station")
@@ -172,8 +181,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--presses", type=_positive_int, default=2000, help="presses to record")
     p.add_argument("--seed", type=int, default=0, help="seed of the doughs and the press choice")
     p.add_argument("--resume", action="store_true", help="continue an interrupted collection")
-    p.add_argument("--station", **station)
-    p.add_argument("--quiet", **quiet)
+    _station(p)
+    _quiet(p)
     p.set_defaults(func=_cmd_collect)
 
     p = sub.add_parser("analyze", help="the paper's press-effect analysis (Fig. 3)")
@@ -195,7 +204,7 @@ def build_parser() -> argparse.ArgumentParser:
         help="comma-separated strategy names",
     )
     p.add_argument("--seeds", type=_positive_int, default=20, help="number of doughs")
-    p.add_argument("--timing", **timing)
+    _timing(p)
     p.add_argument(
         "--workers",
         type=_positive_int,
@@ -203,9 +212,9 @@ def build_parser() -> argparse.ArgumentParser:
         help="parallel processes (default: the machine's cores)",
     )
     p.add_argument("--out", default="out/bench", help="output folder (default out/bench)")
-    p.add_argument("--station", **station)
+    _station(p)
     p.add_argument("--model", default=None, help="predictor for nn-greedy (default: train one)")
-    p.add_argument("--quiet", **quiet)
+    _quiet(p)
     p.set_defaults(func=_cmd_bench)
     return parser
 

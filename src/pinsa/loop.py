@@ -33,6 +33,34 @@ from pinsa.types import Calibration, DoughState, Frame, PressPoint
 OUTCOMES = ("flat", "max_presses", "stalled", "perception_failed", "aborted")
 
 
+class CameraPerception:
+    """The paper's perception: markers for the extrinsics, then segment and measure each frame.
+
+    The loop takes any object with these two methods, so a test or a learned perception can
+    stand in without touching the loop.
+    """
+
+    def __init__(self, config: StationConfig) -> None:
+        self.config = config
+
+    def calibrate(self, frame: Frame) -> Calibration:
+        """Camera extrinsics from the two ArUco markers in the frame's image."""
+        from pinsa.perception.markers import calibrate
+
+        return calibrate(frame.image, frame.intrinsics, self.config.markers, self.config.board)
+
+    def measure(
+        self, frame: Frame, calibration: Calibration, rng: np.random.Generator
+    ) -> DoughState:
+        """Segment the dough out of the frame's cloud and measure it."""
+        from pinsa.perception import measure, segment_dough
+
+        cloud = segment_dough(
+            frame.points_m, calibration.T_board_camera, self.config.perception, rng
+        )
+        return measure(cloud)
+
+
 @dataclass(frozen=True)
 class PressRecord:
     """One press as planned and as executed."""
@@ -134,6 +162,7 @@ def run_episode(
     config: StationConfig,
     rng: np.random.Generator,
     on_scan: Callable[[ScanRecord, int], None] | None = None,
+    perception: CameraPerception | None = None,
 ) -> Episode:
     """Flatten the dough on ``station`` with ``strategy`` until an outcome is reached.
 
@@ -143,11 +172,12 @@ def run_episode(
         config: the station file (task thresholds, perception, markers, board).
         rng: the one generator for perception and the strategy.
         on_scan: called after each scan with the record and the presses so far (progress display).
+        perception: frame -> calibration and state (default: ``CameraPerception(config)``).
 
     Returns:
         The episode; its ``outcome`` is one of ``OUTCOMES``. The robot is at Home afterwards.
     """
-    run = _Run(station, strategy, config, rng, on_scan)
+    run = _Run(station, strategy, config, rng, on_scan, perception or CameraPerception(config))
     try:
         outcome, reason = run.execute()
     finally:
@@ -173,8 +203,10 @@ class _Run:
         config: StationConfig,
         rng: np.random.Generator,
         on_scan: Callable[[ScanRecord, int], None] | None,
+        perception: CameraPerception,
     ) -> None:
         self.station, self.strategy, self.config, self.rng = station, strategy, config, rng
+        self.perception = perception
         self.on_scan = on_scan
         self.scans: list[ScanRecord] = []
         self.events: list[Event] = []
@@ -251,10 +283,7 @@ class _Run:
         return result.duration_s
 
     def calibrate(self) -> Calibration:
-        from pinsa.perception.markers import calibrate
-
-        frame = self.capture()
-        cal = calibrate(frame.image, frame.intrinsics, self.config.markers, self.config.board)
+        cal = self.perception.calibrate(self.capture())
         if len(cal.markers_seen) < 2:
             self.log("calibration_partial", f"calibrated from markers {cal.markers_seen} only")
         return cal
@@ -274,8 +303,6 @@ class _Run:
         Returns:
             The record (processing not yet charged) and the perception time it took.
         """
-        from pinsa.perception import measure, segment_dough
-
         assert self.calibration is not None
         clock = self.station.clock
         retries = self.config.task.capture_retries
@@ -286,13 +313,7 @@ class _Run:
             capture_s = clock.now_s() - t_scan
             t_proc = time.perf_counter()
             try:
-                cloud = segment_dough(
-                    frame.points_m,
-                    self.calibration.T_board_camera,
-                    self.config.perception,
-                    self.rng,
-                )
-                state = measure(cloud)
+                state = self.perception.measure(frame, self.calibration, self.rng)
             except PerceptionError as exc:
                 last_error = exc
                 clock.charge_processing(time.perf_counter() - t_proc)

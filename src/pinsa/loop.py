@@ -119,6 +119,7 @@ class Episode:
     calibration: Calibration | None
     duration_s: float
     events: tuple[Event, ...] = field(default=())
+    calibration_s: float = 0.0
 
     @property
     def presses(self) -> int:
@@ -147,8 +148,8 @@ class Episode:
 
     @property
     def scan_time_s(self) -> float:
-        """Time spent going Home, capturing and processing."""
-        return sum(s.home_s + s.capture_s + s.processing_s for s in self.scans)
+        """Time spent calibrating, going Home, capturing and processing."""
+        return self.calibration_s + sum(s.home_s + s.capture_s + s.processing_s for s in self.scans)
 
     @property
     def presses_per_s(self) -> float:
@@ -190,6 +191,7 @@ def run_episode(
         calibration=run.calibration,
         duration_s=station.clock.now_s() - run.t0_s,
         events=tuple(run.events),
+        calibration_s=run.calibration_s,
     )
 
 
@@ -213,6 +215,7 @@ class _Run:
         self.calibration: Calibration | None = None
         self.t0_s = station.clock.now_s()
         self.n_presses = 0
+        self.calibration_s = 0.0
 
     def log(self, kind: str, message: str) -> None:
         self.events.append(Event(self.station.clock.now_s(), kind, message))
@@ -220,11 +223,14 @@ class _Run:
     def execute(self) -> tuple[str, str]:
         task = self.config.task
         home_s = self.go_home()
+        t_cal = self.station.clock.now_s()
         try:
             self.calibration = self.calibrate()
         except PerceptionError as exc:
+            self.calibration_s = self.station.clock.now_s() - t_cal
             self.log("calibration_failed", str(exc))
             return "perception_failed", f"calibration: {exc}"
+        self.calibration_s = self.station.clock.now_s() - t_cal
         T_world_board = self.calibration.T_world_camera @ invert(self.calibration.T_board_camera)
         self.station.robot.set_board_frame(T_world_board)
         while True:
@@ -267,8 +273,8 @@ class _Run:
         if self.n_presses >= task.max_presses:
             return "max_presses", f"press budget of {task.max_presses} spent"
         n = task.stall_scans
-        if len(self.scans) >= n:
-            drop = self.scans[-n].height_m - record.height_m
+        if len(self.scans) >= n - 1:  # this scan and the n - 1 before it
+            drop = self.scans[-(n - 1)].height_m - record.height_m
             if drop < task.stall_min_drop_m:
                 return "stalled", (
                     f"H fell {drop * 1000:.2f} mm over the last {n} scans "

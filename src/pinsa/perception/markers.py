@@ -1,0 +1,877 @@
+"""Camera extrinsics from the two ArUco markers: detection, one joint PnP solve, layout check.
+
+The station has two square ArUco markers lying flat (paper 6; DESIGN.md 3): one on the board (pose
+given in the board frame) and one beside the robot base (pose given in the world frame). With the
+station layout ``T_world_board`` known from the station file, both markers' eight corners are
+expressed in the world frame and the camera pose comes from a single ``cv2.solvePnP`` over all of
+them. The two markers are far apart (~0.7 m), which constrains the camera's rotation much better
+than the 8-10 cm of a single marker; ``benchmarks/bench_markers.py`` measures the gain.
+
+Marker geometry and texture convention (the scene must texture the markers this way):
+
+- A marker's local frame has its origin at the marker centre, ``+x`` along its yaw direction in
+  the parent frame, ``+z`` up (the board's / world's ``+z``), ``+y = z × x``.
+- The marker image from ``marker_image`` is laid on that plane with image columns (``+u``, to the
+  right) along the marker's ``+x`` and image "up" (``-v``, towards row 0) along ``+y``. Seen from
+  above (looking down ``-z``) with ``+x`` to the right the marker therefore reads exactly as the
+  printed image, not mirrored.
+- ``marker_corners_m`` returns the black square's corners in OpenCV's ArucoDetector order: image
+  top-left ``(-s/2, +s/2)``, top-right ``(+s/2, +s/2)``, bottom-right ``(+s/2, -s/2)``, bottom-left
+  ``(-s/2, -s/2)`` in marker-local xy, then rotated and offset into the parent frame. This is also
+  the order ``cv2.SOLVEPNP_IPPE_SQUARE`` wants.
+
+Example:
+    >>> from pinsa.config import StationConfig
+    >>> from pinsa.geometry import invert, look_at
+    >>> cfg = StationConfig()
+    >>> cam = cfg.camera
+    >>> K = Intrinsics(cam.width, cam.height, cam.fx, cam.fy, cam.cx, cam.cy)
+    >>> T_world_camera = look_at(cam.position_world_m, cam.target_world_m)
+    >>> img = render_marker_scene(T_world_camera, K, cfg.markers, cfg.board)
+    >>> cal = calibrate(img, K, cfg.markers, cfg.board)
+    >>> cal.markers_seen
+    (0, 1)
+    >>> bool(np.abs(cal.T_world_camera[:3, 3] - T_world_camera[:3, 3]).max() < 0.005)
+    True
+"""
+
+from __future__ import annotations
+
+import logging
+from collections.abc import Collection
+from dataclasses import dataclass
+from typing import Any
+
+import cv2
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from pinsa.config import BoardConfig, MarkerConfig, MarkersConfig
+from pinsa.errors import ConfigError, InputError, PerceptionError
+from pinsa.geometry import apply, check_transform, invert, look_at, make_transform, rot_z
+from pinsa.types import Calibration, Intrinsics
+
+log = logging.getLogger(__name__)
+
+F64 = NDArray[np.float64]
+
+#: Default cap on the RMS corner reprojection error of a calibration. A clean solve leaves
+#: ~0.1-0.3 px; a board moved by 1 cm against its configured layout leaves several px.
+MAX_REPROJECTION_PX = 2.0
+
+_MISSING_MSG = (
+    "no ArUco marker {ids} found in the calibration image; check lighting and that markers "
+    "{a} and {b} are in view"
+)
+
+
+# --------------------------------------------------------------------------------------------
+# Dictionaries and marker geometry
+# --------------------------------------------------------------------------------------------
+
+
+def dictionary_names() -> list[str]:
+    """The predefined ArUco dictionary names this OpenCV build knows, e.g. ``DICT_4X4_50``."""
+    return sorted(n for n in dir(cv2.aruco) if n.startswith("DICT_"))
+
+
+def aruco_dictionary(name: str) -> cv2.aruco.Dictionary:
+    """Look up a predefined ArUco dictionary by its OpenCV name.
+
+    Args:
+        name: e.g. ``"DICT_4X4_50"`` (the ``[markers] dictionary`` of the station file).
+
+    Raises:
+        ConfigError: the name is not a predefined dictionary; the message lists the known ones.
+    """
+    names = dictionary_names()
+    if not isinstance(name, str) or name not in names:
+        raise ConfigError(
+            f"[markers] dictionary {name!r} is not an OpenCV ArUco dictionary; "
+            f"known names: {', '.join(names)}"
+        )
+    return cv2.aruco.getPredefinedDictionary(getattr(cv2.aruco, name))
+
+
+def _check_id(dic: cv2.aruco.Dictionary, dictionary: str, marker_id: int) -> None:
+    n = int(dic.bytesList.shape[0])
+    if not (0 <= int(marker_id) < n):
+        raise ConfigError(
+            f"[markers] marker id {marker_id} is not in {dictionary} (ids 0..{n - 1}); "
+            "choose a smaller id or a larger dictionary"
+        )
+
+
+def marker_image(
+    dictionary: str,
+    marker_id: int,
+    pixels: int,
+    border_bits: int = 1,
+    quiet_zone_px: int | None = None,
+) -> NDArray[np.uint8]:
+    """The marker's printable image: black square with its code, inside a white quiet zone.
+
+    The black square (outer edge of the black border) is ``pixels`` wide and corresponds to the
+    marker's physical ``size_m``; around it is a white margin of ``quiet_zone_px`` on every side,
+    which the detector needs to find the square against a darker board or table. The returned
+    image is therefore ``pixels + 2 * quiet_zone_px`` square, and a texture made from it must span
+    ``size_m * image.shape[0] / pixels`` metres, centred on the marker centre, oriented as the
+    module docstring says (image ``+u`` along marker ``+x``, image up along ``+y``). Row 0 is the
+    top of the image: a renderer whose texture origin is the bottom-left (MuJoCo, OpenGL) needs
+    the rows flipped (``image[::-1]``) to keep image-up along ``+y``.
+
+    Args:
+        dictionary: predefined dictionary name, e.g. ``"DICT_4X4_50"``.
+        marker_id: id within the dictionary.
+        pixels: side of the black square in pixels; a multiple of ``bits + 2 * border_bits``
+            (6 for 4x4 with a 1-bit border) gives equal cells.
+        border_bits: width of the black border in cells (the detector expects 1).
+        quiet_zone_px: width of the white margin; ``None`` gives one cell, ``pixels`` divided by
+            the number of cells, rounded up.
+
+    Returns:
+        (N, N) uint8 image, 0 = black, 255 = white.
+
+    Raises:
+        ConfigError: unknown dictionary or an id outside it.
+        InputError: ``pixels``, ``border_bits`` or ``quiet_zone_px`` out of range.
+
+    Example:
+        >>> img = marker_image("DICT_4X4_50", 0, 60)
+        >>> img.shape, int(img[0, 0]), int(img[10, 10])
+        ((80, 80), 255, 0)
+    """
+    dic = aruco_dictionary(dictionary)
+    _check_id(dic, dictionary, marker_id)
+    if border_bits < 1:
+        raise InputError(f"marker_image: border_bits must be >= 1, got {border_bits}")
+    cells = int(dic.markerSize) + 2 * border_bits
+    if pixels < cells:
+        raise InputError(f"marker_image: pixels must be >= {cells} (one per cell), got {pixels}")
+    q = -(-pixels // cells) if quiet_zone_px is None else int(quiet_zone_px)
+    if q < 0:
+        raise InputError(f"marker_image: quiet_zone_px must be >= 0, got {quiet_zone_px}")
+    square = cv2.aruco.generateImageMarker(dic, int(marker_id), int(pixels), borderBits=border_bits)
+    out = np.full((pixels + 2 * q, pixels + 2 * q), 255, dtype=np.uint8)
+    out[q : q + pixels, q : q + pixels] = square
+    return out
+
+
+def marker_transform(marker: MarkerConfig) -> F64:
+    """``T_parent_marker``: the marker's local frame (see module docstring) in its parent frame."""
+    return make_transform(rot_z(np.radians(marker.yaw_deg)), marker.center_m)
+
+
+def marker_corners_m(marker: MarkerConfig) -> F64:
+    """The black square's 3D corners in the marker's parent frame, in ArucoDetector order.
+
+    Order: top-left, top-right, bottom-right, bottom-left of the marker image, i.e. marker-local
+    ``(-s/2, +s/2)``, ``(+s/2, +s/2)``, ``(+s/2, -s/2)``, ``(-s/2, -s/2)`` at z = 0.
+
+    Args:
+        marker: the marker's id, size and pose in its parent frame (board or world).
+
+    Returns:
+        (4, 3) corners in metres.
+
+    Example:
+        >>> m = MarkerConfig(id=0, size_m=0.1, center_m=(0.0, 0.0, 0.0))
+        >>> marker_corners_m(m)[0].tolist()
+        [-0.05, 0.05, 0.0]
+    """
+    return apply(marker_transform(marker), _local_corners(marker.size_m))
+
+
+def _local_corners(size_m: float) -> F64:
+    h = size_m / 2.0
+    return np.array([[-h, h, 0.0], [h, h, 0.0], [h, -h, 0.0], [-h, -h, 0.0]])
+
+
+def T_world_board_from_config(board: BoardConfig) -> F64:
+    """The station layout ``T_world_board``: the board origin and yaw in the robot base frame."""
+    return make_transform(rot_z(np.radians(board.yaw_deg)), board.origin_world_m)
+
+
+# --------------------------------------------------------------------------------------------
+# Detection
+# --------------------------------------------------------------------------------------------
+
+
+def _as_gray(image: ArrayLike, where: str) -> NDArray[np.uint8]:
+    if not isinstance(image, np.ndarray):
+        raise InputError(f"{where}: expected a numpy image, got {type(image).__name__}")
+    if image.dtype != np.uint8:
+        raise InputError(
+            f"{where}: expected a uint8 image, got {image.dtype}; scale an IR image to 0-255 first"
+        )
+    if image.ndim == 3 and image.shape[2] == 3:
+        return np.asarray(cv2.cvtColor(image, cv2.COLOR_BGR2GRAY), dtype=np.uint8)
+    if image.ndim == 3 and image.shape[2] == 1:
+        return np.ascontiguousarray(image[:, :, 0])
+    if image.ndim != 2 or min(image.shape) < 16:
+        raise InputError(f"{where}: expected an (H, W) or (H, W, 3) image, got {image.shape}")
+    return np.ascontiguousarray(image)
+
+
+def _detector(dictionary: str) -> cv2.aruco.ArucoDetector:
+    params = cv2.aruco.DetectorParameters()
+    # Sub-pixel refinement of the four corners: without it the corners sit on the pixel grid
+    # (errors up to ~0.5 px, several mm of camera position at 1 m).
+    params.cornerRefinementMethod = cv2.aruco.CORNER_REFINE_SUBPIX
+    params.cornerRefinementWinSize = 4
+    params.cornerRefinementMaxIterations = 50
+    params.cornerRefinementMinAccuracy = 0.01
+    return cv2.aruco.ArucoDetector(aruco_dictionary(dictionary), params)
+
+
+def detect_markers(
+    image: NDArray[np.uint8], dictionary: str, *, refine_edges: bool = True
+) -> dict[int, F64]:
+    """Find ArUco markers and their sub-pixel corners in an IR or colour image.
+
+    ``cv2.aruco.ArucoDetector`` finds and decodes the markers and refines the corners with
+    ``cornerSubPix``. On a convex square corner that method is biased by ~0.2-0.4 px towards the
+    inside of the black square (measured on anti-aliased renders), which scales the marker and
+    costs ~5 mm of camera position at 0.9 m. With ``refine_edges`` each of the four outer edges is
+    then located to sub-pixel accuracy along its normal (mid-level crossing between the black
+    border and the white quiet zone), a line is fitted to each edge and the corners are taken as
+    the intersections of adjacent lines: ~0.03 px on the same renders, and insensitive to blur,
+    which rounds corners but not straight edges.
+
+    Args:
+        image: (H, W) uint8 grey/IR image or (H, W, 3) uint8 BGR image.
+        dictionary: predefined dictionary name, e.g. ``"DICT_4X4_50"``.
+        refine_edges: refine the corners by edge-line fitting (see above).
+
+    Returns:
+        ``{id: (4, 2) corners}`` in pixels (pixel centres at integer coordinates), ordered
+        top-left, top-right, bottom-right, bottom-left of the marker image. When an id is seen
+        twice (a reflection, a second print), the larger detection is kept.
+
+    Raises:
+        ConfigError: unknown dictionary.
+        InputError: not a uint8 image of a supported shape.
+    """
+    gray = _as_gray(image, "detect_markers")
+    dic = aruco_dictionary(dictionary)
+    corners, ids, _rejected = _detector(dictionary).detectMarkers(gray)
+    found: dict[int, F64] = {}
+    if ids is None:
+        return found
+    cells = int(dic.markerSize) + 2
+    for c, i in zip(corners, ids.ravel(), strict=True):
+        pts = np.asarray(c, dtype=np.float64).reshape(4, 2)
+        if refine_edges:
+            pts = _refine_on_edges(gray, pts, cells)
+        key = int(i)
+        if key in found and _perimeter(found[key]) >= _perimeter(pts):
+            continue
+        found[key] = pts
+    return found
+
+
+def _refine_on_edges(gray: NDArray[np.uint8], corners: F64, cells: int, passes: int = 2) -> F64:
+    """Corners as intersections of lines fitted to the four outer edges (see detect_markers).
+
+    Falls back to the given corners when an edge has too little contrast or too few points (a
+    partly occluded or saturated marker), or when the result moves a corner implausibly far.
+    """
+    img = gray.astype(np.float32)
+    c = corners.copy()
+    for _ in range(passes):
+        lines = [_fit_edge(img, c[k], c[(k + 1) % 4], c.mean(axis=0), cells) for k in range(4)]
+        if any(line is None for line in lines):
+            return corners
+        new = np.empty_like(c)
+        for k in range(4):
+            (n1, d1), (n2, d2) = lines[(k - 1) % 4], lines[k]  # type: ignore[misc]
+            A = np.array([n1, n2])
+            if abs(np.linalg.det(A)) < 0.1:  # adjacent edges nearly parallel: degenerate view
+                return corners
+            new[k] = np.linalg.solve(A, [d1, d2])
+        c = new
+    side = min(_perimeter(corners) / 4.0, 1e9)
+    if np.max(np.linalg.norm(c - corners, axis=1)) > max(2.0, 0.1 * side):
+        return corners
+    return c
+
+
+def _fit_edge(
+    img: NDArray[np.float32], a: F64, b: F64, centre: F64, cells: int, n_samples: int = 24
+) -> tuple[F64, float] | None:
+    """Line ``n . p = d`` through the sub-pixel edge points between corners ``a`` and ``b``."""
+    length = float(np.linalg.norm(b - a))
+    if length < 4.0:
+        return None
+    u = (b - a) / length
+    n = np.array([-u[1], u[0]])
+    if np.dot((a + b) / 2 - centre, n) < 0:
+        n = -n  # n points out of the marker: the profile runs black border -> white quiet zone
+    # Stay within half a cell of the edge: inside, the black border is one cell wide (beyond it
+    # lie the data bits); outside, the quiet zone is at least one cell wide.
+    r = float(np.clip(0.5 * length / cells, 1.5, 6.0))
+    d = np.arange(-r, r + 1e-9, 0.125)
+    t = np.linspace(0.12, 0.88, n_samples)  # clear of the corners, which blur rounds off
+    base = a + np.outer(t, b - a)
+    pts = base[:, None, :] + d[None, :, None] * n
+    prof = cv2.remap(
+        img,
+        pts[..., 0].astype(np.float32),
+        pts[..., 1].astype(np.float32),
+        cv2.INTER_LINEAR,
+        borderMode=cv2.BORDER_REPLICATE,
+    ).astype(np.float64)
+    q = max(1, len(d) // 5)
+    lo, hi = prof[:, :q].mean(axis=1), prof[:, -q:].mean(axis=1)
+    s = prof - ((lo + hi) / 2)[:, None]
+    rising = (s[:, :-1] < 0) & (s[:, 1:] >= 0)
+    # The crossing nearest the current estimate, per sample; rows without one are dropped.
+    dist = np.where(rising, np.abs(d[:-1]), np.inf)
+    j = np.argmin(dist, axis=1)
+    rows = np.arange(len(t))
+    ok = np.isfinite(dist[rows, j]) & (hi - lo > 15.0)
+    if ok.sum() < 6:
+        return None
+    rows, j = rows[ok], j[ok]
+    s0, s1 = s[rows, j], s[rows, j + 1]
+    off = d[j] + (-s0 / (s1 - s0)) * (d[1] - d[0])
+    e = base[rows] + off[:, None] * n
+    m = e.mean(axis=0)
+    normal = n
+    for _ in range(3):  # total least squares, then drop outliers (a speck, a finger) and refit
+        m = e.mean(axis=0)
+        normal = np.linalg.svd(e - m)[2][1]
+        res = (e - m) @ normal
+        keep = np.abs(res) <= max(3.0 * 1.4826 * float(np.median(np.abs(res))), 0.3)
+        if keep.all() or keep.sum() < 6:
+            break
+        e = e[keep]
+    return normal, float(normal @ m)
+
+
+def _perimeter(pts: F64) -> float:
+    return float(np.linalg.norm(pts - np.roll(pts, 1, axis=0), axis=1).sum())
+
+
+# --------------------------------------------------------------------------------------------
+# Pose
+# --------------------------------------------------------------------------------------------
+
+
+def _rms(obj: ArrayLike, img: ArrayLike, rvec: ArrayLike, tvec: ArrayLike, K: ArrayLike) -> float:
+    proj, _ = cv2.projectPoints(
+        np.asarray(obj, dtype=np.float64),
+        np.asarray(rvec, dtype=np.float64),
+        np.asarray(tvec, dtype=np.float64),
+        np.asarray(K, dtype=np.float64),
+        None,
+    )
+    d = proj.reshape(-1, 2) - np.asarray(img, dtype=np.float64)
+    return float(np.sqrt(np.mean(np.sum(d**2, axis=1))))
+
+
+def _to_T(rvec: ArrayLike, tvec: ArrayLike) -> F64:
+    R, _ = cv2.Rodrigues(np.asarray(rvec, dtype=np.float64))
+    return make_transform(R, np.asarray(tvec, dtype=float).ravel())
+
+
+def solve_pose(
+    object_points_m: ArrayLike, image_points_px: ArrayLike, intrinsics: Intrinsics
+) -> tuple[F64, float]:
+    """Camera pose from 3D-2D correspondences: a global initial solve, then Levenberg-Marquardt.
+
+    Initial guesses come from SQPnP (any point layout) and, for four coplanar points such as one
+    marker's corners, from both IPPE solutions (a lone small marker has a two-fold tilt ambiguity).
+    Each guess is refined by ``cv2.solvePnPRefineLM`` and the one with the lowest reprojection
+    error is kept.
+
+    Args:
+        object_points_m: (N, 3) points in some frame ``obj``, N >= 4.
+        image_points_px: (N, 2) their pixel positions, undistorted (the Kinect's depth intrinsics
+            carry no distortion here).
+        intrinsics: the image's pinhole intrinsics.
+
+    Returns:
+        ``(T_camera_obj, rms_px)``: the transform from ``obj`` to the camera frame and the RMS
+        reprojection error of the points.
+
+    Raises:
+        InputError: shapes do not match or fewer than 4 points.
+        PerceptionError: no solution puts the points in front of the camera.
+    """
+    obj = np.ascontiguousarray(object_points_m, dtype=np.float64).reshape(-1, 3)
+    img = np.ascontiguousarray(image_points_px, dtype=np.float64).reshape(-1, 2)
+    if obj.shape[0] != img.shape[0] or obj.shape[0] < 4:
+        raise InputError(
+            f"solve_pose: need >= 4 matching points, got {obj.shape[0]} 3D and {img.shape[0]} 2D"
+        )
+    K = intrinsics.K
+    guesses: list[tuple[Any, Any]] = []
+    ok, rvecs, tvecs, _ = cv2.solvePnPGeneric(obj, img, K, None, flags=cv2.SOLVEPNP_SQPNP)
+    if ok:
+        guesses += list(zip(rvecs, tvecs, strict=True))
+    centred = obj - obj.mean(axis=0)
+    planar = np.linalg.svd(centred, compute_uv=False)[-1] < 1e-9 * max(1.0, np.abs(obj).max())
+    if planar:
+        ok, rvecs, tvecs, _ = cv2.solvePnPGeneric(obj, img, K, None, flags=cv2.SOLVEPNP_IPPE)
+        if ok:
+            guesses += list(zip(rvecs, tvecs, strict=True))
+    best: tuple[float, F64] | None = None
+    crit = (cv2.TERM_CRITERIA_EPS + cv2.TERM_CRITERIA_COUNT, 100, 1e-12)
+    for r0, t0 in guesses:
+        r, t = cv2.solvePnPRefineLM(obj, img, K, None, r0.copy(), t0.copy(), criteria=crit)
+        T = _to_T(r, t)
+        if np.any(apply(T, obj)[:, 2] <= 0):
+            continue
+        err = _rms(obj, img, r, t, K)
+        if best is None or err < best[0]:
+            best = (err, T)
+    if best is None:
+        raise PerceptionError(
+            "solve_pose: no camera pose puts the markers in front of the camera; "
+            "check the intrinsics and the marker layout"
+        )
+    return best[1], best[0]
+
+
+def _check_image(image: NDArray[np.uint8], intrinsics: Intrinsics, where: str) -> None:
+    gray = _as_gray(image, where)
+    if gray.shape != (intrinsics.height, intrinsics.width):
+        raise InputError(
+            f"{where}: image is {gray.shape[1]}x{gray.shape[0]} but the intrinsics are for "
+            f"{intrinsics.width}x{intrinsics.height}; pass the image the intrinsics belong to"
+        )
+
+
+def _world_corners(markers: MarkersConfig, T_world_board: F64) -> dict[int, F64]:
+    """Each marker's corners in the world frame (board marker through the station layout)."""
+    return {
+        markers.board.id: apply(T_world_board, marker_corners_m(markers.board)),
+        markers.base.id: marker_corners_m(markers.base),
+    }
+
+
+def calibrate_from_corners(
+    corners: dict[int, F64],
+    intrinsics: Intrinsics,
+    markers: MarkersConfig,
+    board: BoardConfig,
+    *,
+    joint: bool = True,
+    max_reprojection_px: float = MAX_REPROJECTION_PX,
+) -> Calibration:
+    """Camera extrinsics from already detected marker corners (see ``calibrate``).
+
+    Args:
+        corners: ``{id: (4, 2)}`` as returned by ``detect_markers``; other ids are ignored.
+        intrinsics: the image's intrinsics.
+        markers: the two markers' ids, sizes and poses.
+        board: the station layout (``origin_world_m``, ``yaw_deg``).
+        joint: True solves one PnP over both markers' corners; False solves each marker alone
+            and takes each transform from the marker in its own frame (``T_board_camera`` from the
+            board marker, ``T_world_camera`` from the base marker), as a per-marker baseline.
+        max_reprojection_px: larger RMS reprojection errors raise.
+
+    Returns:
+        The calibration; ``markers_seen`` lists the ids used, sorted.
+
+    Raises:
+        PerceptionError: neither marker detected, no valid pose, or an RMS reprojection error
+            above ``max_reprojection_px`` (typically a board moved against its configured layout).
+    """
+    T_world_board = T_world_board_from_config(board)
+    T_board_world = invert(T_world_board)
+    world = _world_corners(markers, T_world_board)
+    ids = sorted(i for i in world if i in corners)
+    if not ids:
+        raise PerceptionError(
+            _MISSING_MSG.format(
+                ids=f"{markers.board.id} or {markers.base.id}",
+                a=markers.board.id,
+                b=markers.base.id,
+            )
+        )
+    if len(ids) == 1:
+        log.warning(
+            "calibration from marker %d alone (marker %d not found): less accurate",
+            ids[0],
+            markers.base.id if ids[0] == markers.board.id else markers.board.id,
+        )
+    if joint or len(ids) == 1:
+        obj = np.vstack([world[i] for i in ids])
+        img = np.vstack([corners[i] for i in ids])
+        T_camera_world, rms = solve_pose(obj, img, intrinsics)
+        T_world_camera = invert(T_camera_world)
+        T_board_camera = T_board_world @ T_world_camera
+    else:
+        T_cam_b, rms_b = solve_pose(
+            marker_corners_m(markers.board), corners[markers.board.id], intrinsics
+        )
+        T_cam_w, rms_w = solve_pose(
+            marker_corners_m(markers.base), corners[markers.base.id], intrinsics
+        )
+        T_board_camera = invert(T_cam_b)
+        T_world_camera = invert(T_cam_w)
+        rms = float(np.sqrt((rms_b**2 + rms_w**2) / 2.0))
+    if rms > max_reprojection_px:
+        raise PerceptionError(
+            f"calibration: marker corners reproject with {rms:.2f} px RMS (limit "
+            f"{max_reprojection_px:.2f} px); the board or a marker has probably moved from its "
+            "[board]/[markers] layout in the station file: run check_layout or fix the file"
+        )
+    return Calibration(
+        T_board_camera=T_board_camera,
+        T_world_camera=T_world_camera,
+        reprojection_px=rms,
+        markers_seen=tuple(ids),
+    )
+
+
+def calibrate(
+    image: NDArray[np.uint8],
+    intrinsics: Intrinsics,
+    markers: MarkersConfig,
+    board: BoardConfig,
+    *,
+    max_reprojection_px: float = MAX_REPROJECTION_PX,
+) -> Calibration:
+    """Camera pose in the world and board frames from one image of the two markers.
+
+    Both markers are detected and one PnP is solved over all eight corners, the board marker's
+    corners mapped into the world frame through the configured layout ``T_world_board``. Then
+    ``T_board_camera = inv(T_world_board) @ T_world_camera``. If only one marker is found the pose
+    comes from it alone (logged as a warning; ``markers_seen`` has one id) and is several times
+    less accurate.
+
+    Args:
+        image: the camera's IR/colour image, uint8, size matching ``intrinsics``.
+        intrinsics: the image's pinhole intrinsics.
+        markers: dictionary and the two markers' ids, sizes and poses.
+        board: the station layout (``origin_world_m``, ``yaw_deg``).
+        max_reprojection_px: larger RMS reprojection errors raise (see below).
+
+    Returns:
+        ``Calibration`` with both transforms, the RMS reprojection error and the ids used.
+
+    Raises:
+        ConfigError: unknown dictionary.
+        InputError: a malformed image or one whose size does not match the intrinsics.
+        PerceptionError: no marker found, or the corners do not fit the configured layout.
+    """
+    _check_image(image, intrinsics, "calibrate")
+    return calibrate_from_corners(
+        detect_markers(image, markers.dictionary),
+        intrinsics,
+        markers,
+        board,
+        max_reprojection_px=max_reprojection_px,
+    )
+
+
+# --------------------------------------------------------------------------------------------
+# Layout check
+# --------------------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True, eq=False)
+class LayoutCheck:
+    """Whether the board still lies where the station file says, from per-marker solves.
+
+    Attributes:
+        T_world_board_measured: the board pose in the world measured from the two markers solved
+            separately (base marker -> camera in world, board marker -> board in camera).
+        offset_m: measured minus configured board origin, world frame (x, y, z).
+        yaw_deg: measured minus configured board yaw about world z.
+        tilt_deg: angle between the measured and configured board normals (single small
+            markers estimate tilt poorly, so this is reported but not used for ``moved``).
+        joint_reprojection_px: RMS reprojection error of the joint solve per marker id; a moved
+            board shows up here as well.
+        moved: the in-plane offset or the yaw exceeds the tolerances.
+        message: one line for the operator.
+    """
+
+    T_world_board_measured: F64
+    offset_m: tuple[float, float, float]
+    yaw_deg: float
+    tilt_deg: float
+    joint_reprojection_px: dict[int, float]
+    moved: bool
+    message: str
+
+
+def check_layout(
+    image: NDArray[np.uint8],
+    intrinsics: Intrinsics,
+    markers: MarkersConfig,
+    board: BoardConfig,
+    *,
+    tolerance_m: float = 0.01,
+    tolerance_deg: float = 2.0,
+) -> LayoutCheck:
+    """Solve each marker alone and compare the implied board pose with the configured layout.
+
+    Use it after moving things on the station, or when ``calibrate`` rejects a high reprojection
+    error: it says how far, and which way, the board has moved, so the station file can be fixed.
+    The default tolerances sit well above the per-marker solve error measured at ~1 m (see
+    ``benchmarks/bench_markers.py``).
+
+    Args:
+        image: the camera's IR/colour image, uint8, size matching ``intrinsics``.
+        intrinsics: the image's pinhole intrinsics.
+        markers: dictionary and the two markers' ids, sizes and poses.
+        board: the configured station layout.
+        tolerance_m: largest in-plane (xy) offset of the board origin still taken as "not moved".
+        tolerance_deg: largest yaw difference still taken as "not moved".
+
+    Returns:
+        The comparison; ``moved`` flags a board that is not where the file says.
+
+    Raises:
+        PerceptionError: either marker is missing (both are needed to compare).
+        InputError, ConfigError: as for ``calibrate``.
+    """
+    _check_image(image, intrinsics, "check_layout")
+    corners = detect_markers(image, markers.dictionary)
+    missing = [m.id for m in (markers.board, markers.base) if m.id not in corners]
+    if missing:
+        raise PerceptionError(
+            _MISSING_MSG.format(
+                ids=" and ".join(map(str, missing)), a=markers.board.id, b=markers.base.id
+            )
+            + " (check_layout needs both)"
+        )
+    T_cam_boardmarker, _ = solve_pose(
+        _local_corners(markers.board.size_m),
+        corners[markers.board.id],
+        intrinsics,
+    )
+    T_cam_world, _ = solve_pose(
+        marker_corners_m(markers.base), corners[markers.base.id], intrinsics
+    )
+    T_boardmarker_board = invert(marker_transform(markers.board))
+    T_world_board = invert(T_cam_world) @ T_cam_boardmarker @ T_boardmarker_board
+    T_world_board = check_transform(T_world_board, "measured T_world_board")
+    T_cfg = T_world_board_from_config(board)
+    offset = T_world_board[:3, 3] - T_cfg[:3, 3]
+    x_meas = T_world_board[:3, 0]
+    yaw = float(np.degrees(np.arctan2(x_meas[1], x_meas[0]))) - board.yaw_deg
+    yaw = (yaw + 180.0) % 360.0 - 180.0
+    tilt = float(np.degrees(np.arccos(np.clip(T_world_board[2, 2], -1.0, 1.0))))
+
+    world = _world_corners(markers, T_cfg)
+    obj = np.vstack([world[m.id] for m in (markers.board, markers.base)])
+    img = np.vstack([corners[m.id] for m in (markers.board, markers.base)])
+    T_cam_world_joint, _ = solve_pose(obj, img, intrinsics)
+    r, _ = cv2.Rodrigues(T_cam_world_joint[:3, :3])
+    t = T_cam_world_joint[:3, 3]
+    per_marker = {
+        m.id: _rms(world[m.id], corners[m.id], r, t, intrinsics.K)
+        for m in (markers.board, markers.base)
+    }
+    xy = float(np.hypot(offset[0], offset[1]))
+    moved = xy > tolerance_m or abs(yaw) > tolerance_deg
+    what = "has MOVED" if moved else "matches the station file"
+    message = (
+        f"board {what}: offset ({offset[0] * 1e3:+.1f}, {offset[1] * 1e3:+.1f}) mm, "
+        f"yaw {yaw:+.2f} deg (tolerance {tolerance_m * 1e3:.0f} mm, {tolerance_deg:.1f} deg)"
+    )
+    if moved:
+        message += "; update [board] origin_world_m / yaw_deg or put the board back"
+    return LayoutCheck(
+        T_world_board_measured=T_world_board,
+        offset_m=(float(offset[0]), float(offset[1]), float(offset[2])),
+        yaw_deg=yaw,
+        tilt_deg=tilt,
+        joint_reprojection_px=per_marker,
+        moved=moved,
+        message=message,
+    )
+
+
+# --------------------------------------------------------------------------------------------
+# A synthetic marker image (tests, benchmarks, examples without MuJoCo)
+# --------------------------------------------------------------------------------------------
+
+#: IR intensities of the synthetic scene: table, board, marker white and black.
+_TABLE, _BOARD = 70.0, 140.0
+
+
+def render_marker_scene(
+    T_world_camera: ArrayLike,
+    intrinsics: Intrinsics,
+    markers: MarkersConfig,
+    board: BoardConfig,
+    *,
+    rng: np.random.Generator | None = None,
+    blur_sigma_px: float = 0.0,
+    noise_std: float = 0.0,
+    hidden: Collection[int] = (),
+    marker_px: int = 240,
+    supersample: int = 4,
+) -> NDArray[np.uint8]:
+    """Render an ideal pinhole IR image of the board and both markers from a known camera pose.
+
+    A plain planar scene: dark table (world z = 0), a grey board rectangle, and each marker's
+    ``marker_image`` (quiet zone included) mapped onto its plane by the exact homography of the
+    pinhole camera. Rendering at ``supersample`` times the resolution and area-averaging down
+    models the pixel's integration, so edges are anti-aliased as in a real camera. Optional
+    Gaussian blur (defocus) and Gaussian pixel noise come last. Assumes all scene corners lie in
+    front of the camera and no lens distortion.
+
+    Args:
+        T_world_camera: the camera pose to render from.
+        intrinsics: image size and pinhole intrinsics.
+        markers: marker dictionary, ids, sizes and poses.
+        board: board size and layout.
+        rng: random generator for the pixel noise; required when ``noise_std > 0``.
+        blur_sigma_px: Gaussian blur sigma in output pixels (0 = none).
+        noise_std: standard deviation of additive pixel noise, grey levels.
+        hidden: marker ids not to draw (to simulate occlusion).
+        marker_px: resolution of the marker texture (black square side).
+        supersample: render at this factor and downsample (1 = no anti-aliasing).
+
+    Returns:
+        (H, W) uint8 image.
+
+    Raises:
+        InputError: the camera pose is not rigid, a scene corner is behind the camera, or noise
+            is asked for without ``rng``.
+    """
+    T_wc = check_transform(T_world_camera, "render_marker_scene: T_world_camera")
+    if noise_std > 0 and rng is None:
+        raise InputError("render_marker_scene: noise_std > 0 needs an rng (numpy Generator)")
+    s = int(supersample)
+    W, H = intrinsics.width * s, intrinsics.height * s
+    # Pixel centres at integers at both resolutions: high-res x_hi = s * (x + 0.5) - 0.5.
+    K = np.array(
+        [
+            [intrinsics.fx * s, 0.0, s * (intrinsics.cx + 0.5) - 0.5],
+            [0.0, intrinsics.fy * s, s * (intrinsics.cy + 0.5) - 0.5],
+            [0.0, 0.0, 1.0],
+        ]
+    )
+    T_cw = invert(T_wc)
+    T_world_board = T_world_board_from_config(board)
+
+    def plane_h(T_world_plane: F64) -> F64:
+        """Homography from plane-local (x, y, 1) to high-res pixels."""
+        T = T_cw @ T_world_plane
+        return K @ np.column_stack([T[:3, 0], T[:3, 1], T[:3, 3]])
+
+    def project(T_world_plane: F64, xy: F64) -> F64:
+        pts = apply(T_cw @ T_world_plane, np.column_stack([xy, np.zeros(len(xy))]))
+        if np.any(pts[:, 2] <= 1e-3):
+            raise InputError("render_marker_scene: part of the scene lies behind the camera")
+        uv = pts @ K.T
+        return uv[:, :2] / uv[:, 2:3]
+
+    img: NDArray[Any] = np.full((H, W), _TABLE, dtype=np.float32)
+    bx, by = board.size_m[0] / 2, board.size_m[1] / 2
+    rect = np.array([[-bx, -by], [bx, -by], [bx, by], [-bx, by]])
+    poly = project(T_world_board, rect)
+    shift = 4
+    cv2.fillConvexPoly(
+        img, np.round(poly * (1 << shift)).astype(np.int32), _BOARD, cv2.LINE_8, shift
+    )
+
+    for m, T_parent in ((markers.board, T_world_board), (markers.base, np.eye(4))):
+        if m.id in hidden:
+            continue
+        tex = marker_image(markers.dictionary, m.id, marker_px).astype(np.float32)
+        n = tex.shape[0]
+        k = m.size_m / marker_px  # metres per texture pixel
+        # Texture pixel (u, v) -> marker-local (x, y): u right along +x, v down along -y.
+        A = np.array([[k, 0.0, k * (0.5 - n / 2)], [0.0, -k, -k * (0.5 - n / 2)], [0.0, 0.0, 1.0]])
+        T_world_marker = T_parent @ marker_transform(m)
+        half = k * n / 2
+        quad = project(
+            T_world_marker, np.array([[-half, -half], [half, -half], [half, half], [-half, half]])
+        )
+        # Warp only into the marker's bounding box: the full high-res frame is 16x larger.
+        x0, y0 = np.maximum(np.floor(quad.min(axis=0)).astype(int) - 2, 0)
+        x1, y1 = np.minimum(np.ceil(quad.max(axis=0)).astype(int) + 3, [W, H])
+        if x1 <= x0 or y1 <= y0:
+            continue
+        shift_roi = np.array([[1.0, 0.0, -x0], [0.0, 1.0, -y0], [0.0, 0.0, 1.0]])
+        Hm = shift_roi @ plane_h(T_world_marker) @ A
+        size = (int(x1 - x0), int(y1 - y0))
+        warped = cv2.warpPerspective(tex, Hm, size, flags=cv2.INTER_LINEAR, borderValue=0.0)
+        mask = cv2.warpPerspective(np.ones_like(tex), Hm, size, flags=cv2.INTER_LINEAR)
+        roi = img[y0:y1, x0:x1]
+        img[y0:y1, x0:x1] = roi * (1.0 - mask) + warped * mask
+
+    # Real IR: the black ink is not 0 and the white paper saturates below 255.
+    img = 20.0 + img * (230.0 - 20.0) / 255.0
+    if s > 1:
+        img = cv2.resize(img, (intrinsics.width, intrinsics.height), interpolation=cv2.INTER_AREA)
+    if blur_sigma_px > 0:
+        img = cv2.GaussianBlur(img, (0, 0), blur_sigma_px)
+    if noise_std > 0 and rng is not None:
+        img = img + rng.normal(0.0, noise_std, img.shape).astype(np.float32)
+    return np.clip(np.rint(img), 0, 255).astype(np.uint8)
+
+
+def random_camera_pose(
+    rng: np.random.Generator,
+    intrinsics: Intrinsics,
+    markers: MarkersConfig,
+    board: BoardConfig,
+    *,
+    distance_m: tuple[float, float] = (0.8, 1.2),
+    elevation_deg: tuple[float, float] = (40.0, 70.0),
+    azimuth_deg: tuple[float, float] = (-35.0, 35.0),
+    roll_deg: tuple[float, float] = (-10.0, 10.0),
+    margin_px: float = 15.0,
+    max_tries: int = 1000,
+) -> F64:
+    """A random oblique camera pose ``T_world_camera`` that sees both markers whole.
+
+    The camera looks at a point near the midpoint of the two marker centres (3 cm jitter), from
+    ``distance_m`` away, ``elevation_deg`` above the table and ``azimuth_deg`` about world z from
+    world +x (the side opposite the robot, as in the paper's station), then rolls about its
+    optical axis by ``roll_deg``. Poses whose image would cut a marker's quiet zone (closer than
+    ``margin_px`` to the image border) are drawn again.
+
+    Args:
+        rng: the random generator (the only source of randomness).
+        intrinsics: image size and pinhole intrinsics.
+        markers: the two markers' sizes and poses.
+        board: the station layout.
+        distance_m: (min, max) distance from the look-at point.
+        elevation_deg: (min, max) elevation of the viewing direction above the table.
+        azimuth_deg: (min, max) azimuth of the camera position about world z, from world +x.
+        roll_deg: (min, max) roll about the optical axis.
+        margin_px: how far inside the image the markers (quiet zones included) must lie.
+        max_tries: draws before giving up.
+
+    Raises:
+        InputError: no draw within ``max_tries`` sees both markers (ranges too wide for the lens).
+    """
+    T_world_board = T_world_board_from_config(board)
+    parents = ((markers.board, T_world_board), (markers.base, np.eye(4)))
+    # The quiet zone (one cell) widens each marker by 2/6 for 4x4 markers; 1.5x covers any.
+    outline = np.vstack(
+        [apply(T @ marker_transform(m), _local_corners(1.5 * m.size_m)) for m, T in parents]
+    )
+    mid = np.mean([apply(T, np.asarray(m.center_m)) for m, T in parents], axis=0)
+    for _ in range(max_tries):
+        target = mid + np.array([*rng.normal(0.0, 0.03, 2), 0.0])
+        dist = rng.uniform(*distance_m)
+        el, az = np.radians(rng.uniform(*elevation_deg)), np.radians(rng.uniform(*azimuth_deg))
+        roll = np.radians(rng.uniform(*roll_deg))
+        eye = target + dist * np.array(
+            [np.cos(el) * np.cos(az), np.cos(el) * np.sin(az), np.sin(el)]
+        )
+        T = look_at(eye, target) @ make_transform(rot_z(roll), np.zeros(3))
+        p = apply(invert(T), outline)
+        if np.any(p[:, 2] <= 0.05):
+            continue
+        uv = p[:, :2] / p[:, 2:3] * [intrinsics.fx, intrinsics.fy] + [intrinsics.cx, intrinsics.cy]
+        lo = margin_px
+        hi = np.array([intrinsics.width, intrinsics.height]) - 1 - margin_px
+        if np.all(uv >= lo) and np.all(uv <= hi):
+            return T
+    raise InputError(
+        f"random_camera_pose: no pose in {max_tries} draws sees both markers; "
+        "narrow the distance/elevation/azimuth ranges"
+    )

@@ -225,13 +225,17 @@ def _section_types() -> dict[str, type]:
     }
 
 
-def _convert(value: Any, hint: Any, where: str) -> Any:
-    """Convert a TOML value to the annotated type, or raise ConfigError naming ``where``."""
+def _convert(value: Any, hint: Any, where: str, default: Any = None) -> Any:
+    """Convert a TOML value to the annotated type, or raise ConfigError naming ``where``.
+
+    A nested table updates ``default`` (the field's current value), so a file may name only the
+    keys it changes.
+    """
     origin = typing.get_origin(hint)
     if dataclasses.is_dataclass(hint) and isinstance(hint, type):
         if not isinstance(value, dict):
             raise ConfigError(f"{where}: expected a table, got {type(value).__name__}")
-        return from_table(hint, value, where)
+        return from_table(hint, value, where, base=default)
     if origin is tuple:
         args = typing.get_args(hint)
         if not isinstance(value, list):
@@ -268,13 +272,14 @@ def _convert(value: Any, hint: Any, where: str) -> Any:
     raise ConfigError(f"{where}: unsupported field type {hint!r}")  # a bug in pinsa, not the user
 
 
-def from_table(cls: type[T], table: dict[str, Any], where: str) -> T:
+def from_table(cls: type[T], table: dict[str, Any], where: str, base: T | None = None) -> T:
     """Build dataclass ``cls`` from a TOML table, checking keys, types and ``cls.validate()``.
 
     Args:
-        cls: a frozen dataclass whose fields all have defaults.
-        table: the parsed TOML table; missing keys keep their defaults.
+        cls: a frozen dataclass.
+        table: the parsed TOML table; missing keys keep the values of ``base``.
         where: a location for messages, e.g. ``station.toml [camera]``.
+        base: the instance the table updates (default: ``cls()``).
 
     Raises:
         ConfigError: an unknown key, a wrong type, or a value ``validate`` rejects.
@@ -284,9 +289,13 @@ def from_table(cls: type[T], table: dict[str, Any], where: str) -> T:
     unknown = sorted(set(table) - set(names))
     if unknown:
         raise ConfigError(f"{where}: unknown key {unknown[0]!r}; known keys: {', '.join(names)}")
-    kwargs = {k: _convert(v, hints[k], f"{where}.{k}") for k, v in table.items()}
     try:
-        obj = cls(**kwargs)
+        if base is None:
+            base = cls()
+        kwargs = {
+            k: _convert(v, hints[k], f"{where}.{k}", getattr(base, k)) for k, v in table.items()
+        }
+        obj = dataclasses.replace(base, **kwargs)  # type: ignore[type-var]
     except (TypeError, ValueError) as exc:
         raise ConfigError(f"{where}: {exc}") from None
     validate = getattr(obj, "validate", None)

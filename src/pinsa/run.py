@@ -5,7 +5,8 @@ from __future__ import annotations
 import io
 import math
 import sys
-from dataclasses import dataclass
+from collections.abc import Callable
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
 
@@ -50,16 +51,18 @@ class RunResult:
     """An episode and what the simulator knows about it."""
 
     job: RunJob
-    episode: Episode
-    volume_start_m3: float
-    volume_end_m3: float
-    true_final_height_m: float
+    sim: SimEpisode
     out_dir: Path | None
+
+    @property
+    def episode(self) -> Episode:
+        """The episode as the loop saw it."""
+        return self.sim.episode
 
     @property
     def volume_rel_error(self) -> float:
         """Relative change of the dough's volume over the episode (physics check, ~1e-12)."""
-        return abs(self.volume_end_m3 - self.volume_start_m3) / self.volume_start_m3
+        return abs(self.sim.volume_end_m3 - self.sim.volume_start_m3) / self.sim.volume_start_m3
 
     def summary(self) -> str:
         """The human-readable summary printed by the CLI."""
@@ -75,8 +78,8 @@ class RunResult:
             f"  N_a/s          {ep.presses_per_s:.4f} Hz",
             f"  height         {ep.initial_height_m * 1000:.1f} -> "
             f"{ep.final_height_m * 1000:.1f} mm measured "
-            f"({self.true_final_height_m * 1000:.1f} mm true)",
-            f"  volume check   {self.volume_start_m3 * 1e6:.1f} cm^3, "
+            f"({self.sim.true_final_height_m * 1000:.1f} mm true)",
+            f"  volume check   {self.sim.volume_start_m3 * 1e6:.1f} cm^3, "
             f"relative change {self.volume_rel_error:.1e}",
         ]
         if ep.events:
@@ -88,54 +91,85 @@ class RunResult:
         return "\n".join(lines)
 
 
+@dataclass(frozen=True, eq=False)
+class SimEpisode:
+    """An episode on the simulated station and the simulator's ground truth about it."""
+
+    episode: Episode
+    seed: int
+    timing: str
+    volume_start_m3: float
+    volume_end_m3: float
+    true_final_height_m: float
+
+
+def simulate_episode(
+    config: StationConfig,
+    strategy_name: str,
+    seed: int,
+    timing: str = "paper",
+    model_path: str | Path | None = None,
+    on_scan: Callable[[ScanRecord, int], None] | None = None,
+) -> SimEpisode:
+    """Build the simulated station for ``seed`` and flatten its dough with a strategy.
+
+    The seed alone fixes the dough, every sensor noise sample and every strategy draw, so the same
+    arguments give the same episode bit for bit.
+
+    Raises:
+        InputError: unknown strategy or timing profile, or a missing model for nn-greedy.
+    """
+    from pinsa.sim.station import build_sim_station
+
+    context = StrategyContext(
+        workspace_m=config.board.workspace_m,
+        height_threshold_m=config.task.height_threshold_m,
+        model_path=Path(model_path) if model_path is not None else None,
+    )
+    strategy = make_strategy(strategy_name, context)
+    rng = np.random.default_rng(seed)
+    station = build_sim_station(config, rng, timing=timing)
+    dough = station.truth
+    volume_start = float(dough.volume_m3())
+    with station:
+        episode = run_episode(station, strategy, config, rng, on_scan=on_scan)
+    return SimEpisode(
+        episode=episode,
+        seed=seed,
+        timing=timing,
+        volume_start_m3=volume_start,
+        volume_end_m3=float(dough.volume_m3()),
+        true_final_height_m=float(dough.height_m()),
+    )
+
+
 def run_flattening(job: RunJob) -> RunResult:
     """Run one episode on the simulated station and write its log and picture.
 
     Raises:
         InputError: bad strategy, timing, station file or output folder.
     """
-    from pinsa.sim.station import build_sim_station
-
     config = load_station(job.station_path)
     if job.max_presses is not None:
-        config = config.replace(task=_replace(config.task, max_presses=job.max_presses))
-    context = StrategyContext(
-        workspace_m=config.board.workspace_m,
-        height_threshold_m=config.task.height_threshold_m,
-        model_path=Path(job.model_path) if job.model_path is not None else None,
-    )
-    strategy = make_strategy(job.strategy, context)
+        config = config.replace(task=replace(config.task, max_presses=job.max_presses))
     out_dir = Path(job.out_dir) if job.out_dir is not None else None
     if out_dir is not None:
         _check_writable(out_dir)
-    rng = np.random.default_rng(job.seed)
-    station = build_sim_station(config, rng, timing=job.timing)
-    dough = station.truth
-    volume_start = float(dough.volume_m3())  # type: ignore[attr-defined]
-    with station:
-        episode = run_episode(
-            station, strategy, config, rng, on_scan=_progress(config) if job.progress else None
-        )
+    sim = simulate_episode(
+        config,
+        job.strategy,
+        job.seed,
+        job.timing,
+        job.model_path,
+        on_scan=_progress(config) if job.progress else None,
+    )
     if job.progress:
         print(file=sys.stderr)
-    result = RunResult(
-        job=job,
-        episode=episode,
-        volume_start_m3=volume_start,
-        volume_end_m3=float(dough.volume_m3()),  # type: ignore[attr-defined]
-        true_final_height_m=float(dough.height_m()),  # type: ignore[attr-defined]
-        out_dir=out_dir,
-    )
+    result = RunResult(job=job, sim=sim, out_dir=out_dir)
     if out_dir is not None:
-        write_json_atomic(out_dir / "episode.json", episode_to_dict(episode, job, result))
-        write_bytes_atomic(out_dir / "episode.png", episode_png(episode, config))
+        write_json_atomic(out_dir / "episode.json", episode_to_dict(sim))
+        write_bytes_atomic(out_dir / "episode.png", episode_png(sim.episode, config))
     return result
-
-
-def _replace(obj: Any, **kw: Any) -> Any:
-    from dataclasses import replace
-
-    return replace(obj, **kw)
 
 
 def _check_writable(out_dir: Path) -> None:
@@ -147,7 +181,7 @@ def _check_writable(out_dir: Path) -> None:
         raise InputError(f"--out {out_dir}: cannot create the folder ({exc.strerror})") from None
 
 
-def _progress(config: StationConfig):  # type: ignore[no-untyped-def]
+def _progress(config: StationConfig) -> Callable[[ScanRecord, int], None]:
     tty = sys.stderr.isatty()
     th_mm = config.task.height_threshold_m * 1000
 
@@ -165,16 +199,15 @@ def _finite(x: float) -> float | None:
     return float(x) if math.isfinite(x) else None
 
 
-def episode_to_dict(
-    episode: Episode, job: RunJob, result: RunResult | None = None
-) -> dict[str, Any]:
+def episode_to_dict(sim: SimEpisode) -> dict[str, Any]:
     """The episode log (``episode.json``), versioned."""
+    episode = sim.episode
     cal = episode.calibration
     doc: dict[str, Any] = {
         "format_version": EPISODE_FORMAT_VERSION,
         "strategy": episode.strategy,
-        "seed": job.seed,
-        "timing": job.timing,
+        "seed": sim.seed,
+        "timing": sim.timing,
         "outcome": episode.outcome,
         "reason": episode.reason,
         "presses": episode.presses,
@@ -223,12 +256,11 @@ def episode_to_dict(
             {"time_s": e.time_s, "kind": e.kind, "message": e.message} for e in episode.events
         ],
     }
-    if result is not None:
-        doc["truth"] = {
-            "volume_start_m3": result.volume_start_m3,
-            "volume_end_m3": result.volume_end_m3,
-            "final_height_m": result.true_final_height_m,
-        }
+    doc["truth"] = {
+        "volume_start_m3": sim.volume_start_m3,
+        "volume_end_m3": sim.volume_end_m3,
+        "final_height_m": sim.true_final_height_m,
+    }
     return doc
 
 

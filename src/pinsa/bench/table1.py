@@ -1,0 +1,491 @@
+"""``pinsa bench``: every strategy on the same seeded doughs, summarised as the paper's Table 1.
+
+Each (strategy, seed) episode is independent, so they run through an ``Executor`` (processes by
+default). Seed ``k`` fixes dough ``k`` for every strategy, so strategies are compared on the same
+doughs and the comparisons below are paired by seed.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import io
+import json
+import math
+import sys
+import time
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from pinsa.atomic import write_bytes_atomic, write_json_atomic
+from pinsa.bench.executor import make_executor
+from pinsa.config import StationConfig, load_station
+from pinsa.errors import InputError
+from pinsa.strategies import known_strategies
+
+RESULTS_FORMAT_VERSION = 1
+
+# Paper Table 1: N_a, T [s], N_a/s [Hz], one run each.
+PAPER_TABLE1: dict[str, tuple[int, float, float]] = {
+    "greedy": (30, 237.0, 0.1266),
+    "nn-greedy": (32, 183.0, 0.1749),
+    "human-like": (40, 140.0, 0.2857),
+    "greedy-random": (40, 228.0, 0.1389),
+}
+
+# The predictor for nn-greedy is trained on doughs drawn from this collection seed: the collector
+# derives dough i from SeedSequence([PREDICTOR_SEED, i]), never equal to the benchmark's
+# SeedSequence(k) doughs, so no benchmark dough is in the training data.
+PREDICTOR_SEED = 1000
+PREDICTOR_PRESSES = 3000
+
+METRICS = ("presses", "duration_s", "presses_per_s", "scans", "final_height_m", "wall_s")
+
+
+@dataclass(frozen=True)
+class BenchJob:
+    """What ``pinsa bench`` does.
+
+    Attributes:
+        strategies: registered strategy names, in table order.
+        seeds: number of doughs (seeds 0 .. seeds-1).
+        timing: ``paper`` or ``measured``.
+        workers: parallel processes (None: every core; 1: in this process).
+        out_dir: where results.json, table1.md, table1.png and the figures go.
+        station_path: station TOML (None: the paper's station).
+        model_path: predictor for nn-greedy (None: train one into ``out_dir/predictor``).
+        progress: a progress bar across episodes on stderr.
+    """
+
+    strategies: tuple[str, ...] = ("greedy", "nn-greedy", "human-like", "greedy-random")
+    seeds: int = 20
+    timing: str = "paper"
+    workers: int | None = None
+    out_dir: str | Path = "out/bench"
+    station_path: str | Path | None = None
+    model_path: str | Path | None = None
+    progress: bool = False
+    first_seed: int = 0
+
+
+@dataclass(frozen=True)
+class EpisodeSpec:
+    """One episode to run (picklable: it crosses into a worker process)."""
+
+    strategy: str
+    seed: int
+    timing: str
+    station_path: str | None
+    model_path: str | None
+    picture_dir: str | None
+
+
+@dataclass(frozen=True)
+class EpisodeRow:
+    """One episode's figures."""
+
+    strategy: str
+    seed: int
+    outcome: str
+    presses: int
+    scans: int
+    duration_s: float
+    press_time_s: float
+    scan_time_s: float
+    presses_per_s: float
+    final_height_m: float
+    true_final_height_m: float
+    wall_s: float
+
+
+def run_spec(spec: EpisodeSpec) -> EpisodeRow:
+    """Run one episode (in a worker); write its pictures when asked."""
+    from pinsa.run import episode_png, simulate_episode
+
+    t0 = time.perf_counter()
+    config = load_station(spec.station_path)
+    sim = simulate_episode(config, spec.strategy, spec.seed, spec.timing, spec.model_path)
+    ep = sim.episode
+    if spec.picture_dir is not None:
+        folder = Path(spec.picture_dir)
+        title = f"{spec.strategy}, seed {spec.seed}: N_a = {ep.presses}, T = {ep.duration_s:.0f} s"
+        write_bytes_atomic(folder / f"fig7_{spec.strategy}.png", episode_png(ep, config, title))
+        if ep.scans:
+            write_bytes_atomic(folder / f"fig6_{spec.strategy}.png", pressing_areas_png(ep, config))
+    return EpisodeRow(
+        strategy=spec.strategy,
+        seed=spec.seed,
+        outcome=ep.outcome,
+        presses=ep.presses,
+        scans=ep.n_scans,
+        duration_s=ep.duration_s,
+        press_time_s=ep.press_time_s,
+        scan_time_s=ep.scan_time_s,
+        presses_per_s=ep.presses_per_s,
+        final_height_m=ep.final_height_m,
+        true_final_height_m=sim.true_final_height_m,
+        wall_s=time.perf_counter() - t0,
+    )
+
+
+@dataclass(frozen=True, eq=False)
+class BenchResult:
+    """All rows, the derived tables, and where they were written."""
+
+    job: BenchJob
+    rows: tuple[EpisodeRow, ...]
+    wall_s: float
+    model_path: str | None
+    out_dir: Path
+    claims: tuple[str, ...]
+
+    def summary(self) -> str:
+        """Table 1 as text, the claims, and the files written."""
+        lines = [
+            f"pinsa bench: {len(self.job.strategies)} strategies x {self.job.seeds} seeds, "
+            f"timing {self.job.timing}, {self.wall_s:.0f} s wall",
+            table1_markdown(self.rows, self.job.strategies),
+            "",
+            *self.claims,
+            "",
+            f"wrote {self.out_dir}/results.json, table1.md, table1.png, fig6_*.png, fig7_*.png",
+        ]
+        return "\n".join(lines)
+
+
+def run_bench(job: BenchJob) -> BenchResult:
+    """Run every strategy on the same seeded doughs and write the Table 1 files.
+
+    Raises:
+        InputError: unknown strategy, bad seeds or output folder.
+    """
+    unknown = [s for s in job.strategies if s not in known_strategies()]
+    if unknown or not job.strategies:
+        raise InputError(
+            f"--strategies: unknown {unknown or 'empty list'}; "
+            f"known: {', '.join(known_strategies())}"
+        )
+    if job.timing not in ("paper", "measured"):
+        raise InputError(f"--timing {job.timing!r}: known profiles are paper, measured")
+    config = load_station(job.station_path)
+    out_dir = Path(job.out_dir)
+    try:
+        out_dir.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise InputError(f"--out {out_dir}: cannot create the folder ({exc.strerror})") from None
+    t0 = time.perf_counter()
+    model_path = job.model_path
+    if "nn-greedy" in job.strategies and model_path is None:
+        model_path = ensure_predictor(out_dir / "predictor", job.station_path, job.progress)
+    seeds = range(job.first_seed, job.first_seed + job.seeds)
+    station = str(job.station_path) if job.station_path is not None else None
+    model = str(model_path) if model_path is not None else None
+    specs = [
+        EpisodeSpec(
+            s, seed, job.timing, station, model, str(out_dir) if seed == job.first_seed else None
+        )
+        for seed in seeds
+        for s in job.strategies
+    ]
+    rows: list[EpisodeRow] = []
+    bar = _bar(len(specs), job.progress)
+    for row in make_executor(job.workers).imap_unordered(run_spec, specs):
+        rows.append(row)
+        bar.update(1)
+        bar.set_postfix_str(f"{row.strategy} seed {row.seed}: N_a {row.presses}")
+    bar.close()
+    order = {s: i for i, s in enumerate(job.strategies)}
+    rows.sort(key=lambda r: (order[r.strategy], r.seed))
+    wall_s = time.perf_counter() - t0
+    claims = tuple(check_claims(rows))
+    result = BenchResult(job, tuple(rows), wall_s, model, out_dir, claims)
+    write_json_atomic(out_dir / "results.json", results_dict(result, config))
+    md = "\n".join(
+        [
+            f"# Table 1, reproduced: {job.seeds} seeds, timing `{job.timing}`",
+            "",
+            table1_markdown(result.rows, job.strategies),
+            "",
+            "Ours: mean ± std over the seeds (paper: one run each).",
+            "",
+            "## The paper's claims",
+            "",
+            *(f"- {c}" for c in claims),
+            "",
+        ]
+    )
+    write_bytes_atomic(out_dir / "table1.md", md.encode())
+    write_bytes_atomic(out_dir / "table1.png", table1_png(result.rows, job.strategies))
+    return result
+
+
+def ensure_predictor(folder: Path, station_path: str | Path | None, progress: bool) -> Path:
+    """Reuse ``folder/model.pt``, or collect a dataset (seed ``PREDICTOR_SEED``) and train it."""
+    from pinsa.learning.collect import CollectJob, run_collect
+    from pinsa.learning.train import TrainJob, run_train
+
+    model = folder / "model.pt"
+    if model.exists():
+        return model
+    data = folder / "data.h5"
+    run_collect(
+        CollectJob(
+            out_path=data,
+            presses=PREDICTOR_PRESSES,
+            seed=PREDICTOR_SEED,
+            resume=data.exists(),
+            station_path=station_path,
+            progress=progress,
+        )
+    )
+    run_train(TrainJob(dataset_path=data, model_path=model, epochs=200, seed=0))
+    return model
+
+
+def _bar(total: int, enabled: bool) -> Any:
+    from tqdm import tqdm
+
+    return tqdm(total=total, desc="episodes", unit="ep", disable=not enabled, file=sys.stderr)
+
+
+def _values(
+    rows: tuple[EpisodeRow, ...] | list[EpisodeRow], strategy: str, metric: str
+) -> np.ndarray:
+    return np.array([getattr(r, metric) for r in rows if r.strategy == strategy], dtype=float)
+
+
+def _stats(v: np.ndarray) -> dict[str, Any]:
+    finite = v[np.isfinite(v)]
+    if finite.size == 0:
+        return {"mean": None, "std": None, "median": None, "min": None, "max": None, "values": []}
+    return {
+        "mean": float(finite.mean()),
+        "std": float(finite.std(ddof=1)) if finite.size > 1 else 0.0,
+        "median": float(np.median(finite)),
+        "min": float(finite.min()),
+        "max": float(finite.max()),
+        "values": [float(x) if math.isfinite(x) else None for x in v],
+    }
+
+
+def results_dict(result: BenchResult, config: StationConfig) -> dict[str, Any]:
+    """``results.json``: per strategy, every metric's statistics and per-episode values."""
+    per: dict[str, Any] = {}
+    for s in result.job.strategies:
+        mine = [r for r in result.rows if r.strategy == s]
+        outcomes: dict[str, int] = {}
+        for r in mine:
+            outcomes[r.outcome] = outcomes.get(r.outcome, 0) + 1
+        per[s] = {
+            "seeds": [r.seed for r in mine],
+            "outcomes": outcomes,
+            **{m: _stats(_values(result.rows, s, m)) for m in METRICS},
+            "paper": dict(
+                zip(("presses", "duration_s", "presses_per_s"), PAPER_TABLE1[s], strict=True)
+            )
+            if s in PAPER_TABLE1
+            else None,
+        }
+    job = dataclasses.asdict(result.job)
+    job = {k: (str(v) if isinstance(v, Path) else v) for k, v in job.items()}
+    return {
+        "format_version": RESULTS_FORMAT_VERSION,
+        "job": job,
+        "seeds": sorted({r.seed for r in result.rows}),
+        "predictor": {
+            "model_path": result.model_path,
+            "trained_on": f"collection seed {PREDICTOR_SEED}, disjoint from benchmark seeds",
+        },
+        "wall_s": result.wall_s,
+        "strategies": per,
+        "claims": list(result.claims),
+        "station": json.loads(json.dumps(dataclasses.asdict(config), default=str)),
+    }
+
+
+def _pm(v: np.ndarray, fmt: str) -> str:
+    v = v[np.isfinite(v)]
+    if v.size == 0:
+        return "n/a"
+    sd = v.std(ddof=1) if v.size > 1 else 0.0
+    return f"{format(v.mean(), fmt)} ± {format(sd, fmt)}"
+
+
+def table1_markdown(rows: tuple[EpisodeRow, ...], strategies: tuple[str, ...]) -> str:
+    """The paper's Table 1 layout, ours (mean ± std) beside the paper's single runs."""
+    lines = [
+        "| Algorithm | N_a (ours) | N_a (paper) | T [s] (ours) | T [s] (paper) "
+        "| N_a/s [Hz] (ours) | N_a/s [Hz] (paper) | scans | flat |",
+        "|---|---|---|---|---|---|---|---|---|",
+    ]
+    for s in strategies:
+        paper = PAPER_TABLE1.get(s)
+        p_na, p_t, p_f = (
+            (f"{paper[0]}", f"{paper[1]:.0f}", f"{paper[2]:.4f}") if paper else ("",) * 3
+        )
+        n = len([r for r in rows if r.strategy == s])
+        flat = len([r for r in rows if r.strategy == s and r.outcome == "flat"])
+        lines.append(
+            f"| {s} | {_pm(_values(rows, s, 'presses'), '.1f')} | {p_na} "
+            f"| {_pm(_values(rows, s, 'duration_s'), '.0f')} | {p_t} "
+            f"| {_pm(_values(rows, s, 'presses_per_s'), '.4f')} | {p_f} "
+            f"| {_pm(_values(rows, s, 'scans'), '.1f')} | {flat}/{n} |"
+        )
+    return "\n".join(lines)
+
+
+def _paired(rows: Any, a: str, b: str, metric: str) -> tuple[np.ndarray, np.ndarray]:
+    """Per-seed values of ``metric`` for strategies a and b on the seeds both ran."""
+    va = {r.seed: getattr(r, metric) for r in rows if r.strategy == a}
+    vb = {r.seed: getattr(r, metric) for r in rows if r.strategy == b}
+    seeds = sorted(set(va) & set(vb))
+    return np.array([va[k] for k in seeds], float), np.array([vb[k] for k in seeds], float)
+
+
+def _less(rows: Any, a: str, b: str, metric: str, label: str) -> str:
+    """'a < b on metric' with means, the ratio, seeds won, and a one-sided paired test."""
+    from scipy.stats import wilcoxon
+
+    xa, xb = _paired(rows, a, b, metric)
+    if xa.size == 0:
+        return f"{label}: not measured (run both {a} and {b})"
+    d = xa - xb
+    if np.all(d == 0):
+        p = 1.0
+    else:
+        p = float(wilcoxon(xa, xb, alternative="less", zero_method="zsplit").pvalue)
+    ok = xa.mean() < xb.mean() and p < 0.05
+    verdict = "reproduced" if ok else "NOT reproduced"
+    return (
+        f"{label}: {verdict}: {a} {xa.mean():.1f} vs {b} {xb.mean():.1f} {metric} "
+        f"(ratio {xb.mean() / xa.mean():.2f}; {a} lower on {int((d < 0).sum())}/{d.size} seeds; "
+        f"paired Wilcoxon p = {p:.2g})"
+    )
+
+
+def check_claims(rows: list[EpisodeRow] | tuple[EpisodeRow, ...]) -> list[str]:
+    """The paper's four claims (section 7), each checked on our paired seeds."""
+    have = {r.strategy for r in rows}
+    claims = []
+    if {"greedy", "human-like"} <= have:
+        claims.append(
+            _less(
+                rows,
+                "greedy",
+                "human-like",
+                "presses",
+                "Greedy needs fewer presses than Human-like (paper 30 vs 40)",
+            )
+        )
+    if {"greedy", "nn-greedy"} <= have:
+        claims.append(
+            _less(
+                rows,
+                "nn-greedy",
+                "greedy",
+                "duration_s",
+                "NN-Greedy takes less time than Greedy (paper 183 s vs 237 s)",
+            )
+        )
+        g, n = _values(rows, "greedy", "presses"), _values(rows, "nn-greedy", "presses")
+        ratio = n.mean() / g.mean()
+        claims.append(
+            f"NN-Greedy's presses stay close to Greedy's (paper 32 vs 30, ratio 1.07): "
+            f"{'reproduced' if ratio <= 1.2 else 'NOT reproduced'}: {n.mean():.1f} vs "
+            f"{g.mean():.1f}, ratio {ratio:.2f} (within 1.2 counts as close)"
+        )
+    if {"greedy-random", "nn-greedy"} <= have:
+        claims.append(
+            _less(
+                rows,
+                "nn-greedy",
+                "greedy-random",
+                "presses",
+                "Greedy-random needs more presses than NN-Greedy (paper 40 vs 32)",
+            )
+        )
+    if "human-like" in have and len(have) > 1:
+        means = {s: _values(rows, s, "presses_per_s").mean() for s in have}
+        best = max(means, key=lambda s: means[s])
+        claims.append(
+            f"Human-like has the highest presses per second (paper 0.29 Hz): "
+            f"{'reproduced' if best == 'human-like' else 'NOT reproduced'}: "
+            + ", ".join(f"{s} {means[s]:.3f} Hz" for s in sorted(means, key=lambda s: -means[s]))
+        )
+    return claims
+
+
+def table1_png(rows: tuple[EpisodeRow, ...], strategies: tuple[str, ...]) -> bytes:
+    """Bar charts of N_a and T per strategy: mean ± std, episodes as dots, the paper as crosses."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(1, 2, figsize=(10, 4), constrained_layout=True)
+    x = np.arange(len(strategies))
+    rng = np.random.default_rng(0)  # dot jitter only
+    for ax, metric, label, k in (
+        (axes[0], "presses", "presses N_a", 0),
+        (axes[1], "duration_s", "time T [s]", 1),
+    ):
+        vals = [_values(rows, s, metric) for s in strategies]
+        means = [v.mean() if v.size else 0 for v in vals]
+        sds = [v.std(ddof=1) if v.size > 1 else 0 for v in vals]
+        ax.bar(x, means, yerr=sds, capsize=4, color="#8fb3d9", label="ours (mean ± std)")
+        for i, v in enumerate(vals):
+            ax.plot(i + rng.uniform(-0.2, 0.2, v.size), v, ".", color="#1f4e79", ms=3)
+        paper = [PAPER_TABLE1[s][k] if s in PAPER_TABLE1 else np.nan for s in strategies]
+        ax.plot(x, paper, "x", color="red", ms=9, mew=2, label="paper (one run)")
+        ax.set_xticks(x, strategies, rotation=15)
+        ax.set_ylabel(label)
+        ax.grid(axis="y", alpha=0.3)
+    axes[0].legend(loc="lower right", fontsize=8)
+    buf = io.BytesIO()
+    fig.savefig(buf, format="png", dpi=110)
+    plt.close(fig)
+    return buf.getvalue()
+
+
+def pressing_areas_png(episode: Any, config: StationConfig) -> bytes:
+    """Fig. 6: the first scan's footprint, the spine, and where this scan's presses could land."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    from matplotlib.patches import Rectangle
+
+    scan = episode.scans[0]
+    st = scan.state
+    pts = st.cloud.points_m
+    fig, ax = plt.subplots(figsize=(5.5, 5), constrained_layout=True)
+    ax.scatter(pts[::7, 0], pts[::7, 1], c=pts[::7, 2] * 1000, s=1, cmap="viridis")
+    c, a = np.asarray(st.centroid_xy_m), np.asarray(st.axis_xy)
+    s = (pts[:, :2] - c) @ a
+    ends = np.array([c + s.min() * a, c + s.max() * a])
+    ax.plot(ends[:, 0], ends[:, 1], "k--", lw=0.8, label="spine (PCA axis)")
+    if episode.strategy == "human-like":
+        from pinsa.strategies.human_like import HumanLike
+
+        half = HumanLike.jitter_m / 2
+        from pinsa.strategies import StrategyContext
+
+        hl = HumanLike(StrategyContext(workspace_m=config.board.workspace_m))
+        for px, py in hl.spine_points(st):
+            ax.add_patch(
+                Rectangle((px - half, py - half), 2 * half, 2 * half, fill=False, ec="red", lw=0.8)
+            )
+    for i, p in enumerate(scan.presses, 1):
+        ax.plot(*p.xy_m, "o", color="white", mec="black", ms=5)
+        ax.annotate(str(i), p.xy_m, fontsize=7, xytext=(3, 3), textcoords="offset points")
+    ax.set_aspect("equal")
+    ax.set_xlabel("board x [m]")
+    ax.set_ylabel("board y [m]")
+    ax.set_title(f"{episode.strategy}: presses of the first scan (red: possible areas)")
+    ax.legend(loc="upper right", fontsize=7)
+    buf = io.BytesIO()
+    fig.savefig(buf, format="png", dpi=110)
+    plt.close(fig)
+    return buf.getvalue()

@@ -52,3 +52,11 @@ def test_each_mistake_gives_one_line_naming_file_and_field(tmp_path, text, match
 def test_missing_file(tmp_path):
     with pytest.raises(ConfigError, match="not found"):
         load_station(tmp_path / "nope.toml")
+
+
+def test_the_written_station_file_loads_back_equal(tmp_path):
+    from pinsa.config import to_toml
+
+    p = tmp_path / "station.toml"
+    p.write_text(to_toml(StationConfig()))
+    assert load_station(p) == StationConfig()

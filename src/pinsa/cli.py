@@ -114,6 +114,19 @@ def _cmd_bench(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_station(args: argparse.Namespace) -> int:
+    from pinsa.atomic import write_bytes_atomic
+    from pinsa.config import load_station, to_toml
+
+    text = to_toml(load_station(args.station))
+    if args.out is None:
+        print(text)
+    else:
+        write_bytes_atomic(args.out, text.encode())
+        print(f"wrote {args.out}")
+    return 0
+
+
 def _positive_int(text: str) -> int:
     try:
         value = int(text)
@@ -164,6 +177,11 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.add_argument("--seed", type=int, default=0, help="RANSAC seed")
     p.set_defaults(func=_cmd_segment)
+
+    p = sub.add_parser("station", help="print a station file (the defaults, or --station checked)")
+    _station(p)
+    p.add_argument("--out", default=None, help="write it to this file instead of stdout")
+    p.set_defaults(func=_cmd_station)
 
     p = sub.add_parser("run", help="one simulated flattening episode: summary, episode.json/png")
     p.add_argument("--strategy", default="greedy", help="press-point strategy (default greedy)")

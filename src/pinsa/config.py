@@ -348,3 +348,41 @@ def _validate_all(cfg: StationConfig, where: str) -> None:
     rx0, rx1, ry0, ry1, _, _ = cfg.perception.roi_m
     if x0 < rx0 or x1 > rx1 or y0 < ry0 or y1 > ry1:
         raise ConfigError(f"{where}: [board] workspace_m must lie inside [perception] roi_m")
+
+
+def _toml_value(v: Any) -> str:
+    if isinstance(v, bool):
+        return "true" if v else "false"
+    if isinstance(v, int | float):
+        return repr(v)
+    if isinstance(v, str):
+        return '"' + v.replace("\\", "\\\\").replace('"', '\\"') + '"'
+    if isinstance(v, tuple | list):
+        return "[" + ", ".join(_toml_value(x) for x in v) + "]"
+    raise TypeError(f"cannot write {type(v).__name__} to TOML")
+
+
+def _toml_table(obj: Any, name: str, out: list[str]) -> None:
+    scalars, tables = [], []
+    for f in dataclasses.fields(obj):
+        v = getattr(obj, f.name)
+        (tables if dataclasses.is_dataclass(v) else scalars).append((f.name, v))
+    out.append(f"[{name}]")
+    out.extend(f"{k} = {_toml_value(v)}" for k, v in scalars)
+    out.append("")
+    for k, v in tables:
+        _toml_table(v, f"{name}.{k}", out)
+
+
+def to_toml(cfg: StationConfig) -> str:
+    """The station file for ``cfg``; ``load_station`` of it gives ``cfg`` back.
+
+    Example:
+        >>> import tomllib
+        >>> tomllib.loads(to_toml(StationConfig()))["task"]["height_threshold_m"]
+        0.025
+    """
+    out = ["# pinsa station file: every section and key, with the shipped defaults.", ""]
+    for f in dataclasses.fields(cfg):
+        _toml_table(getattr(cfg, f.name), f.name, out)
+    return "\n".join(out)

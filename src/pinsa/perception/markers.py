@@ -230,13 +230,14 @@ def detect_markers(
     """Find ArUco markers and their sub-pixel corners in an IR or colour image.
 
     ``cv2.aruco.ArucoDetector`` finds and decodes the markers and refines the corners with
-    ``cornerSubPix``. On a convex square corner that method is biased by ~0.2-0.4 px towards the
-    inside of the black square (measured on anti-aliased renders), which scales the marker and
-    costs ~5 mm of camera position at 0.9 m. With ``refine_edges`` each of the four outer edges is
-    then located to sub-pixel accuracy along its normal (mid-level crossing between the black
-    border and the white quiet zone), a line is fitted to each edge and the corners are taken as
-    the intersections of adjacent lines: ~0.03 px on the same renders, and insensitive to blur,
-    which rounds corners but not straight edges.
+    ``cornerSubPix``. On a convex square corner that method is biased by ~0.3 px towards the
+    inside of the black square (mean over anti-aliased, slightly blurred renders), which shrinks
+    the marker and costs ~8 mm of camera position at 1 m. With ``refine_edges`` each of the four
+    outer edges is then located to sub-pixel accuracy along its normal (centroid of the intensity
+    gradient between the black border and the white quiet zone), a line is fitted to each edge
+    and the corners are taken as the intersections of adjacent lines: median ~0.02 px, max
+    ~0.04 px on the same renders. Blur rounds corners but not straight edges, so this holds up to
+    ~1 px of blur; heavier blur on small (~30 px) markers degrades it (see the benchmark).
 
     Args:
         image: (H, W) uint8 grey/IR image or (H, W, 3) uint8 BGR image.
@@ -323,18 +324,16 @@ def _fit_edge(
     ).astype(np.float64)
     q = max(1, len(d) // 5)
     lo, hi = prof[:, :q].mean(axis=1), prof[:, -q:].mean(axis=1)
-    s = prof - ((lo + hi) / 2)[:, None]
-    rising = (s[:, :-1] < 0) & (s[:, 1:] >= 0)
-    # The crossing nearest the current estimate, per sample; rows without one are dropped.
-    dist = np.where(rising, np.abs(d[:-1]), np.inf)
-    j = np.argmin(dist, axis=1)
-    rows = np.arange(len(t))
-    ok = np.isfinite(dist[rows, j]) & (hi - lo > 15.0)
+    # Edge = centroid of the rising intensity gradient along the normal. For an area-sampled
+    # step this is exact whatever the sub-pixel phase (a mid-level crossing of the interpolated
+    # profile is off by up to ~0.08 px on sharp edges), and symmetric blur does not move it.
+    g = np.clip(np.diff(prof, axis=1), 0.0, None)
+    g_sum = g.sum(axis=1)
+    ok = (hi - lo > 15.0) & (g_sum > 0)  # low contrast: occluded, shadowed or saturated edge
     if ok.sum() < 6:
         return None
-    rows, j = rows[ok], j[ok]
-    s0, s1 = s[rows, j], s[rows, j + 1]
-    off = d[j] + (-s0 / (s1 - s0)) * (d[1] - d[0])
+    rows = np.nonzero(ok)[0]
+    off = (g[rows] @ ((d[:-1] + d[1:]) / 2)) / g_sum[rows]
     e = base[rows] + off[:, None] * n
     m = e.mean(axis=0)
     normal = n
@@ -451,6 +450,122 @@ def _world_corners(markers: MarkersConfig, T_world_board: F64) -> dict[int, F64]
     }
 
 
+@dataclass(frozen=True, eq=False)
+class LayoutCheck:
+    """Whether the board still lies where the station file says, from per-marker solves.
+
+    Attributes:
+        T_world_board_measured: the board pose in the world measured from the two markers solved
+            separately (base marker -> camera in world, board marker -> board in camera).
+        offset_m: measured minus configured board origin, world frame (x, y, z).
+        yaw_deg: measured minus configured board yaw about world z.
+        tilt_deg: angle between the measured and configured board normals (single small
+            markers estimate tilt poorly, so this is reported but not used for ``moved``).
+        joint_reprojection_px: per marker id, the RMS reprojection error of the joint solve over
+            the configured layout. A moved board raises it, but only to ~1-2 px for a 3 cm
+            shift because the joint pose absorbs much of the move, so it is no reliable alarm.
+        moved: the in-plane offset or the yaw exceeds the tolerances.
+        message: one line for the operator.
+    """
+
+    T_world_board_measured: F64
+    offset_m: tuple[float, float, float]
+    yaw_deg: float
+    tilt_deg: float
+    joint_reprojection_px: dict[int, float]
+    moved: bool
+    message: str
+
+
+#: Default layout tolerances: an in-plane board offset and a yaw beyond these mean "moved". The
+#: per-marker solves behind the check err by ~1-2 mm and ~0.1 deg at 1 m on clean renders
+#: (benchmarks/bench_markers.py); a real IR image is noisier, so the margin is wide.
+LAYOUT_TOLERANCE_M = 0.01
+LAYOUT_TOLERANCE_DEG = 2.0
+
+
+def _missing_error(markers: MarkersConfig, missing: list[int], suffix: str = "") -> PerceptionError:
+    return PerceptionError(
+        _MISSING_MSG.format(
+            ids=" or ".join(map(str, missing)), a=markers.board.id, b=markers.base.id
+        )
+        + suffix
+    )
+
+
+def layout_from_corners(
+    corners: dict[int, F64],
+    intrinsics: Intrinsics,
+    markers: MarkersConfig,
+    board: BoardConfig,
+    *,
+    tolerance_m: float = LAYOUT_TOLERANCE_M,
+    tolerance_deg: float = LAYOUT_TOLERANCE_DEG,
+) -> LayoutCheck:
+    """Compare the board pose implied by per-marker solves with the configured layout.
+
+    Args:
+        corners: ``{id: (4, 2)}`` as returned by ``detect_markers``; both markers are needed.
+        intrinsics: the image's intrinsics.
+        markers: the two markers' ids, sizes and poses.
+        board: the configured station layout.
+        tolerance_m: largest in-plane (xy) offset of the board origin still taken as "not moved".
+        tolerance_deg: largest yaw difference still taken as "not moved".
+
+    Returns:
+        The comparison (see ``LayoutCheck``).
+
+    Raises:
+        PerceptionError: a marker is missing, or no valid pose.
+    """
+    missing = [m.id for m in (markers.board, markers.base) if m.id not in corners]
+    if missing:
+        raise _missing_error(markers, missing, " (the layout check needs both)")
+    T_cam_boardmarker, _ = solve_pose(
+        _local_corners(markers.board.size_m), corners[markers.board.id], intrinsics
+    )
+    T_cam_world, _ = solve_pose(
+        marker_corners_m(markers.base), corners[markers.base.id], intrinsics
+    )
+    T_boardmarker_board = invert(marker_transform(markers.board))
+    T_world_board = invert(T_cam_world) @ T_cam_boardmarker @ T_boardmarker_board
+    T_cfg = T_world_board_from_config(board)
+    offset = T_world_board[:3, 3] - T_cfg[:3, 3]
+    x_meas = T_world_board[:3, 0]
+    yaw = float(np.degrees(np.arctan2(x_meas[1], x_meas[0]))) - board.yaw_deg
+    yaw = (yaw + 180.0) % 360.0 - 180.0
+    tilt = float(np.degrees(np.arccos(np.clip(T_world_board[2, 2], -1.0, 1.0))))
+
+    world = _world_corners(markers, T_cfg)
+    ids = (markers.board.id, markers.base.id)
+    T_cam_world_joint, _ = solve_pose(
+        np.vstack([world[i] for i in ids]), np.vstack([corners[i] for i in ids]), intrinsics
+    )
+    r, _ = cv2.Rodrigues(T_cam_world_joint[:3, :3])
+    t = T_cam_world_joint[:3, 3]
+    per_marker = {i: _rms(world[i], corners[i], r, t, intrinsics.K) for i in ids}
+
+    xy = float(np.hypot(offset[0], offset[1]))
+    moved = xy > tolerance_m or abs(yaw) > tolerance_deg
+    what = "has MOVED from" if moved else "matches"
+    message = (
+        f"board {what} its station-file layout: offset ({offset[0] * 1e3:+.1f}, "
+        f"{offset[1] * 1e3:+.1f}) mm, yaw {yaw:+.2f} deg (tolerance {tolerance_m * 1e3:.0f} mm, "
+        f"{tolerance_deg:.1f} deg)"
+    )
+    if moved:
+        message += "; put the board back or update [board] origin_world_m / yaw_deg"
+    return LayoutCheck(
+        T_world_board_measured=T_world_board,
+        offset_m=(float(offset[0]), float(offset[1]), float(offset[2])),
+        yaw_deg=yaw,
+        tilt_deg=tilt,
+        joint_reprojection_px=per_marker,
+        moved=moved,
+        message=message,
+    )
+
+
 def calibrate_from_corners(
     corners: dict[int, F64],
     intrinsics: Intrinsics,
@@ -458,6 +573,7 @@ def calibrate_from_corners(
     board: BoardConfig,
     *,
     joint: bool = True,
+    verify_layout: bool = True,
     max_reprojection_px: float = MAX_REPROJECTION_PX,
 ) -> Calibration:
     """Camera extrinsics from already detected marker corners (see ``calibrate``).
@@ -470,33 +586,33 @@ def calibrate_from_corners(
         joint: True solves one PnP over both markers' corners; False solves each marker alone
             and takes each transform from the marker in its own frame (``T_board_camera`` from the
             board marker, ``T_world_camera`` from the base marker), as a per-marker baseline.
+        verify_layout: when both markers are seen, check with ``layout_from_corners`` (default
+            tolerances) that the board is where the station file says, and raise if not.
         max_reprojection_px: larger RMS reprojection errors raise.
 
     Returns:
         The calibration; ``markers_seen`` lists the ids used, sorted.
 
     Raises:
-        PerceptionError: neither marker detected, no valid pose, or an RMS reprojection error
-            above ``max_reprojection_px`` (typically a board moved against its configured layout).
+        PerceptionError: neither marker detected, no valid pose, a moved board, or an RMS
+            reprojection error above ``max_reprojection_px``.
     """
     T_world_board = T_world_board_from_config(board)
     T_board_world = invert(T_world_board)
     world = _world_corners(markers, T_world_board)
     ids = sorted(i for i in world if i in corners)
     if not ids:
-        raise PerceptionError(
-            _MISSING_MSG.format(
-                ids=f"{markers.board.id} or {markers.base.id}",
-                a=markers.board.id,
-                b=markers.base.id,
-            )
-        )
+        raise _missing_error(markers, [markers.board.id, markers.base.id])
     if len(ids) == 1:
         log.warning(
             "calibration from marker %d alone (marker %d not found): less accurate",
             ids[0],
             markers.base.id if ids[0] == markers.board.id else markers.board.id,
         )
+    elif verify_layout:
+        check = layout_from_corners(corners, intrinsics, markers, board)
+        if check.moved:
+            raise PerceptionError(f"calibration refused: {check.message}")
     if joint or len(ids) == 1:
         obj = np.vstack([world[i] for i in ids])
         img = np.vstack([corners[i] for i in ids])
@@ -516,8 +632,7 @@ def calibrate_from_corners(
     if rms > max_reprojection_px:
         raise PerceptionError(
             f"calibration: marker corners reproject with {rms:.2f} px RMS (limit "
-            f"{max_reprojection_px:.2f} px); the board or a marker has probably moved from its "
-            "[board]/[markers] layout in the station file: run check_layout or fix the file"
+            f"{max_reprojection_px:.2f} px); check [markers] size_m and the camera intrinsics"
         )
     return Calibration(
         T_board_camera=T_board_camera,
@@ -533,22 +648,27 @@ def calibrate(
     markers: MarkersConfig,
     board: BoardConfig,
     *,
+    verify_layout: bool = True,
     max_reprojection_px: float = MAX_REPROJECTION_PX,
 ) -> Calibration:
     """Camera pose in the world and board frames from one image of the two markers.
 
     Both markers are detected and one PnP is solved over all eight corners, the board marker's
     corners mapped into the world frame through the configured layout ``T_world_board``. Then
-    ``T_board_camera = inv(T_world_board) @ T_world_camera``. If only one marker is found the pose
-    comes from it alone (logged as a warning; ``markers_seen`` has one id) and is several times
-    less accurate.
+    ``T_board_camera = inv(T_world_board) @ T_world_camera``. The joint solve trusts the layout,
+    so first each marker is solved alone and the board pose they imply is compared with it
+    (``check_layout``); a board moved by more than 1 cm or 2 deg is refused rather than
+    calibrated wrongly. If only one marker is found the pose comes from it alone (logged as a
+    warning; ``markers_seen`` has one id; the layout cannot be checked) and is less accurate.
 
     Args:
         image: the camera's IR/colour image, uint8, size matching ``intrinsics``.
         intrinsics: the image's pinhole intrinsics.
         markers: dictionary and the two markers' ids, sizes and poses.
         board: the station layout (``origin_world_m``, ``yaw_deg``).
-        max_reprojection_px: larger RMS reprojection errors raise (see below).
+        verify_layout: refuse a board that has moved from its layout (see above).
+        max_reprojection_px: larger RMS reprojection errors raise (a wrong marker size or
+            wrong intrinsics).
 
     Returns:
         ``Calibration`` with both transforms, the RMS reprojection error and the ids used.
@@ -556,7 +676,7 @@ def calibrate(
     Raises:
         ConfigError: unknown dictionary.
         InputError: a malformed image or one whose size does not match the intrinsics.
-        PerceptionError: no marker found, or the corners do not fit the configured layout.
+        PerceptionError: no marker found, a moved board, or corners that fit no pose.
     """
     _check_image(image, intrinsics, "calibrate")
     return calibrate_from_corners(
@@ -564,39 +684,9 @@ def calibrate(
         intrinsics,
         markers,
         board,
+        verify_layout=verify_layout,
         max_reprojection_px=max_reprojection_px,
     )
-
-
-# --------------------------------------------------------------------------------------------
-# Layout check
-# --------------------------------------------------------------------------------------------
-
-
-@dataclass(frozen=True, eq=False)
-class LayoutCheck:
-    """Whether the board still lies where the station file says, from per-marker solves.
-
-    Attributes:
-        T_world_board_measured: the board pose in the world measured from the two markers solved
-            separately (base marker -> camera in world, board marker -> board in camera).
-        offset_m: measured minus configured board origin, world frame (x, y, z).
-        yaw_deg: measured minus configured board yaw about world z.
-        tilt_deg: angle between the measured and configured board normals (single small
-            markers estimate tilt poorly, so this is reported but not used for ``moved``).
-        joint_reprojection_px: RMS reprojection error of the joint solve per marker id; a moved
-            board shows up here as well.
-        moved: the in-plane offset or the yaw exceeds the tolerances.
-        message: one line for the operator.
-    """
-
-    T_world_board_measured: F64
-    offset_m: tuple[float, float, float]
-    yaw_deg: float
-    tilt_deg: float
-    joint_reprojection_px: dict[int, float]
-    moved: bool
-    message: str
 
 
 def check_layout(
@@ -605,15 +695,14 @@ def check_layout(
     markers: MarkersConfig,
     board: BoardConfig,
     *,
-    tolerance_m: float = 0.01,
-    tolerance_deg: float = 2.0,
+    tolerance_m: float = LAYOUT_TOLERANCE_M,
+    tolerance_deg: float = LAYOUT_TOLERANCE_DEG,
 ) -> LayoutCheck:
     """Solve each marker alone and compare the implied board pose with the configured layout.
 
-    Use it after moving things on the station, or when ``calibrate`` rejects a high reprojection
-    error: it says how far, and which way, the board has moved, so the station file can be fixed.
-    The default tolerances sit well above the per-marker solve error measured at ~1 m (see
-    ``benchmarks/bench_markers.py``).
+    Use it after moving things on the station, or when ``calibrate`` refuses a moved board: it
+    says how far, and which way, the board has moved, so it can be put back or the station file
+    fixed. The check is in-plane (xy offset and yaw): a board slides and turns on the table.
 
     Args:
         image: the camera's IR/colour image, uint8, size matching ``intrinsics``.
@@ -631,60 +720,13 @@ def check_layout(
         InputError, ConfigError: as for ``calibrate``.
     """
     _check_image(image, intrinsics, "check_layout")
-    corners = detect_markers(image, markers.dictionary)
-    missing = [m.id for m in (markers.board, markers.base) if m.id not in corners]
-    if missing:
-        raise PerceptionError(
-            _MISSING_MSG.format(
-                ids=" and ".join(map(str, missing)), a=markers.board.id, b=markers.base.id
-            )
-            + " (check_layout needs both)"
-        )
-    T_cam_boardmarker, _ = solve_pose(
-        _local_corners(markers.board.size_m),
-        corners[markers.board.id],
+    return layout_from_corners(
+        detect_markers(image, markers.dictionary),
         intrinsics,
-    )
-    T_cam_world, _ = solve_pose(
-        marker_corners_m(markers.base), corners[markers.base.id], intrinsics
-    )
-    T_boardmarker_board = invert(marker_transform(markers.board))
-    T_world_board = invert(T_cam_world) @ T_cam_boardmarker @ T_boardmarker_board
-    T_world_board = check_transform(T_world_board, "measured T_world_board")
-    T_cfg = T_world_board_from_config(board)
-    offset = T_world_board[:3, 3] - T_cfg[:3, 3]
-    x_meas = T_world_board[:3, 0]
-    yaw = float(np.degrees(np.arctan2(x_meas[1], x_meas[0]))) - board.yaw_deg
-    yaw = (yaw + 180.0) % 360.0 - 180.0
-    tilt = float(np.degrees(np.arccos(np.clip(T_world_board[2, 2], -1.0, 1.0))))
-
-    world = _world_corners(markers, T_cfg)
-    obj = np.vstack([world[m.id] for m in (markers.board, markers.base)])
-    img = np.vstack([corners[m.id] for m in (markers.board, markers.base)])
-    T_cam_world_joint, _ = solve_pose(obj, img, intrinsics)
-    r, _ = cv2.Rodrigues(T_cam_world_joint[:3, :3])
-    t = T_cam_world_joint[:3, 3]
-    per_marker = {
-        m.id: _rms(world[m.id], corners[m.id], r, t, intrinsics.K)
-        for m in (markers.board, markers.base)
-    }
-    xy = float(np.hypot(offset[0], offset[1]))
-    moved = xy > tolerance_m or abs(yaw) > tolerance_deg
-    what = "has MOVED" if moved else "matches the station file"
-    message = (
-        f"board {what}: offset ({offset[0] * 1e3:+.1f}, {offset[1] * 1e3:+.1f}) mm, "
-        f"yaw {yaw:+.2f} deg (tolerance {tolerance_m * 1e3:.0f} mm, {tolerance_deg:.1f} deg)"
-    )
-    if moved:
-        message += "; update [board] origin_world_m / yaw_deg or put the board back"
-    return LayoutCheck(
-        T_world_board_measured=T_world_board,
-        offset_m=(float(offset[0]), float(offset[1]), float(offset[2])),
-        yaw_deg=yaw,
-        tilt_deg=tilt,
-        joint_reprojection_px=per_marker,
-        moved=moved,
-        message=message,
+        markers,
+        board,
+        tolerance_m=tolerance_m,
+        tolerance_deg=tolerance_deg,
     )
 
 

@@ -71,11 +71,15 @@ class DoughCloud:
         points_m: (N, 3) board-frame points, z measured above the fitted board plane.
         plane: the board plane fitted in the ROI (board frame, before levelling).
         n_roi_points: valid points in the ROI before plane removal.
+        viewpoint_m: the camera centre in the same coordinates as ``points_m`` (board xy, z above
+            the fitted plane), or None when unknown; ``perception.measure`` uses it to fill in
+            the part of the footprint the dough hides from the camera.
     """
 
     points_m: NDArray[np.float64]
     plane: Plane
     n_roi_points: int
+    viewpoint_m: tuple[float, float, float] | None = None
 
 
 @dataclass(frozen=True, eq=False)

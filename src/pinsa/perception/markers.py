@@ -4,8 +4,8 @@ The station has two square ArUco markers lying flat (paper 6; DESIGN.md 3): one 
 given in the board frame) and one beside the robot base (pose given in the world frame). With the
 station layout ``T_world_board`` known from the station file, both markers' eight corners are
 expressed in the world frame and the camera pose comes from a single ``cv2.solvePnP`` over all of
-them. The two markers are far apart (~0.7 m), which constrains the camera's rotation much better
-than the 8-10 cm of a single marker; ``benchmarks/bench_markers.py`` measures the gain.
+them. The two markers are far apart (~0.7 m), which constrains the camera pose better than the
+8-10 cm of a single marker: about 2x smaller median error in ``benchmarks/bench_markers.py``.
 
 Marker geometry and texture convention (the scene must texture the markers this way):
 
@@ -56,7 +56,8 @@ log = logging.getLogger(__name__)
 F64 = NDArray[np.float64]
 
 #: Default cap on the RMS corner reprojection error of a calibration. A clean solve leaves
-#: ~0.1-0.3 px; a board moved by 1 cm against its configured layout leaves several px.
+#: ~0.05-0.3 px; wrong intrinsics or marker sizes leave more. A moved board is NOT reliably
+#: caught by this (the joint pose absorbs most of a 3 cm move, ~1-2 px): the layout check is.
 MAX_REPROJECTION_PX = 2.0
 
 _MISSING_MSG = (
@@ -116,9 +117,11 @@ def marker_image(
     which the detector needs to find the square against a darker board or table. The returned
     image is therefore ``pixels + 2 * quiet_zone_px`` square, and a texture made from it must span
     ``size_m * image.shape[0] / pixels`` metres, centred on the marker centre, oriented as the
-    module docstring says (image ``+u`` along marker ``+x``, image up along ``+y``). Row 0 is the
-    top of the image: a renderer whose texture origin is the bottom-left (MuJoCo, OpenGL) needs
-    the rows flipped (``image[::-1]``) to keep image-up along ``+y``.
+    module docstring says (image ``+u`` along marker ``+x``, image up along ``+y``): row 0 is the
+    top of the image and lies towards the marker's ``+y``. In MuJoCo 4.0.1 this is what a
+    ``type="2d"`` texture (file or ``MjSpec`` array, rows as returned) on a ``plane`` geom of
+    half-size ``size_m * image.shape[0] / pixels / 2`` does with no flip, the geom's frame being
+    the marker frame (``tests/perception/test_markers_mujoco.py`` checks it).
 
     Args:
         dictionary: predefined dictionary name, e.g. ``"DICT_4X4_50"``.

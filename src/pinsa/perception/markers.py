@@ -130,7 +130,8 @@ def marker_image(
             (6 for 4x4 with a 1-bit border) gives equal cells.
         border_bits: width of the black border in cells (the detector expects 1).
         quiet_zone_px: width of the white margin; ``None`` gives one cell, ``pixels`` divided by
-            the number of cells, rounded up.
+            the number of cells, rounded up. Keep it at least half a cell: the edge refinement
+            of ``detect_markers`` reads half a cell outside the black square.
 
     Returns:
         (N, N) uint8 image, 0 = black, 255 = white.
@@ -285,6 +286,7 @@ def _refine_on_edges(gray: NDArray[np.uint8], corners: F64, cells: int, passes: 
     for _ in range(passes):
         lines = [_fit_edge(img, c[k], c[(k + 1) % 4], c.mean(axis=0), cells) for k in range(4)]
         if any(line is None for line in lines):
+            log.debug("edge refinement: an edge has too little contrast; kept cornerSubPix")
             return corners
         new = np.empty_like(c)
         for k in range(4):
@@ -294,8 +296,9 @@ def _refine_on_edges(gray: NDArray[np.uint8], corners: F64, cells: int, passes: 
                 return corners
             new[k] = np.linalg.solve(A, [d1, d2])
         c = new
-    side = min(_perimeter(corners) / 4.0, 1e9)
-    if np.max(np.linalg.norm(c - corners, axis=1)) > max(2.0, 0.1 * side):
+    moved_px = float(np.max(np.linalg.norm(c - corners, axis=1)))
+    if moved_px > max(2.0, 0.1 * _perimeter(corners) / 4.0):
+        log.debug("edge refinement moved a corner %.1f px; kept cornerSubPix corners", moved_px)
         return corners
     return c
 

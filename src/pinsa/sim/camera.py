@@ -1,12 +1,268 @@
-"""Simulated Azure Kinect class depth camera (noise model, MuJoCo rendering)."""
+"""Simulated Azure Kinect class depth camera: MuJoCo depth and IR-like renders plus a noise model.
+
+The camera renders the scene's ``depth_camera`` (intrinsics and pose from ``[camera]``) headless
+with ``mujoco.Renderer``: a depth pass (metric z-depth, MuJoCo's reverse-z buffer undone by the
+renderer) and a colour pass turned grey as the IR image (the headlight sits at the camera, as
+the Kinect's IR illuminator does). ``DepthNoise`` (``[noise]``) then applies, per frame and
+seeded:
+
+1. Gaussian depth noise ``sigma(z) = sigma_m_at_1m * (z / 1 m) ** sigma_exponent`` (time-of-
+   flight noise grows with distance; ~1.5 mm at 1 m by default).
+2. Quantisation to ``quantize_m`` (the Kinect reports integer millimetres).
+3. Flying pixels: at depth edges (3x3 neighbourhood spanning more than ``edge_threshold_m``) a
+   fraction of pixels report a depth mixed between the near and far side, as ToF pixels that
+   see both do.
+4. Invalid pixels: out of the operating range, plus a random ``invalid_fraction``, report 0.
+
+``average_frames`` > 1 averages that many noisy frames (each valid sample counted; a pixel is
+invalid only when no frame saw it) and costs that many frame periods on the clock. The output
+follows pyk4a: depth along the optical axis and an (H, W, 3) cloud in the OpenCV camera frame
+back-projected with the intrinsics, 0 where invalid.
+"""
 
 from __future__ import annotations
 
 from dataclasses import dataclass
 
+import numpy as np
+from numpy.typing import NDArray
+
+from pinsa.config import CameraConfig
+from pinsa.errors import HardwareError
+from pinsa.station.base import Camera, SimClock
+from pinsa.types import Frame, Intrinsics
+
+F32 = NDArray[np.float32]
+
 
 @dataclass(frozen=True)
 class DepthNoise:
-    """Placeholder: the scene helper replaces this module."""
+    """Noise of the simulated depth camera (station file section ``[noise]``).
+
+    Attributes:
+        sigma_m_at_1m: depth noise standard deviation at 1 m.
+        sigma_exponent: how sigma grows with depth, ``sigma ~ z ** sigma_exponent``.
+        quantize_m: depth quantum (Kinect: 1 mm); 0 keeps the rendered float depth.
+        invalid_fraction: fraction of pixels randomly reported invalid (depth 0).
+        flying_pixel_fraction: fraction of depth-edge pixels given a mixed depth.
+        edge_threshold_m: a 3x3 neighbourhood spanning more depth than this is a depth edge.
+        min_range_m: nearer returns are invalid (NFOV unbinned: 0.5 m).
+        max_range_m: farther returns are invalid (NFOV unbinned: 3.86 m).
+        average_frames: noisy frames averaged per capture.
+        ir_sigma: Gaussian noise of the IR image, grey levels.
+    """
 
     sigma_m_at_1m: float = 0.0015
+    sigma_exponent: float = 2.0
+    quantize_m: float = 0.001
+    invalid_fraction: float = 0.001
+    flying_pixel_fraction: float = 0.5
+    edge_threshold_m: float = 0.03
+    min_range_m: float = 0.5
+    max_range_m: float = 3.86
+    average_frames: int = 1
+    ir_sigma: float = 1.5
+
+    def validate(self) -> None:
+        """Check the values are physically meaningful."""
+        if self.sigma_m_at_1m < 0 or self.quantize_m < 0 or self.ir_sigma < 0:
+            raise ValueError("sigma_m_at_1m, quantize_m and ir_sigma must be >= 0")
+        if not (0.0 <= self.invalid_fraction < 1.0 and 0.0 <= self.flying_pixel_fraction <= 1.0):
+            raise ValueError(
+                "invalid_fraction must be in [0, 1) and flying_pixel_fraction in [0, 1]"
+            )
+        if self.edge_threshold_m <= 0:
+            raise ValueError("edge_threshold_m must be > 0")
+        if not (0.0 <= self.min_range_m < self.max_range_m):
+            raise ValueError("need 0 <= min_range_m < max_range_m")
+        if self.average_frames < 1:
+            raise ValueError("average_frames must be >= 1")
+
+    @staticmethod
+    def none() -> DepthNoise:
+        """An ideal sensor: exact depth, no invalid or flying pixels (tests, references)."""
+        return DepthNoise(
+            sigma_m_at_1m=0.0,
+            quantize_m=0.0,
+            invalid_fraction=0.0,
+            flying_pixel_fraction=0.0,
+            ir_sigma=0.0,
+        )
+
+    def sigma_m(self, depth_m: NDArray[np.floating]) -> NDArray[np.float64]:
+        """Depth noise standard deviation at each depth."""
+        return self.sigma_m_at_1m * np.power(np.asarray(depth_m, dtype=float), self.sigma_exponent)
+
+    def apply(self, depth_m: NDArray[np.floating], rng: np.random.Generator) -> F32:
+        """Turn one exact depth image into what the sensor reports (see module docstring).
+
+        Args:
+            depth_m: (H, W) exact z-depth, metres (any value outside the range is invalid).
+            rng: the camera's generator.
+
+        Returns:
+            (H, W) float32 depth, 0 where invalid.
+        """
+        z = np.asarray(depth_m, dtype=float)
+        in_range = (z >= self.min_range_m) & (z <= self.max_range_m)
+        near, far, edge = _edges(z, in_range, self.edge_threshold_m)
+        total = np.zeros_like(z)
+        count = np.zeros(z.shape, dtype=np.int32)
+        for _ in range(self.average_frames):
+            zk = z + self.sigma_m(z) * rng.standard_normal(z.shape)
+            if self.flying_pixel_fraction > 0 and edge.any():
+                fly = edge & (rng.random(z.shape) < self.flying_pixel_fraction)
+                mix = rng.random(z.shape)
+                zk = np.where(fly, near + mix * (far - near), zk)
+            if self.quantize_m > 0:
+                zk = np.round(zk / self.quantize_m) * self.quantize_m
+            ok = (zk >= self.min_range_m) & (zk <= self.max_range_m) & in_range
+            if self.invalid_fraction > 0:
+                ok &= rng.random(z.shape) >= self.invalid_fraction
+            total += np.where(ok, zk, 0.0)
+            count += ok
+        out = np.where(count > 0, total / np.maximum(count, 1), 0.0)
+        return out.astype(np.float32)
+
+
+def _edges(
+    z: NDArray[np.float64], valid: NDArray[np.bool_], threshold_m: float
+) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.bool_]]:
+    """3x3 nearest and farthest valid depth around each pixel, and where they differ a lot."""
+    from scipy.ndimage import maximum_filter, minimum_filter
+
+    big = np.where(valid, z, np.inf)
+    small = np.where(valid, z, -np.inf)
+    near = minimum_filter(big, size=3, mode="nearest")
+    far = maximum_filter(small, size=3, mode="nearest")
+    edge = valid & np.isfinite(near) & np.isfinite(far) & (far - near > threshold_m)
+    return np.where(edge, near, z), np.where(edge, far, z), edge
+
+
+def backproject(depth_m: NDArray[np.floating], intrinsics: Intrinsics) -> F32:
+    """(H, W, 3) OpenCV camera-frame points from z-depth, 0 where the depth is 0."""
+    h, w = intrinsics.height, intrinsics.width
+    u = (np.arange(w, dtype=np.float64) - intrinsics.cx) / intrinsics.fx
+    v = (np.arange(h, dtype=np.float64) - intrinsics.cy) / intrinsics.fy
+    z = np.asarray(depth_m, dtype=np.float64)
+    pts = np.empty((h, w, 3), dtype=np.float32)
+    pts[..., 0] = u[None, :] * z
+    pts[..., 1] = v[:, None] * z
+    pts[..., 2] = z
+    return pts
+
+
+def intrinsics_of(cam: CameraConfig) -> Intrinsics:
+    """The ``Intrinsics`` of a ``[camera]`` section."""
+    return Intrinsics(cam.width, cam.height, cam.fx, cam.fy, cam.cx, cam.cy)
+
+
+class SimCamera(Camera):
+    """The depth camera of the simulated station, rendering a ``SimScene``.
+
+    Args:
+        scene: the station scene (``pinsa.sim.scene.SimScene``); the camera renders its state.
+        camera: the ``[camera]`` section (resolution, intrinsics, frame rate).
+        noise: the ``[noise]`` section.
+        clock: the station clock; each frame advances it by ``1 / fps``.
+        rng: the camera's own generator (noise).
+    """
+
+    def __init__(
+        self,
+        scene: object,
+        camera: CameraConfig,
+        noise: DepthNoise,
+        clock: SimClock,
+        rng: np.random.Generator,
+    ) -> None:
+        super().__init__()
+        from pinsa.sim.scene import SimScene
+
+        if not isinstance(scene, SimScene):
+            raise TypeError("SimCamera needs a pinsa.sim.scene.SimScene")
+        self.scene = scene
+        self.camera_cfg = camera
+        self.noise = noise
+        self.clock = clock
+        self.rng = rng
+        self.intrinsics = intrinsics_of(camera)
+        self._renderer: object | None = None
+        self._uploaded_version = -1
+
+    def _connect(self) -> None:
+        import os
+
+        import mujoco
+
+        try:
+            self._renderer = mujoco.Renderer(
+                self.scene.model, height=self.camera_cfg.height, width=self.camera_cfg.width
+            )
+        except Exception as exc:  # GL backends fail with many exception types
+            gl = os.environ.get("MUJOCO_GL", "")
+            first = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
+            raise HardwareError(
+                f"SimCamera: cannot start MuJoCo's OpenGL context (MUJOCO_GL={gl!r}: {first}); "
+                "set MUJOCO_GL=egl (headless GPU/EGL) before Python starts"
+            ) from None
+        # The renderer's context was built from the model as it is now.
+        self._uploaded_version = self.scene.hfield_version
+
+    def _close(self) -> None:
+        r = self._renderer
+        self._renderer = None
+        if r is not None:
+            r.close()  # type: ignore[attr-defined]
+
+    def _sync_hfield(self) -> None:
+        """Upload the dough hfield to the GL context when the scene rewrote it."""
+        import mujoco
+
+        if self._uploaded_version == self.scene.hfield_version:
+            return
+        r = self._renderer
+        # mujoco.Renderer keeps its GL and mjr contexts private; the upload needs both.
+        gl = getattr(r, "_gl_context", None)
+        ctx = getattr(r, "_mjr_context", None)
+        if ctx is None:
+            raise HardwareError("SimCamera: the renderer has no MuJoCo render context")
+        if gl is not None:
+            gl.make_current()
+        mujoco.mjr_uploadHField(self.scene.model, ctx, self.scene.hfield_id)
+        self._uploaded_version = self.scene.hfield_version
+
+    def render_exact(self) -> tuple[NDArray[np.float32], NDArray[np.uint8]]:
+        """Noise-free z-depth (metres, far plane where nothing is hit) and RGB of the scene now.
+
+        Raises:
+            HardwareError: the camera is not connected.
+        """
+        r = self._renderer
+        if r is None:
+            raise HardwareError("SimCamera: render before connect()")
+        self._sync_hfield()
+        r.update_scene(self.scene.data, camera=self.scene.camera_id)  # type: ignore[attr-defined]
+        r.enable_depth_rendering()  # type: ignore[attr-defined]
+        depth = np.array(r.render(), dtype=np.float32)  # type: ignore[attr-defined]
+        r.disable_depth_rendering()  # type: ignore[attr-defined]
+        rgb = np.array(r.render(), dtype=np.uint8)  # type: ignore[attr-defined]
+        return depth, rgb
+
+    def _capture(self, timeout_s: float) -> Frame:
+        import cv2
+
+        depth_true, rgb = self.render_exact()
+        depth = self.noise.apply(depth_true, self.rng)
+        grey = cv2.cvtColor(rgb, cv2.COLOR_RGB2GRAY).astype(np.float64)
+        if self.noise.ir_sigma > 0:
+            grey += self.noise.ir_sigma * self.rng.standard_normal(grey.shape)
+        image = np.clip(np.rint(grey), 0, 255).astype(np.uint8)
+        self.clock.advance(self.noise.average_frames / self.camera_cfg.fps)
+        return Frame(
+            depth_m=depth,
+            points_m=backproject(depth, self.intrinsics),
+            image=image,
+            intrinsics=self.intrinsics,
+            timestamp_s=self.clock.now_s(),
+        )

@@ -1,12 +1,513 @@
-"""Simulated A0509-class arm: inverse kinematics, jerk-limited trajectories, timing profiles."""
+"""Simulated A0509-class arm: jerk-limited trajectories, timing profiles and the press primitive.
+
+The arm is an ideal positioner (paper 3.2): a press is planned completely before anything moves,
+then the MuJoCo arm is posed at the trajectory's key poses, the station clock advances by the
+trajectory time and the dough model is pressed where the TCP really is.
+
+Press primitive (paper 3.2): *reach* (a time-optimal, jerk-limited joint-space move with
+``ruckig`` from the current pose to the approach pose above the point), *press* (a straight
+vertical line down until the TCP touches the board, ruckig on the path length, inverse
+kinematics at samples along it), *clear* (the same line back up). Home is a joint-space move.
+Every trajectory is sampled before moving: joints inside their limits, TCP never below the board
+(estimated frame, beyond the envelope's tolerance), joint speeds within the profile's limits (a
+too-fast Cartesian line is slowed down by time scaling, as a controller would), and the TCP
+speed within the cobot's Cartesian limit. IK failure, a joint limit or the board violated
+raise ``SafetyError`` with nothing moved.
+
+Timing profiles (``timing_profile``):
+
+- ``measured``: the A0509's limits (J1-J3 180 deg/s, J4-J6 360 deg/s, TCP 1.0 m/s; accelerations
+  and jerks are not published, the defaults reach full speed in 0.5 s), no command overhead, and
+  processing charged as measured (``SimClock(processing_s=None)``).
+- ``paper``: calibrated to the paper's Table 1. A least-squares fit of ``T = a N_a + b N_scans``
+  over Greedy (30 presses, 30 scans, 237 s), NN-Greedy (32, 16, 183 s) and Greedy-random (40, 20,
+  228 s) gives a = 3.51 s per press and b = 4.39 s per scan (``table1_fit``; Human-like, whose
+  scan count the paper does not give, fits with a near-zero scan term: its short hops between
+  neighbouring spine points make its presses quicker). The paper profile runs the arm at a speed
+  override (``paper_speed_fraction`` of the joint limits), presses at ``paper_cartesian_speed_m_s``
+  and charges a fixed settle/handshake time per motion command (``paper_motion_overhead_s``):
+  with the defaults a press from Home to the middle of the workspace takes ~3.5 s, and Home +
+  one frame + the fixed scan latency ``paper_scan_latency_s`` (capture and processing, charged by
+  ``SimClock(processing_s=...)``) ~4.4 s. ``benchmarks/bench_station.py`` reports both; a test
+  keeps them within 10 % of the fit.
+"""
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+from numpy.typing import NDArray
+from ruckig import InputParameter, Result, Ruckig, Trajectory
+
+from pinsa.errors import ConfigError, InputError, SafetyError
+from pinsa.geometry import apply, invert
+from pinsa.sim.kinematics import Kinematics, hand_rotation
+from pinsa.sim.scene import JOINT_LIMITS_DEG
+from pinsa.station.base import Robot, SimClock
+from pinsa.station.safety import SafetyEnvelope
+from pinsa.types import MotionResult, PressPoint, PressResult
+
+F64 = NDArray[np.float64]
+
+PROFILES = ("paper", "measured")
+
+#: Paper Table 1: (presses N_a, scans, total time s) of Greedy, NN-Greedy and Greedy-random.
+TABLE1_ROWS = ((30, 30, 237.0), (32, 16, 183.0), (40, 20, 228.0))
+
+
+def table1_fit() -> tuple[float, float]:
+    """Least-squares ``(a, b)`` of ``T = a N_a + b N_scans`` over the paper's Table 1 rows.
+
+    Example:
+        >>> a, b = table1_fit()
+        >>> round(a, 2), round(b, 2)
+        (3.51, 4.39)
+    """
+    rows = np.array(TABLE1_ROWS, dtype=float)
+    sol = np.linalg.lstsq(rows[:, :2], rows[:, 2], rcond=None)[0]
+    return float(sol[0]), float(sol[1])
 
 
 @dataclass(frozen=True)
 class RobotConfig:
-    """Placeholder: the scene helper replaces this module."""
+    """The arm, its Home and its timing (station file section ``[robot]``).
 
+    Attributes:
+        home_joints_deg: Home pose; the camera sees the board, the dough and both markers.
+        approach_height_m: TCP height above the board for reach and clear.
+        joint_limits_deg: (min, max) per joint (A0509 datasheet).
+        joint_speed_deg_s: joint speed limits (A0509: 180 J1-J3, 360 J4-J6).
+        joint_accel_deg_s2: joint acceleration limits (not published; full speed in 0.5 s).
+        joint_jerk_deg_s3: joint jerk limits.
+        cartesian_speed_m_s: TCP speed limit (A0509: 1.0 m/s), also enforced on joint moves.
+        cartesian_accel_m_s2: TCP acceleration along a line.
+        cartesian_jerk_m_s3: TCP jerk along a line.
+        measured_motion_overhead_s: fixed time per motion command, ``measured`` profile.
+        paper_speed_fraction: speed override of the ``paper`` profile (joint speed and
+            acceleration limits scaled by it, jerk by its square).
+        paper_cartesian_speed_m_s: press/clear speed of the ``paper`` profile.
+        paper_cartesian_accel_m_s2: press/clear acceleration of the ``paper`` profile.
+        paper_motion_overhead_s: settle/handshake time per motion command (``paper``).
+        paper_scan_latency_s: fixed capture + processing time per scan (``paper``).
+        path_samples: samples per trajectory segment for the pre-motion checks.
+    """
+
+    home_joints_deg: tuple[float, ...] = (0.0, -40.0, 132.0, 0.0, 88.0, 0.0)
     approach_height_m: float = 0.10
+    joint_limits_deg: tuple[tuple[float, float], ...] = JOINT_LIMITS_DEG
+    joint_speed_deg_s: tuple[float, ...] = (180.0, 180.0, 180.0, 360.0, 360.0, 360.0)
+    joint_accel_deg_s2: tuple[float, ...] = (360.0, 360.0, 360.0, 720.0, 720.0, 720.0)
+    joint_jerk_deg_s3: tuple[float, ...] = (3600.0, 3600.0, 3600.0, 7200.0, 7200.0, 7200.0)
+    cartesian_speed_m_s: float = 1.0
+    cartesian_accel_m_s2: float = 2.0
+    cartesian_jerk_m_s3: float = 20.0
+    measured_motion_overhead_s: float = 0.0
+    paper_speed_fraction: float = 0.5
+    paper_cartesian_speed_m_s: float = 0.25
+    paper_cartesian_accel_m_s2: float = 1.0
+    paper_motion_overhead_s: float = 0.2
+    paper_scan_latency_s: float = 2.70
+    path_samples: int = 12
+
+    def validate(self) -> None:
+        """Check shapes, signs and the cobot's hardware limits."""
+        six = (
+            self.home_joints_deg,
+            self.joint_speed_deg_s,
+            self.joint_accel_deg_s2,
+            self.joint_jerk_deg_s3,
+        )
+        if any(len(v) != 6 for v in six) or len(self.joint_limits_deg) != 6:
+            raise ValueError(
+                "home_joints_deg, joint_limits_deg, joint_speed_deg_s, joint_accel_deg_s2 and "
+                "joint_jerk_deg_s3 need 6 values (one per joint)"
+            )
+        for k, (lo, hi) in enumerate(self.joint_limits_deg):
+            if not lo < hi:
+                raise ValueError(f"joint_limits_deg[{k}]: min must be < max")
+            if not lo <= self.home_joints_deg[k] <= hi:
+                raise ValueError(f"home_joints_deg[{k}] = {self.home_joints_deg[k]} is outside")
+        if any(v <= 0 for v in (*self.joint_speed_deg_s, *self.joint_accel_deg_s2)):
+            raise ValueError("joint speed and acceleration limits must be > 0")
+        if any(v <= 0 for v in self.joint_jerk_deg_s3):
+            raise ValueError("joint jerk limits must be > 0")
+        if any(v > h for v, h in zip(self.joint_speed_deg_s, A0509_JOINT_SPEED_DEG_S, strict=True)):
+            raise ValueError(
+                f"joint_speed_deg_s exceeds the A0509's limits {A0509_JOINT_SPEED_DEG_S}"
+            )
+        if not 0 < self.cartesian_speed_m_s <= A0509_TCP_SPEED_M_S:
+            raise ValueError(f"cartesian_speed_m_s must be in (0, {A0509_TCP_SPEED_M_S}] m/s")
+        if self.cartesian_accel_m_s2 <= 0 or self.cartesian_jerk_m_s3 <= 0:
+            raise ValueError("cartesian_accel_m_s2 and cartesian_jerk_m_s3 must be > 0")
+        if not 0.0 < self.paper_speed_fraction <= 1.0:
+            raise ValueError("paper_speed_fraction must be in (0, 1]")
+        if not 0 < self.paper_cartesian_speed_m_s <= self.cartesian_speed_m_s:
+            raise ValueError("paper_cartesian_speed_m_s must be in (0, cartesian_speed_m_s]")
+        if self.paper_cartesian_accel_m_s2 <= 0:
+            raise ValueError("paper_cartesian_accel_m_s2 must be > 0")
+        if min(self.measured_motion_overhead_s, self.paper_motion_overhead_s) < 0:
+            raise ValueError("motion overheads must be >= 0")
+        if self.paper_scan_latency_s < 0:
+            raise ValueError("paper_scan_latency_s must be >= 0")
+        if not 0.02 <= self.approach_height_m <= 0.3:
+            raise ValueError("approach_height_m must be in [0.02, 0.3] m")
+        if self.path_samples < 2:
+            raise ValueError("path_samples must be >= 2")
+
+
+#: A0509 datasheet limits the configurable speeds may not exceed.
+A0509_JOINT_SPEED_DEG_S = (180.0, 180.0, 180.0, 360.0, 360.0, 360.0)
+A0509_TCP_SPEED_M_S = 1.0
+
+
+@dataclass(frozen=True)
+class TimingProfile:
+    """The limits and fixed times one timing profile runs the arm with.
+
+    Attributes:
+        name: ``paper`` or ``measured``.
+        joint_speed_rad_s, joint_accel_rad_s2, joint_jerk_rad_s3: per-joint limits.
+        cartesian_speed_m_s, cartesian_accel_m_s2, cartesian_jerk_m_s3: press/clear limits.
+        tcp_speed_limit_m_s: the cobot's TCP speed limit, enforced on every motion.
+        motion_overhead_s: fixed time charged per motion command.
+        scan_latency_s: fixed processing time per scan, or ``None`` to charge it as measured.
+    """
+
+    name: str
+    joint_speed_rad_s: tuple[float, ...]
+    joint_accel_rad_s2: tuple[float, ...]
+    joint_jerk_rad_s3: tuple[float, ...]
+    cartesian_speed_m_s: float
+    cartesian_accel_m_s2: float
+    cartesian_jerk_m_s3: float
+    tcp_speed_limit_m_s: float
+    motion_overhead_s: float
+    scan_latency_s: float | None
+
+
+def timing_profile(cfg: RobotConfig, name: str) -> TimingProfile:
+    """The named timing profile of a robot config.
+
+    Raises:
+        ConfigError: unknown profile name (the message lists the known ones).
+    """
+    rad = math.radians
+    if name == "measured":
+        return TimingProfile(
+            name=name,
+            joint_speed_rad_s=tuple(rad(v) for v in cfg.joint_speed_deg_s),
+            joint_accel_rad_s2=tuple(rad(v) for v in cfg.joint_accel_deg_s2),
+            joint_jerk_rad_s3=tuple(rad(v) for v in cfg.joint_jerk_deg_s3),
+            cartesian_speed_m_s=cfg.cartesian_speed_m_s,
+            cartesian_accel_m_s2=cfg.cartesian_accel_m_s2,
+            cartesian_jerk_m_s3=cfg.cartesian_jerk_m_s3,
+            tcp_speed_limit_m_s=cfg.cartesian_speed_m_s,
+            motion_overhead_s=cfg.measured_motion_overhead_s,
+            scan_latency_s=None,
+        )
+    if name == "paper":
+        f = cfg.paper_speed_fraction
+        ratio = cfg.paper_cartesian_accel_m_s2 / cfg.cartesian_accel_m_s2
+        return TimingProfile(
+            name=name,
+            joint_speed_rad_s=tuple(rad(v) * f for v in cfg.joint_speed_deg_s),
+            joint_accel_rad_s2=tuple(rad(v) * f for v in cfg.joint_accel_deg_s2),
+            joint_jerk_rad_s3=tuple(rad(v) * f * f for v in cfg.joint_jerk_deg_s3),
+            cartesian_speed_m_s=cfg.paper_cartesian_speed_m_s,
+            cartesian_accel_m_s2=cfg.paper_cartesian_accel_m_s2,
+            cartesian_jerk_m_s3=cfg.cartesian_jerk_m_s3 * ratio,
+            tcp_speed_limit_m_s=cfg.cartesian_speed_m_s,
+            motion_overhead_s=cfg.paper_motion_overhead_s,
+            scan_latency_s=cfg.paper_scan_latency_s,
+        )
+    raise ConfigError(f"unknown timing profile {name!r}; known profiles: {', '.join(PROFILES)}")
+
+
+@dataclass(frozen=True, eq=False)
+class Segment:
+    """One planned motion, sampled: what the arm will do and how long it takes.
+
+    Attributes:
+        name: ``reach``, ``press``, ``clear`` or ``home``.
+        duration_s: motion time (without the command overhead).
+        times_s: (N,) sample times from 0 to ``duration_s``.
+        q_rad: (N, 6) joint angles at the samples.
+        tcp_world_m: (N, 3) TCP positions at the samples.
+    """
+
+    name: str
+    duration_s: float
+    times_s: F64
+    q_rad: F64
+    tcp_world_m: F64 = field(repr=False)
+
+    def reversed(self, name: str) -> Segment:
+        """The same path run backwards (``clear`` is ``press`` reversed)."""
+        return Segment(
+            name,
+            self.duration_s,
+            self.duration_s - self.times_s[::-1],
+            self.q_rad[::-1],
+            self.tcp_world_m[::-1],
+        )
+
+
+def _ruckig(
+    start: F64, goal: F64, v: tuple[float, ...], a: tuple[float, ...], j: tuple[float, ...]
+) -> Trajectory:
+    """A time-optimal, jerk-limited rest-to-rest trajectory (all DOFs finish together)."""
+    n = len(start)
+    inp = InputParameter(n)
+    inp.current_position = [float(x) for x in start]
+    inp.current_velocity = [0.0] * n
+    inp.current_acceleration = [0.0] * n
+    inp.target_position = [float(x) for x in goal]
+    inp.target_velocity = [0.0] * n
+    inp.target_acceleration = [0.0] * n
+    inp.max_velocity = list(v)
+    inp.max_acceleration = list(a)
+    inp.max_jerk = list(j)
+    traj = Trajectory(n)
+    result = Ruckig(n).calculate(inp, traj)
+    if result not in (Result.Working, Result.Finished):
+        raise SafetyError(f"trajectory generation failed ({result}); nothing moved")
+    return traj
+
+
+class SimRobot(Robot):
+    """The simulated arm: plans, checks, then poses the MuJoCo arm and presses the dough.
+
+    Args:
+        scene: the station scene (``pinsa.sim.scene.SimScene``).
+        config: the ``[robot]`` section.
+        profile: the timing profile.
+        envelope: the safety envelope (workspace, approach height, reach).
+        clock: the station clock, advanced by every motion.
+        dough: the dough model (``pinsa.sim.dough.Dough``), pressed at the TCP's true xy.
+    """
+
+    def __init__(
+        self,
+        scene: object,
+        config: RobotConfig,
+        profile: TimingProfile,
+        envelope: SafetyEnvelope,
+        clock: SimClock,
+        dough: object,
+    ) -> None:
+        super().__init__(envelope)
+        from pinsa.sim.scene import SimScene
+
+        if not isinstance(scene, SimScene):
+            raise TypeError("SimRobot needs a pinsa.sim.scene.SimScene")
+        if abs(envelope.approach_height_m - config.approach_height_m) > 1e-12:
+            raise ConfigError(
+                "[robot] approach_height_m differs from the safety envelope's approach height"
+            )
+        self.scene = scene
+        self.config = config
+        self.profile = profile
+        self.clock = clock
+        self.dough = dough
+        self.kin = Kinematics(
+            scene.model, scene.tcp_site_id, scene.qpos_adr, scene.joint_limits_rad
+        )
+        self.q_home = np.radians(np.asarray(config.home_joints_deg, dtype=float))
+        if not self.kin.within_limits(self.q_home):
+            raise ConfigError("[robot] home_joints_deg lies outside joint_limits_deg")
+        self.last_plan: tuple[Segment, ...] = ()
+        self.presses_done = 0
+        scene.set_joints(self.q_home)
+
+    # -- lifecycle ------------------------------------------------------------------------------
+
+    def _connect(self) -> None:
+        """Nothing to open in the simulator."""
+
+    def _close(self) -> None:
+        """Nothing to release in the simulator."""
+
+    @property
+    def at_home(self) -> bool:
+        """Whether the arm is at Home (within a micro-radian)."""
+        return bool(np.allclose(self.scene.joints_rad, self.q_home, atol=1e-6, rtol=0.0))
+
+    @property
+    def joints_rad(self) -> F64:
+        """The arm's joint angles now."""
+        return self.scene.joints_rad
+
+    def tcp_world(self) -> tuple[F64, F64]:
+        """The TCP's world position and orientation now."""
+        return self.scene.tcp_world()
+
+    # -- planning -------------------------------------------------------------------------------
+
+    def _ik(self, p_world: F64, yaw_world_rad: float, seed: F64, what: str) -> F64:
+        res = self.kin.solve(p_world, hand_rotation(yaw_world_rad), seed)
+        if not res.ok:
+            # A second start from Home gets the arm out of a poor local configuration.
+            alt = self.kin.solve(p_world, hand_rotation(yaw_world_rad), self.q_home)
+            if alt.ok:
+                return alt.q_rad
+            raise SafetyError(
+                f"{what}: no joint solution inside the joint limits for TCP "
+                f"({p_world[0]:.3f}, {p_world[1]:.3f}, {p_world[2]:.3f}) m world, yaw "
+                f"{math.degrees(yaw_world_rad):.0f} deg (residual {res.position_error_m * 1e3:.1f}"
+                " mm); out of the arm's reach, nothing moved"
+            )
+        return res.q_rad
+
+    def _tcp_path(self, q: F64) -> F64:
+        return np.array([self.kin.fk(qk)[0] for qk in q])
+
+    def _joint_segment(self, name: str, q0: F64, q1: F64) -> Segment:
+        """A joint-space move, slowed uniformly if the TCP would exceed its speed limit."""
+        p = self.profile
+        if np.allclose(q0, q1, atol=1e-12):
+            z = np.zeros(1)
+            return Segment(name, 0.0, z, q0[None, :].copy(), self.kin.fk(q0)[0][None, :])
+        traj = _ruckig(q0, q1, p.joint_speed_rad_s, p.joint_accel_rad_s2, p.joint_jerk_rad_s3)
+        T = float(traj.duration)
+        n = max(self.config.path_samples, 2)
+        t = np.linspace(0.0, T, n)
+        q = np.array([traj.at_time(float(tk))[0] for tk in t])
+        qd = np.array([traj.at_time(float(tk))[1] for tk in t])
+        tcp = self._tcp_path(q)
+        # TCP speed = |J_v qdot| at the samples; a uniform time scale k divides it by k.
+        v_tcp = max(
+            float(np.linalg.norm(self.kin.jacobian(qk)[:3] @ qdk))
+            for qk, qdk in zip(q, qd, strict=True)
+        )
+        k = max(1.0, v_tcp / p.tcp_speed_limit_m_s)
+        return Segment(name, T * k, t * k, q, tcp)
+
+    def _line_segment(self, name: str, q0: F64, p0: F64, p1: F64, yaw_world_rad: float) -> Segment:
+        """A straight TCP line from the pose ``q0`` (at ``p0``) to ``p1``, orientation fixed."""
+        p = self.profile
+        length = float(np.linalg.norm(p1 - p0))
+        traj = _ruckig(
+            np.zeros(1),
+            np.array([length]),
+            (p.cartesian_speed_m_s,),
+            (p.cartesian_accel_m_s2,),
+            (p.cartesian_jerk_m_s3,),
+        )
+        T = float(traj.duration)
+        n = max(self.config.path_samples, 2)
+        t = np.linspace(0.0, T, n)
+        s = np.array([traj.at_time(float(tk))[0][0] for tk in t])
+        pts = p0[None, :] + (s / max(length, 1e-12))[:, None] * (p1 - p0)[None, :]
+        q = np.empty((n, 6))
+        seed = q0
+        for k, pk in enumerate(pts):
+            seed = self._ik(pk, yaw_world_rad, seed, f"{name} line")
+            q[k] = seed
+        # Joint speeds along the line (finite differences); slow down uniformly if any is over.
+        dq = np.abs(np.diff(q, axis=0)) / np.maximum(np.diff(t), 1e-12)[:, None]
+        ratio = float(np.max(dq / np.asarray(p.joint_speed_rad_s)[None, :]))
+        scale = max(1.0, ratio)
+        return Segment(name, T * scale, t * scale, q, pts)
+
+    def _check_segment(self, seg: Segment) -> None:
+        """Refuse a segment that leaves the joint limits or takes the TCP below the board."""
+        for q in seg.q_rad:
+            if not self.kin.within_limits(q):
+                raise SafetyError(
+                    f"{seg.name}: the motion would leave the joint limits; nothing moved"
+                )
+        T_board_world = invert(self.T_world_board) if self.T_world_board is not None else None
+        if T_board_world is None:
+            T_board_world = invert(self.scene.T_world_board)
+        z = apply(T_board_world, seg.tcp_world_m)[:, 2]
+        if float(z.min()) < -self.envelope.below_board_tol_m:
+            raise SafetyError(
+                f"{seg.name}: the TCP would go {-z.min() * 1e3:.1f} mm below the board; "
+                "nothing moved"
+            )
+
+    def plan_press(
+        self, approach_world: F64, bottom_world: F64, yaw_world_rad: float
+    ) -> tuple[Segment, Segment, Segment]:
+        """Plan and check reach, press and clear from the current pose (moves nothing).
+
+        Raises:
+            SafetyError: no IK solution, a joint limit or the board would be violated.
+        """
+        q_now = self.scene.joints_rad
+        q_app = self._ik(approach_world, yaw_world_rad, q_now, "reach")
+        reach = self._joint_segment("reach", q_now, q_app)
+        press = self._line_segment("press", q_app, approach_world, bottom_world, yaw_world_rad)
+        clear = press.reversed("clear")
+        for seg in (reach, press, clear):
+            self._check_segment(seg)
+        return reach, press, clear
+
+    def _duration(self, segments: tuple[Segment, ...]) -> float:
+        moving = [s for s in segments if s.duration_s > 0]
+        return sum(s.duration_s for s in moving) + self.profile.motion_overhead_s * len(moving)
+
+    # -- motion ---------------------------------------------------------------------------------
+
+    def _press(
+        self,
+        point: PressPoint,
+        approach_world: np.ndarray,
+        bottom_world: np.ndarray,
+        yaw_world_rad: float,
+    ) -> PressResult:
+        segments = self.plan_press(
+            np.asarray(approach_world, dtype=float),
+            np.asarray(bottom_world, dtype=float),
+            yaw_world_rad,
+        )
+        _reach, press, clear = segments
+        duration = self._duration(segments)
+        # The dough feels where the TCP really is at the bottom, through the TRUE board pose, so
+        # a calibration error moves the press on the dough.
+        p_tcp, R_tcp = self.kin.fk(press.q_rad[-1])
+        T_board_world = invert(self.scene.T_world_board)
+        xy = apply(T_board_world, p_tcp)[:2]
+        x_board = T_board_world[:3, :3] @ R_tcp[:, 0]
+        yaw_board = math.atan2(float(x_board[1]), float(x_board[0]))
+        try:
+            self.dough.press((float(xy[0]), float(xy[1])), yaw_board)  # type: ignore[attr-defined]
+        except InputError as exc:
+            # The simulated grid cannot hold where this press would push the dough: a limit of
+            # the simulation, reported as a failed press with nothing moved.
+            return PressResult(point=point, ok=False, duration_s=0.0, message=f"sim: {exc}")
+        # Everything checked and the dough pressed: move the arm through its key poses.
+        self.scene.set_joints(press.q_rad[-1])
+        self.scene.write_heights(self.dough.h_m)  # type: ignore[attr-defined]
+        self.scene.set_joints(clear.q_rad[-1])
+        self.clock.advance(duration)
+        self.last_plan = segments
+        self.presses_done += 1
+        return PressResult(point=point, ok=True, duration_s=duration)
+
+    def plan_home(self) -> Segment:
+        """Plan and check the joint move to Home (moves nothing)."""
+        seg = self._joint_segment("home", self.scene.joints_rad, self.q_home)
+        self._check_segment(seg)
+        return seg
+
+    def _home(self) -> MotionResult:
+        seg = self.plan_home()
+        duration = self._duration((seg,))
+        self.scene.set_joints(self.q_home)
+        self.clock.advance(duration)
+        self.last_plan = (seg,)
+        return MotionResult(ok=True, duration_s=duration)
+
+    def pose_at(self, q_rad: NDArray[np.floating]) -> None:
+        """Put the arm at ``q_rad`` without motion or time (pictures, occlusion checks).
+
+        Raises:
+            SafetyError: the pose lies outside the joint limits.
+        """
+        q = np.asarray(q_rad, dtype=float)
+        if q.shape != (6,) or not np.all(np.isfinite(q)) or not self.kin.within_limits(q):
+            raise SafetyError("pose_at: joints must be 6 finite values inside the limits")
+        self.scene.set_joints(q)

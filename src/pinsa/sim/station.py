@@ -1,0 +1,121 @@
+"""The simulated station: one MuJoCo scene shared by the depth camera, the arm and the dough.
+
+``build_sim_station`` is the embedded default station (DESIGN.md 4): it draws a random dough,
+writes the scene, and wires ``SimCamera``, ``SimRobot`` and a ``SimClock`` into the same
+``pinsa.station.base.Station`` the hardware uses, so the loop cannot tell them apart.
+
+::
+
+    Dough.random(cfg.dough, rng) --h_m--> SimScene (MuJoCo: arm, hand, board, markers, hfield)
+                                             |                 ^
+                      SimCamera.capture() <--+  render         |  pose + hfield rewrite
+                                                               |
+    SimRobot.press(point): IK + ruckig, checks --> dough.press(true TCP xy, yaw)
+    both advance the SimClock (1/fps per frame; trajectory time + command overhead)
+
+Example:
+    >>> import numpy as np
+    >>> from pinsa.config import StationConfig
+    >>> station = build_sim_station(StationConfig(), np.random.default_rng(0))
+    >>> station.robot.at_home, round(station.clock.now_s(), 3)
+    (True, 0.0)
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numpy.typing import NDArray
+
+from pinsa.config import StationConfig
+from pinsa.sim.camera import SimCamera
+from pinsa.sim.dough import Dough
+from pinsa.sim.robot import PROFILES, SimRobot, timing_profile
+from pinsa.sim.scene import SimScene
+from pinsa.station.base import SimClock, Station
+from pinsa.station.safety import SafetyEnvelope
+
+F64 = NDArray[np.float64]
+
+
+class SimStation(Station):
+    """A ``Station`` whose ``truth`` is the dough model, plus the simulator's true poses.
+
+    The true transforms are for reports and the calibration-accuracy benchmark only; the loop
+    decides from what the camera sees (it calibrates from the marker image).
+
+    Attributes:
+        scene: the MuJoCo scene (model, data, poses).
+        truth: the ``Dough`` being flattened.
+        timing: the timing profile's name.
+    """
+
+    camera: SimCamera
+    robot: SimRobot
+    clock: SimClock
+    truth: Dough
+
+    def __init__(
+        self,
+        camera: SimCamera,
+        robot: SimRobot,
+        clock: SimClock,
+        dough: Dough,
+        scene: SimScene,
+        timing: str,
+    ) -> None:
+        super().__init__(camera, robot, clock, truth=dough)
+        self.scene = scene
+        self.timing = timing
+
+    @property
+    def truth_T_world_board(self) -> F64:
+        """The board's true pose in the world (robot base) frame."""
+        return self.scene.T_world_board.copy()
+
+    @property
+    def truth_T_world_camera(self) -> F64:
+        """The camera's true OpenCV pose in the world frame."""
+        return self.scene.T_world_camera.copy()
+
+    @property
+    def truth_T_board_camera(self) -> F64:
+        """The camera's true OpenCV pose in the board frame."""
+        return self.scene.T_board_camera()
+
+
+def safety_envelope(cfg: StationConfig) -> SafetyEnvelope:
+    """The envelope of the station: the board workspace and the robot's approach height."""
+    return SafetyEnvelope(
+        workspace_m=cfg.board.workspace_m, approach_height_m=cfg.robot.approach_height_m
+    )
+
+
+def build_sim_station(
+    cfg: StationConfig, rng: np.random.Generator, timing: str = "paper"
+) -> SimStation:
+    """Build the simulated station for one episode.
+
+    Args:
+        cfg: the station file.
+        rng: the episode's generator; it draws the dough and seeds the camera noise (same seed,
+            same station, bit for bit).
+        timing: ``paper`` (calibrated to the paper's Table 1, fixed scan latency) or
+            ``measured`` (the cobot's limits, processing charged as measured).
+
+    Returns:
+        The station, not yet connected (use it as a context manager), arm at Home, clock at 0.
+
+    Raises:
+        ConfigError: unknown timing profile (the message lists the known ones).
+    """
+    profile = timing_profile(cfg.robot, timing)  # fails first, before any work
+    dough = Dough.random(cfg.dough, rng)
+    camera_rng = rng.spawn(1)[0]
+    scene = SimScene(cfg, cfg.dough.hand(), dough, cfg.robot.joint_limits_deg)
+    clock = SimClock(processing_s=profile.scan_latency_s)
+    camera = SimCamera(scene, cfg.camera, cfg.noise, clock, camera_rng)
+    robot = SimRobot(scene, cfg.robot, profile, safety_envelope(cfg), clock, dough)
+    return SimStation(camera, robot, clock, dough, scene, timing)
+
+
+__all__ = ["PROFILES", "SimStation", "build_sim_station", "safety_envelope"]

@@ -1,0 +1,226 @@
+"""Dough segmentation (paper 3.1): board frame, ROI crop, board plane by RANSAC, points above it.
+
+Pipeline, all vectorised numpy on one core::
+
+    camera cloud --T_board_camera--> board frame --ROI box--> roi points
+      --RANSAC on a subsample--> plane hypothesis --least squares on all inliers (x2)--> plane
+      --height above plane > above_plane_m--> candidate dough --drop specks--> DoughCloud
+
+Dough is what lies more than ``above_plane_m`` above the fitted plane, not "whatever RANSAC
+did not explain": the dough's rim lies within a few millimetres of the board, inside the inlier
+band, and would be lost (the design notes measured ~19 % of the dough points there).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numpy.typing import NDArray
+from scipy import ndimage
+
+from pinsa.config import PerceptionConfig
+from pinsa.errors import InputError, PerceptionError
+from pinsa.geometry import check_transform
+from pinsa.types import DoughCloud, Plane
+
+#: Fewer valid points than this in the ROI cannot hold a board plane and a dough.
+MIN_ROI_POINTS = 500
+#: The board must explain at least this fraction of the ROI points (sampled) to count as found.
+MIN_PLANE_FRACTION = 0.10
+#: Plane hypotheses tilted more than this from board z are rejected: the extrinsics say where
+#: the board is, so a steep plane is a wall, a box side or the dough's flank.
+MAX_TILT_DEG = 30.0
+#: Cell of the occupancy grid that finds specks among the points above the plane.
+SPECK_CELL_M = 0.005
+#: Connected footprint blobs smaller than this are specks (depth noise above the threshold,
+#: outliers, flying pixels), not dough.
+MIN_BLOB_M2 = 4e-4
+
+
+def _as_points(points_m: object) -> NDArray[np.floating]:
+    """Check the cloud's type and shape and return it as an (N, 3) view (no copy when possible)."""
+    if not isinstance(points_m, np.ndarray):
+        raise InputError(f"segment_dough: points_m must be a numpy array, got {type(points_m)}")
+    if not np.issubdtype(points_m.dtype, np.floating):
+        raise InputError(
+            f"segment_dough: points_m must hold float metres, got dtype {points_m.dtype}"
+        )
+    if points_m.ndim not in (2, 3) or points_m.shape[-1] != 3:
+        raise InputError(
+            f"segment_dough: points_m must have shape (N, 3) or (H, W, 3), got {points_m.shape}"
+        )
+    return points_m.reshape(-1, 3)
+
+
+def _crop(
+    pts: NDArray[np.floating], T: NDArray[np.float64], roi_m: tuple[float, ...]
+) -> tuple[NDArray[np.floating], int]:
+    """Board-frame points inside the ROI, and the number of valid input points.
+
+    Invalid points (zero, NaN or infinite depth) are dropped here: a NaN fails every comparison,
+    and a zero point is excluded by the positive-depth test whatever its board coordinates.
+    """
+    depth = pts[:, 2]
+    valid = depth > 0  # False for 0 and NaN; +inf passes here and fails the ROI test below
+    n_valid = int(np.count_nonzero(valid))
+    if n_valid == 0:
+        return np.empty((0, 3), dtype=pts.dtype), 0
+    R = T[:3, :3].astype(pts.dtype)
+    t = T[:3, 3]
+    x0, x1, y0, y1, z0, z1 = roi_m
+    keep = valid
+    # One matrix-vector product per board axis is several times cheaper than transforming the
+    # whole (N, 3) cloud; only the ROI survivors are transformed in full.
+    with np.errstate(invalid="ignore", over="ignore"):
+        for axis, lo, hi in ((2, z0, z1), (0, x0, x1), (1, y0, y1)):
+            c = pts @ R[axis]
+            keep &= c >= lo - t[axis]
+            keep &= c <= hi - t[axis]
+        # np.compress is several times faster than boolean indexing of rows.
+        board = np.compress(keep, pts, axis=0) @ R.T
+    board += t.astype(pts.dtype)
+    return board, n_valid
+
+
+def _ransac(
+    pts: NDArray[np.floating], cfg: PerceptionConfig, rng: np.random.Generator
+) -> tuple[NDArray[np.float64], float, float]:
+    """Best plane hypothesis on a subsample: (unit normal up, offset, fraction of inliers).
+
+    Score = inliers - points clearly below the plane. The camera cannot see through the board, so
+    the board is the lowest large plane; the penalty keeps a flat dough top (a plane parallel to
+    the board with the board below it) from winning when the dough covers much of the ROI.
+    """
+    n = pts.shape[0]
+    sample = pts[rng.integers(0, n, min(cfg.ransac_sample, n))].astype(np.float64)
+    tri = sample[rng.integers(0, sample.shape[0], (cfg.ransac_iterations, 3))]
+    normals = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
+    norm = np.linalg.norm(normals, axis=1)
+    ok = norm > 1e-12
+    normals[ok] /= norm[ok, None]
+    normals[normals[:, 2] < 0] *= -1.0  # every normal points up, so "above" means +distance
+    ok &= normals[:, 2] >= np.cos(np.radians(MAX_TILT_DEG))
+    offsets = -np.einsum("ij,ij->i", normals, tri[:, 0])
+    dist = sample @ normals.T + offsets  # (S, iterations)
+    thr = cfg.ransac_inlier_m
+    inliers = np.count_nonzero(np.abs(dist) < thr, axis=0)
+    below = np.count_nonzero(dist < -3.0 * thr, axis=0)
+    score = np.where(ok, inliers - below, -1)
+    best = int(np.argmax(score))  # first maximum: deterministic
+    return normals[best], float(offsets[best]), max(float(score[best]), 0.0) / sample.shape[0]
+
+
+def _refit(
+    pts: NDArray[np.floating], normal: NDArray[np.float64], offset: float, thr: float
+) -> tuple[NDArray[np.float64], float, int]:
+    """Total-least-squares plane through the full cloud's inliers of (normal, offset)."""
+    dist = pts @ normal.astype(pts.dtype) + pts.dtype.type(offset)
+    inl = np.compress(np.abs(dist) < thr, pts, axis=0).astype(np.float64)
+    if inl.shape[0] < 3:
+        return normal, offset, inl.shape[0]
+    mean = np.ones(inl.shape[0]) @ inl / inl.shape[0]  # BLAS; axis reductions are slower here
+    inl -= mean
+    _, vecs = np.linalg.eigh(inl.T @ inl)
+    n = vecs[:, 0]  # eigenvector of the smallest eigenvalue
+    if n[2] < 0:
+        n = -n
+    return n, -float(n @ mean), inl.shape[0]
+
+
+def _drop_specks(xy: NDArray[np.floating]) -> NDArray[np.bool_]:
+    """Mask of the points whose footprint blob is at least ``MIN_BLOB_M2``."""
+    ij = np.floor(xy / SPECK_CELL_M).astype(np.intp)
+    ij -= ij.min(axis=0)
+    shape = tuple(int(v) for v in ij.max(axis=0) + 1)
+    flat = ij[:, 1] * shape[0] + ij[:, 0]
+    occupied = np.bincount(flat, minlength=shape[0] * shape[1]).reshape(shape[1], shape[0]) > 0
+    labels, n_blobs = ndimage.label(occupied, structure=np.ones((3, 3), dtype=bool))
+    if n_blobs == 0:
+        return np.zeros(xy.shape[0], dtype=bool)
+    sizes = np.bincount(labels.ravel(), minlength=n_blobs + 1)
+    big = sizes * SPECK_CELL_M**2 >= MIN_BLOB_M2
+    big[0] = False
+    return big[labels.ravel()[flat]]
+
+
+def segment_dough(
+    points_m: NDArray[np.floating],
+    T_board_camera: NDArray[np.float64],
+    cfg: PerceptionConfig,
+    rng: np.random.Generator,
+) -> DoughCloud:
+    """Segment the dough from a camera-frame cloud.
+
+    Steps: drop invalid points (zero or NaN depth); map to the board frame; crop ``cfg.roi_m``;
+    fit the board plane by RANSAC on ``cfg.ransac_sample`` points drawn with replacement
+    (``cfg.ransac_iterations`` hypotheses, inlier band ``cfg.ransac_inlier_m``), then refit it
+    twice by total least squares on the inliers of the full ROI cloud; keep the points more than
+    ``cfg.above_plane_m`` above it; drop specks (footprint blobs under ``MIN_BLOB_M2`` on a
+    ``SPECK_CELL_M`` grid), which are depth noise, outliers and flying pixels.
+
+    The returned points are in the board frame, with x and y unchanged and z *replaced* by the
+    signed distance above the fitted plane (the plane is within a degree or so of the board, so
+    the xy shift this ignores is well below a millimetre).
+
+    Args:
+        points_m: (N, 3) or (H, W, 3) float camera-frame points, metres (OpenCV convention);
+            zeros and NaNs are invalid.
+        T_board_camera: 4x4 camera-to-board transform.
+        cfg: ROI, thresholds and RANSAC settings.
+        rng: the RANSAC sampler (same generator state, same result).
+
+    Returns:
+        The dough cloud, the fitted plane (board frame), the ROI point count and the camera
+        centre in the cloud's coordinates (``viewpoint_m``).
+
+    Raises:
+        InputError: the cloud is not a float (N, 3)/(H, W, 3) array, or the transform is bad.
+        PerceptionError: no valid points, too few in the ROI, no board plane, or no dough on it.
+
+    Example:
+        >>> from pinsa.perception.synthetic import default_view, dome_heights, render_cloud
+        >>> T, K = default_view()
+        >>> x = y = np.linspace(-0.1, 0.1, 101)
+        >>> cloud = render_cloud(dome_heights(x, y), x, y, T, K, np.random.default_rng(0))
+        >>> dough = segment_dough(cloud, T, PerceptionConfig(), np.random.default_rng(0))
+        >>> bool(0.045 < dough.points_m[:, 2].max() < 0.06)
+        True
+    """
+    pts = _as_points(points_m)
+    T = check_transform(T_board_camera, "segment_dough: T_board_camera")
+    roi, n_valid = _crop(pts, T, cfg.roi_m)
+    if n_valid == 0:
+        raise PerceptionError("segment_dough: the cloud has no valid points (all zero or NaN)")
+    if roi.shape[0] < MIN_ROI_POINTS:
+        raise PerceptionError(
+            f"segment_dough: only {roi.shape[0]} of {n_valid} valid points fall in the ROI "
+            f"{cfg.roi_m} (need {MIN_ROI_POINTS}); check the extrinsics and the ROI"
+        )
+    normal, offset, fraction = _ransac(roi, cfg, rng)
+    if fraction < MIN_PLANE_FRACTION:
+        raise PerceptionError(
+            f"segment_dough: no board plane in the ROI (best plane holds {fraction:.0%} of the "
+            f"points, need {MIN_PLANE_FRACTION:.0%}); check the extrinsics and the ROI"
+        )
+    for _ in range(2):
+        normal, offset, _n_inliers = _refit(roi, normal, offset, cfg.ransac_inlier_m)
+    height = roi @ normal.astype(roi.dtype) + roi.dtype.type(offset)
+    above = height > cfg.above_plane_m
+    if not np.any(above):
+        raise PerceptionError(
+            f"segment_dough: no dough on the board: nothing lies {cfg.above_plane_m * 1e3:.1f} mm "
+            "above the fitted plane in the ROI"
+        )
+    dough = np.compress(above, roi, axis=0).astype(np.float64)
+    dough[:, 2] = np.compress(above, height)
+    keep = _drop_specks(dough[:, :2])
+    if not np.any(keep):
+        raise PerceptionError(
+            f"segment_dough: no dough on the board: only specks under {MIN_BLOB_M2 * 1e4:.0f} cm² "
+            "lie above the fitted plane in the ROI"
+        )
+    plane = Plane(normal=(float(normal[0]), float(normal[1]), float(normal[2])), offset_m=offset)
+    cam = T[:3, 3]
+    viewpoint = (float(cam[0]), float(cam[1]), float(normal @ cam + offset))
+    return DoughCloud(
+        points_m=dough[keep], plane=plane, n_roi_points=int(roi.shape[0]), viewpoint_m=viewpoint
+    )

@@ -745,3 +745,46 @@ def greedy_presses_to_flat(dough: Dough, threshold_m: float = 0.025, max_presses
     d = dough.copy()
     n = len(greedy_flatten(d, threshold_m, max_presses))
     return n if d.height_m() <= threshold_m else -1
+
+
+def sample_press_effects(
+    params: DoughParams,
+    rng: np.random.Generator,
+    n_doughs: int = 20,
+    presses_per_dough: int = 20,
+    p_highest: float = 0.5,
+) -> tuple[Array, Array, Array]:
+    """Press random doughs and measure each press as the paper's Fig. 3 does.
+
+    Each dough is pressed until flat or ``presses_per_dough`` times; each press goes to the highest
+    point with probability ``p_highest``, else to a uniformly drawn dough cell, yaw along the spine.
+
+    Args:
+        params: dough parameters.
+        rng: the only source of randomness.
+        n_doughs: doughs to make.
+        presses_per_dough: most presses per dough.
+        p_highest: share of presses at the highest point.
+
+    Returns:
+        (initial height at the press point, affected area, mean height drop), one entry per press.
+    """
+    z, area, drop = [], [], []
+    for _ in range(n_doughs):
+        dough = Dough.random(params, rng)
+        for _ in range(presses_per_dough):
+            if dough.height_m() <= 0.025:
+                break
+            if rng.uniform() < p_highest:
+                xy = dough.highest_xy_m()
+            else:
+                i, j = np.nonzero(dough.h_m > 0.0005)
+                k = int(rng.integers(i.size))
+                xy = (float(dough.x_m[j[k]]), float(dough.y_m[i[k]]))
+            before = dough.h_m.copy()
+            effect = dough.press(xy, press_yaw_rad(dough, xy))
+            a, d = press_effect_metrics(before, dough.h_m, params.cell_m)
+            z.append(effect.initial_height_m)
+            area.append(a)
+            drop.append(d)
+    return np.array(z), np.array(area), np.array(drop)

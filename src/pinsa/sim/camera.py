@@ -26,6 +26,7 @@ from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import NDArray
+from scipy.ndimage import maximum_filter, minimum_filter
 
 from pinsa.config import CameraConfig
 from pinsa.errors import HardwareError
@@ -106,14 +107,16 @@ class DepthNoise:
         z = np.asarray(depth_m, dtype=float)
         in_range = (z >= self.min_range_m) & (z <= self.max_range_m)
         near, far, edge = _edges(z, in_range, self.edge_threshold_m)
+        edge_idx = np.flatnonzero(edge)
         total = np.zeros_like(z)
         count = np.zeros(z.shape, dtype=np.int32)
         for _ in range(self.average_frames):
             zk = z + self.sigma_m(z) * rng.standard_normal(z.shape)
-            if self.flying_pixel_fraction > 0 and edge.any():
-                fly = edge & (rng.random(z.shape) < self.flying_pixel_fraction)
-                mix = rng.random(z.shape)
-                zk = np.where(fly, near + mix * (far - near), zk)
+            if self.flying_pixel_fraction > 0 and len(edge_idx):
+                fly = edge_idx[rng.random(len(edge_idx)) < self.flying_pixel_fraction]
+                mix = rng.random(len(fly))
+                flat = zk.reshape(-1)
+                flat[fly] = near.flat[fly] + mix * (far.flat[fly] - near.flat[fly])
             if self.quantize_m > 0:
                 zk = np.round(zk / self.quantize_m) * self.quantize_m
             ok = (zk >= self.min_range_m) & (zk <= self.max_range_m) & in_range
@@ -129,8 +132,6 @@ def _edges(
     z: NDArray[np.float64], valid: NDArray[np.bool_], threshold_m: float
 ) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.bool_]]:
     """3x3 nearest and farthest valid depth around each pixel, and where they differ a lot."""
-    from scipy.ndimage import maximum_filter, minimum_filter
-
     big = np.where(valid, z, np.inf)
     small = np.where(valid, z, -np.inf)
     near = minimum_filter(big, size=3, mode="nearest")

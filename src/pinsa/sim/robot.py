@@ -318,6 +318,9 @@ class SimRobot(Robot):
         if not self.kin.within_limits(self.q_home):
             raise ConfigError("[robot] home_joints_deg lies outside joint_limits_deg")
         self.last_plan: tuple[Segment, ...] = ()
+        #: Where the last press really touched the board (true board frame) and its yaw there.
+        self.last_contact_xy_m: tuple[float, float] | None = None
+        self.last_contact_yaw_rad: float | None = None
         self.presses_done = 0
         scene.set_joints(self.q_home)
 
@@ -484,6 +487,8 @@ class SimRobot(Robot):
         self.scene.set_joints(clear.q_rad[-1])
         self.clock.advance(duration)
         self.last_plan = segments
+        self.last_contact_xy_m = (float(xy[0]), float(xy[1]))
+        self.last_contact_yaw_rad = yaw_board
         self.presses_done += 1
         return PressResult(point=point, ok=True, duration_s=duration)
 

@@ -150,12 +150,13 @@ def _camera_xml(cam: CameraConfig, T_world_camera: F64) -> str:
     pitch = 1e-5
     dx = cam.cx - (cam.width - 1) / 2.0
     dy = cam.cy - (cam.height - 1) / 2.0
-    # MuJoCo's image y runs up: an OpenCV principal point below the centre is a negative offset.
+    # MuJoCo's principal offset moves the sensor, not the image point: both signs flip against
+    # OpenCV's (cx, cy) offset from the centre (checked by rendering known corners).
     return (
         f'<camera name="{CAMERA_NAME}" pos="{_vec(T_world_camera[:3, 3])}" '
         f'xyaxes="{_vec(x)} {_vec(y)}" resolution="{cam.width} {cam.height}" '
         f'sensorsize="{_f(cam.width * pitch)} {_f(cam.height * pitch)}" '
-        f'focalpixel="{_f(cam.fx)} {_f(cam.fy)}" principalpixel="{_f(dx)} {_f(-dy)}"/>'
+        f'focalpixel="{_f(cam.fx)} {_f(cam.fy)}" principalpixel="{_f(-dx)} {_f(-dy)}"/>'
     )
 
 

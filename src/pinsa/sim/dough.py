@@ -14,8 +14,8 @@ frame, metres; board surface z = 0). One press (``Dough.press``):
    the cells nearest the patch and those along the hand (``axial_flow``: the gap under the tilted
    hand opens towards the palm, so squeezed dough runs along the fingers more than across them)
    take more. A cell rises by at most ``bulge_m`` (less across the hand), never above the height
-   its nearest contact cell had before the press less ``source_slope`` per metre of distance (a
-   press makes bulges, not new peaks), and never into the hand. What does not fit moves on to the
+   its nearest contact cell had before the press less ``source_slope`` times the distance (a
+   press makes bulges, not new peaks or flat plateaus), and never into the hand. What does not fit moves on to the
    next ring; what fits nowhere (rare) is spread over the worked zone.
 4. Plastic flow: a slope-limited relaxation (yield slope ``max_slope``) runs ``relax_iterations``
    sweeps over the worked zone (within ``flow_width_m`` of the patch; elsewhere the yield stress
@@ -26,6 +26,18 @@ frame, metres; board surface z = 0). One press (``Dough.press``):
 Everything outside the window reported in ``PressEffect.window`` is left exactly as it was. No
 volume ever leaves the grid: a press that would put dough on the grid's outermost cells raises
 ``InputError`` and leaves the dough unchanged.
+
+Assumptions, stated: the dough is a single-valued height field (no overhangs, no sticking to the
+hand); the hand is rigid and comes straight down; the flow rules of steps 3-4 are a cheap stand-in
+for squeeze flow of a yield-stress material, not a continuum solve. The bias along the hand
+(``axial_flow``) is a modelling choice that keeps the dough oblong as the paper observes; with
+``axial_flow = 0`` Greedy rounds it off (footprint aspect ~1.05 instead of ~1.3).
+
+Calibration (``python benchmarks/bench_dough.py``; 30 seeds): ground-truth Greedy (pressing the
+highest cell, yaw along the principal axis) needs 27 +- 4 presses, 20 to 39 (paper: 30), to bring
+the height to 2.5 cm; the final dough covers ~340 cm^2 with a footprint aspect ~1.3. Over 800
+presses on random doughs, the affected area and the mean drop correlate with the initial height at
+the press point with r ~0.45 and ~0.77 (paper Fig. 3: 0.73 and 0.58).
 
 MuJoCo: ``h_m`` already has the layout of an ``hfield``'s data (row-major, row 0 at -y, column 0 at
 -x); see ``Dough.mujoco_hfield`` and ``Dough.mujoco_hfield_geometry``.
@@ -99,7 +111,7 @@ class DoughParams:
     semi_major_m: tuple[float, float] = (0.070, 0.095)
     semi_minor_m: tuple[float, float] = (0.045, 0.065)
     peak_m: tuple[float, float] = (0.045, 0.060)
-    dome_exponent: float = 1.0
+    dome_exponent: float = 0.9
     lump_count: int = 6
     lump_amplitude_m: float = 0.004
     lump_sigma_m: tuple[float, float] = (0.010, 0.025)
@@ -108,7 +120,7 @@ class DoughParams:
     ring_width_m: float = 0.012
     flow_width_m: float = 0.04
     bulge_m: float = 0.008
-    axial_flow: float = 0.9
+    axial_flow: float = 0.95
     source_slope: float = 0.1
     max_slope: float = 2.0
     relax_iterations: int = 8

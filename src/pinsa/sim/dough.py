@@ -15,8 +15,8 @@ frame, metres; board surface z = 0). One press (``Dough.press``):
    hand opens towards the palm, so squeezed dough runs along the fingers more than across them)
    take more. A cell rises by at most ``bulge_m`` (less across the hand), never above the height
    its nearest contact cell had before the press less ``source_slope`` times the distance (a
-   press makes bulges, not new peaks or flat plateaus), and never into the hand. What does not fit moves on to the
-   next ring; what fits nowhere (rare) is spread over the worked zone.
+   press makes bulges, not new peaks or flat plateaus), and never into the hand. What does not
+   fit moves on to the next ring; what fits nowhere (rare) is spread over the worked zone.
 4. Plastic flow: a slope-limited relaxation (yield slope ``max_slope``) runs ``relax_iterations``
    sweeps over the worked zone (within ``flow_width_m`` of the patch; elsewhere the yield stress
    is not exceeded): wherever neighbours differ by more than ``max_slope * cell_m`` a share of the

@@ -104,7 +104,7 @@ def test_random_dough_is_in_range_and_deterministic(doughs: list[Dough]) -> None
     for seed, d in enumerate(doughs):
         assert d.h_m.shape == P.grid_shape() and d.h_m.dtype == np.float64
         assert (d.h_m >= 0).all()
-        assert 0.040 <= d.height_m() <= P.peak_m[1] + 1e-12
+        assert P.peak_m[0] - 0.001 <= d.height_m() <= P.peak_m[1] + 1e-12
         (cx, cy), _ = principal_axis(d)
         assert math.hypot(cx, cy) < P.offset_radius_m + 0.01
         foot_m2 = (d.h_m > 0.0005).sum() * P.cell_m**2

@@ -146,9 +146,11 @@ def _read_ply(path: Path) -> NDArray[np.float32]:
         rows = text[skip : skip + n]
         if len(rows) < n:
             raise InputError(f"{path}: truncated PLY: expected {n} vertices, found {len(rows)}")
+        tokens = [row.split() for row in rows]
         try:
-            values = np.array(" ".join(rows).split(), dtype=np.float64)
-            table = values.reshape(n, len(props))
+            if any(len(t) != len(props) for t in tokens):
+                raise ValueError("wrong number of values")
+            table = np.array(tokens, dtype=np.float64).reshape(n, len(props))
         except ValueError:
             raise InputError(
                 f"{path}: corrupt PLY: vertex lines must hold {len(props)} numbers each"

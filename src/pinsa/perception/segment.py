@@ -4,7 +4,8 @@ Pipeline, all vectorised numpy on one core::
 
     camera cloud --T_board_camera--> board frame --ROI box--> roi points
       --RANSAC on a subsample--> plane hypothesis --least squares on all inliers (x2)--> plane
-      --height above plane > above_plane_m--> candidate dough --drop specks--> DoughCloud
+      --height above plane > above_plane_m--> candidate dough
+      --drop floating points and specks--> DoughCloud
 
 Dough is what lies more than ``above_plane_m`` above the fitted plane, not "whatever RANSAC
 did not explain": the dough's rim lies within a few millimetres of the board, inside the inlier
@@ -29,7 +30,12 @@ MIN_PLANE_FRACTION = 0.10
 #: Plane hypotheses tilted more than this from board z are rejected: the extrinsics say where
 #: the board is, so a steep plane is a wall, a box side or the dough's flank.
 MAX_TILT_DEG = 30.0
-#: Cell of the occupancy grid that finds specks among the points above the plane.
+#: Half of the RANSAC hypotheses are drawn from points this close to the given board plane.
+PRIOR_BAND_M = 0.01
+#: A point more than this above every supported cell around it floats: an outlier or a
+#: multipath return in front of the dough, not dough.
+FLOAT_TOL_M = 0.01
+#: Cell of the grids that find specks and floating points among the points above the plane.
 SPECK_CELL_M = 0.005
 #: Connected footprint blobs smaller than this are specks (depth noise above the threshold,
 #: outliers, flying pixels), not dough.
@@ -92,7 +98,20 @@ def _ransac(
     """
     n = pts.shape[0]
     sample = pts[rng.integers(0, n, min(cfg.ransac_sample, n))].astype(np.float64)
-    tri = sample[rng.integers(0, sample.shape[0], (cfg.ransac_iterations, 3))]
+    # Guided sampling: the extrinsics put the board near z = 0, so half of the hypotheses are
+    # drawn from points near it (most of them board), half from all points (in case the
+    # extrinsics are off). With a dough covering much of the ROI, unguided triplets would
+    # rarely be all-board within the iteration budget.
+    n_iter = cfg.ransac_iterations
+    near = np.flatnonzero(np.abs(sample[:, 2]) < PRIOR_BAND_M)
+    n_guided = n_iter // 2 if near.size >= 3 else 0
+    picks = np.concatenate(
+        [
+            near[rng.integers(0, max(near.size, 1), (n_guided, 3))],
+            rng.integers(0, sample.shape[0], (n_iter - n_guided, 3)),
+        ]
+    )
+    tri = sample[picks]
     normals = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
     norm = np.linalg.norm(normals, axis=1)
     ok = norm > 1e-12
@@ -126,6 +145,29 @@ def _refit(
     return n, -float(n @ mean), inl.shape[0]
 
 
+def _drop_floaters(points: NDArray[np.float64]) -> NDArray[np.bool_]:
+    """Mask of the points at most ``FLOAT_TOL_M`` above the surface around them.
+
+    The surface near a point is the highest lower-median height among the 3x3 cells around its
+    cell, counting cells with at least two points; a lower median of two or more points ignores
+    one high outlier. Steep walls are kept: a wall point is never above the top next to it.
+    """
+    ij = np.floor(points[:, :2] / SPECK_CELL_M).astype(np.intp)
+    ij -= ij.min(axis=0)
+    nx, ny = (int(v) + 1 for v in ij.max(axis=0))
+    flat = ij[:, 1] * nx + ij[:, 0]
+    z = points[:, 2]
+    z_lo, z_span = float(z.min()), float(np.ptp(z))
+    order = np.argsort(flat + (0.5 * (z - z_lo) / z_span if z_span > 0 else 0.0), kind="stable")
+    counts = np.bincount(flat, minlength=nx * ny)
+    starts = np.cumsum(counts) - counts
+    supported = counts >= 2
+    ref = np.full(nx * ny, -np.inf)
+    ref[supported] = z[order[starts[supported] + (counts[supported] - 1) // 2]]
+    around = ndimage.maximum_filter(ref.reshape(ny, nx), size=3, mode="constant", cval=-np.inf)
+    return z <= around.ravel()[flat] + FLOAT_TOL_M
+
+
 def _drop_specks(xy: NDArray[np.floating]) -> NDArray[np.bool_]:
     """Mask of the points whose footprint blob is at least ``MIN_BLOB_M2``."""
     ij = np.floor(xy / SPECK_CELL_M).astype(np.intp)
@@ -154,8 +196,9 @@ def segment_dough(
     fit the board plane by RANSAC on ``cfg.ransac_sample`` points drawn with replacement
     (``cfg.ransac_iterations`` hypotheses, inlier band ``cfg.ransac_inlier_m``), then refit it
     twice by total least squares on the inliers of the full ROI cloud; keep the points more than
-    ``cfg.above_plane_m`` above it; drop specks (footprint blobs under ``MIN_BLOB_M2`` on a
-    ``SPECK_CELL_M`` grid), which are depth noise, outliers and flying pixels.
+    ``cfg.above_plane_m`` above it; drop floating points (more than ``FLOAT_TOL_M`` above the
+    surface around them: outliers in front of the dough) and specks (footprint blobs under
+    ``MIN_BLOB_M2`` on a ``SPECK_CELL_M`` grid: depth noise, outliers, flying pixels).
 
     The returned points are in the board frame, with x and y unchanged and z *replaced* by the
     signed distance above the fitted plane (the plane is within a degree or so of the board, so
@@ -212,7 +255,8 @@ def segment_dough(
         )
     dough = np.compress(above, roi, axis=0).astype(np.float64)
     dough[:, 2] = np.compress(above, height)
-    keep = _drop_specks(dough[:, :2])
+    dough = np.compress(_drop_floaters(dough), dough, axis=0)
+    keep = _drop_specks(dough[:, :2]) if dough.shape[0] else np.zeros(0, dtype=bool)
     if not np.any(keep):
         raise PerceptionError(
             f"segment_dough: no dough on the board: only specks under {MIN_BLOB_M2 * 1e4:.0f} cm² "

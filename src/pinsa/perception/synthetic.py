@@ -4,9 +4,9 @@ Used by the perception tests, the benchmark and ``examples/segment_cloud.py``; i
 a plain height array, not on the dough physics. The model (stated assumptions, not a datasheet):
 
 - one ray per pixel through the pixel centre (pinhole, no lens distortion);
-- surfaces: the board top (z = 0 inside ``board_size_m``), a table ``table_drop_m`` below it
-  everywhere else, axis-aligned clutter boxes, and the dough height field (bilinear between cells,
-  0 outside the grid); rays that hit nothing within ``max_range_m`` are invalid;
+- surfaces: the board (a slab ``table_drop_m`` thick, top at z = 0) on an endless table,
+  axis-aligned clutter boxes, and the dough height field (bilinear between cells, 0 outside
+  the grid); rays that hit nothing within ``max_range_m`` are invalid;
 - Gaussian depth noise along the ray with sigma ``noise_m * depth / 1 m`` (grows with distance);
 - flying pixels: at depth edges a fraction of pixels take a depth between theirs and the
   neighbour's, as a time-of-flight sensor mixes the two returns;
@@ -290,14 +290,12 @@ def render_depth(
     dirs = rays @ T[:3, :3].T  # board-frame direction; the ray parameter is the camera depth
     dz = dirs[:, 2]
     with np.errstate(divide="ignore", invalid="ignore"):
-        t_board = -origin[2] / dz
         t_table = (-table_drop_m - origin[2]) / dz
-    px = origin[0] + t_board * dirs[:, 0]
-    py = origin[1] + t_board * dirs[:, 1]
-    on_board = (np.abs(px) <= board_size_m[0] / 2) & (np.abs(py) <= board_size_m[1] / 2)
-    t = np.where(on_board, t_board, t_table)
-    t = np.where(dz < -1e-9, t, np.inf)
-    t = np.minimum(t, _hit_boxes(origin, dirs, clutter))
+    t = np.where(dz < -1e-9, t_table, np.inf)
+    # The board is a slab on the table, so its edges show as well as its top.
+    hx, hy = board_size_m[0] / 2, board_size_m[1] / 2
+    board: Box = (-hx, hx, -hy, hy, -table_drop_m, 0.0)
+    t = np.minimum(t, _hit_boxes(origin, dirs, (board, *clutter)))
     t = np.minimum(t, _hit_height_field(h, xs, ys, origin, dirs, step_m))
     t = np.where(np.isfinite(t) & (t > 0) & (t <= max_range_m), t, 0.0)
     return t.reshape(intrinsics.height, intrinsics.width)

@@ -1,0 +1,121 @@
+import json
+import os
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+from perception_scenes import GRID_X, GRID_Y, scene
+
+from pinsa.cli import main
+from pinsa.errors import InputError, PerceptionError
+from pinsa.perception.io import write_extrinsics, write_ply
+from pinsa.perception.job import SegmentJob, run_segment
+from pinsa.perception.synthetic import default_view, render_cloud
+
+
+@pytest.fixture(scope="module")
+def files(tmp_path_factory):
+    d = tmp_path_factory.mktemp("segment")
+    s = scene()
+    write_ply(d / "cloud.ply", s.cloud)
+    np.save(d / "cloud.npy", s.cloud)
+    write_extrinsics(d / "T.json", s.T_true)
+    T, K = default_view()
+    board = render_cloud(
+        np.zeros((GRID_Y.size, GRID_X.size)), GRID_X, GRID_Y, T, K, np.random.default_rng(0)
+    )
+    write_ply(d / "board.ply", board)
+    (d / "corrupt.ply").write_bytes(b"ply\nformat ascii 1.0\nelement vertex 9\n")
+    (d / "nan.json").write_text(
+        '{"T_board_camera": [[NaN, 0, 0, 0], [0, 1, 0, 0], [0, 0, 1, 0], [0, 0, 0, 1]]}'
+    )
+    (d / "bad.json").write_text("{")
+    return d, s
+
+
+def test_run_segment_reports_plain_numbers(files):
+    d, s = files
+    report = run_segment(SegmentJob(d / "cloud.ply", d / "T.json"))
+    assert set(report) == {"height_m", "centroid_m", "axis", "highest_m", "n_points"}
+    assert type(report["height_m"]) is float and type(report["n_points"]) is int
+    assert all(type(v) is float for v in report["centroid_m"] + report["axis"])
+    assert abs(report["height_m"] - s.peak_m) < 1.5e-3
+    truth_c, _ = s.truth_footprint()
+    assert np.hypot(*np.subtract(report["centroid_m"], truth_c)) < 4e-3
+    assert json.loads(json.dumps(report)) == report
+    # .npy and .ply hold the same cloud.
+    assert run_segment(SegmentJob(d / "cloud.npy", d / "T.json")) == report
+
+
+def test_roi_is_validated_and_used(files):
+    d, _ = files
+    tight = run_segment(
+        SegmentJob(d / "cloud.ply", d / "T.json", (-0.02, 0.2, -0.2, 0.2, -0.03, 0.15))
+    )
+    full = run_segment(SegmentJob(d / "cloud.ply", d / "T.json"))
+    assert tight["n_points"] < full["n_points"]
+    with pytest.raises(InputError, match="--roi"):
+        run_segment(SegmentJob(d / "cloud.ply", d / "T.json", (0.2, -0.2, -0.2, 0.2, -0.03, 0.15)))
+    with pytest.raises(InputError, match="6 values"):
+        run_segment(SegmentJob(d / "cloud.ply", d / "T.json", (0.0, 1.0)))
+    with pytest.raises(PerceptionError, match="in the ROI"):
+        run_segment(SegmentJob(d / "cloud.ply", d / "T.json", (1.0, 1.1, 1.0, 1.1, 0.0, 0.1)))
+
+
+def test_cli_prints_the_report_as_json(files, capsys):
+    d, _ = files
+    assert main(["segment", str(d / "cloud.ply"), "--extrinsics", str(d / "T.json")]) == 0
+    out, err = capsys.readouterr()
+    assert err == ""
+    assert json.loads(out) == run_segment(SegmentJob(d / "cloud.ply", d / "T.json"))
+
+
+@pytest.mark.parametrize(
+    ("args", "code", "match"),
+    [
+        (["missing.ply", "--extrinsics", "T.json"], 2, "cloud not found"),
+        (["corrupt.ply", "--extrinsics", "T.json"], 2, "end_header"),
+        (["cloud.ply", "--extrinsics", "bad.json"], 2, "not valid JSON"),
+        (["cloud.ply", "--extrinsics", "nan.json"], 2, "NaN"),
+        (["cloud.ply", "--extrinsics", "none.json"], 2, "not found"),
+        (["cloud.ply"], 2, "--extrinsics"),
+        (["cloud.ply", "--extrinsics", "T.json", "--roi=1,2,3"], 2, "--roi"),
+        (["cloud.ply", "--extrinsics", "T.json", "--roi=1,1.1,1,1.1,0,0.1"], 3, "ROI"),
+        (["board.ply", "--extrinsics", "T.json"], 3, "no dough"),
+    ],
+)
+def test_cli_errors_are_one_line(files, capsys, monkeypatch, args, code, match):
+    d, _ = files
+    monkeypatch.chdir(d)
+    assert main(["segment", *args]) == code
+    out, err = capsys.readouterr()
+    assert out == ""
+    assert err.count("\n") == 1 and err.startswith("pinsa: error:")
+    assert match in err and "Traceback" not in err
+
+
+def test_cli_as_a_subprocess(files):
+    d, _ = files
+    env = {**os.environ, "OMP_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1"}
+    cmd = [sys.executable, "-m", "pinsa.cli", "segment"]
+    ok = subprocess.run(
+        [*cmd, "cloud.ply", "--extrinsics", "T.json"],
+        cwd=d,
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
+    assert ok.returncode == 0, ok.stderr
+    assert json.loads(ok.stdout)["n_points"] > 1000
+    bad = subprocess.run(
+        [*cmd, "corrupt.ply", "--extrinsics", "T.json"],
+        cwd=d,
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
+    assert bad.returncode == 2
+    assert bad.stderr.count("\n") == 1 and "Traceback" not in bad.stderr

@@ -176,12 +176,15 @@ def test_home_leaves_board_dough_and_markers_unoccluded(station, need_gl):
     assert dough.sum() > 1000  # the dough is in view
 
 
-def test_press_pose_occludes_the_dough(station, need_gl):
+@pytest.mark.parametrize(
+    "offset, yaw", [((0.0, 0.0), 0.3), ((0.03, -0.02), -1.2), ((-0.03, 0.03), 1.4)]
+)
+def test_press_pose_occludes_the_dough(station, need_gl, offset, yaw):
     robot = station.robot
     robot.connect()
     robot.set_board_frame(station.truth_T_world_board)
-    xy = station.truth.highest_xy_m()
-    robot.press(PressPoint(xy, 0.3))
+    hx, hy = station.truth.highest_xy_m()
+    robot.press(PressPoint((hx + offset[0], hy + offset[1]), yaw))
     bottom = robot.last_plan[1].q_rad[-1]
     robot.pose_at(robot.q_home)
     _, dough_after = segmentation(station)  # the pressed dough, seen from Home

@@ -43,6 +43,7 @@ from ruckig import InputParameter, Result, Ruckig, Trajectory
 
 from pinsa.errors import ConfigError, InputError, SafetyError
 from pinsa.geometry import apply, invert
+from pinsa.perception.markers import T_world_board_from_config
 from pinsa.sim.kinematics import Kinematics, hand_rotation
 from pinsa.sim.scene import JOINT_LIMITS_DEG
 from pinsa.station.base import Robot, SimClock
@@ -421,10 +422,12 @@ class SimRobot(Robot):
                 raise SafetyError(
                     f"{seg.name}: the motion would leave the joint limits; nothing moved"
                 )
-        T_board_world = invert(self.T_world_board) if self.T_world_board is not None else None
-        if T_board_world is None:
-            T_board_world = invert(self.scene.T_world_board)
-        z = apply(T_board_world, seg.tcp_world_m)[:, 2]
+        # The calibrated board frame; before the first calibration (the first move Home) the
+        # station file's layout, never the simulator's truth.
+        T_world_board = self.T_world_board
+        if T_world_board is None:
+            T_world_board = T_world_board_from_config(self.scene.cfg.board)
+        z = apply(invert(T_world_board), seg.tcp_world_m)[:, 2]
         if float(z.min()) < -self.envelope.below_board_tol_m:
             raise SafetyError(
                 f"{seg.name}: the TCP would go {-z.min() * 1e3:.1f} mm below the board; "

@@ -4,7 +4,14 @@ from perception_scenes import GRID_X, GRID_Y, axis_error_deg, scene
 
 from pinsa.config import PerceptionConfig
 from pinsa.errors import InputError, PerceptionError
-from pinsa.perception.measure import footprint, measure, principal_axis, robust_height
+from pinsa.geometry import apply
+from pinsa.perception.measure import (
+    HEIGHT_CELL_M,
+    footprint,
+    measure,
+    principal_axis,
+    robust_height,
+)
 from pinsa.perception.segment import segment_dough
 from pinsa.types import DoughCloud, Plane
 
@@ -33,21 +40,38 @@ def ellipse_cloud(rng, n, center=(0.01, -0.02), axes=(0.08, 0.05), yaw_deg=30.0,
     return np.column_stack([xy, np.full(len(xy), 0.02)])
 
 
-def test_height_ignores_outliers_and_flying_points():
+def test_height_ignores_isolated_outliers():
     _, dough = segmented()
     clean = measure(dough)
     rng = np.random.default_rng(5)
     pts = dough.points_m
-    # Isolated points 1-4 cm above the dough at random places over it, and a few far away.
-    picks = pts[rng.integers(0, len(pts), 40)]
-    floaters = picks + np.column_stack(
-        [rng.normal(0, 0.002, 40), rng.normal(0, 0.002, 40), rng.uniform(0.01, 0.04, 40)]
-    )
+    # One stray point 1-4 cm above the dough in each of 60 cells (the highest ones among them),
+    # and a few lone points far away from it.
+    _, first = np.unique(np.floor(pts[:, :2] / HEIGHT_CELL_M), axis=0, return_index=True)
+    top_first = first[np.argsort(pts[first, 2])[-60:]]
+    floaters = pts[top_first] + np.column_stack([np.zeros((60, 2)), rng.uniform(0.01, 0.04, 60)])
     strays = np.column_stack([rng.uniform(-0.2, 0.2, (5, 2)), rng.uniform(0.06, 0.12, 5)])
     noisy = np.vstack([pts, floaters, strays])
     assert noisy[:, 2].max() > clean.height_m + 0.02  # the plain max would be far off
     got = measure(cloud_of(noisy, dough.viewpoint_m))
     assert abs(got.height_m - clean.height_m) < 1e-3
+    assert np.hypot(*np.subtract(got.centroid_xy_m, clean.centroid_xy_m)) < 2e-3
+
+
+def test_segmentation_drops_points_floating_in_front_of_the_dough():
+    s, dough = segmented()
+    cloud = np.array(s.cloud)
+    # Pull 300 dough pixels 2-10 cm toward the camera along their rays: multipath / outliers.
+    z_board = apply(s.T_true, cloud.reshape(-1, 3))[:, 2]
+    on_dough = np.flatnonzero((z_board > 0.01) & (cloud.reshape(-1, 3)[:, 2] > 0))
+    rng = np.random.default_rng(2)
+    pick = rng.choice(on_dough, 300, replace=False)
+    flat = cloud.reshape(-1, 3)
+    depth = flat[pick, 2:3]
+    flat[pick] *= (depth - rng.uniform(0.02, 0.10, (300, 1))) / depth
+    dirty = segment_dough(cloud, s.T_true, PerceptionConfig(), np.random.default_rng(0))
+    assert dirty.points_m[:, 2].max() < s.peak_m + 0.01
+    assert abs(measure(dirty).height_m - measure(dough).height_m) < 1e-3
 
 
 @pytest.mark.parametrize("seed", [0, 1, 2])

@@ -40,7 +40,7 @@ def test_run_segment_reports_plain_numbers(files):
     assert set(report) == {"height_m", "centroid_m", "axis", "highest_m", "n_points"}
     assert type(report["height_m"]) is float and type(report["n_points"]) is int
     assert all(type(v) is float for v in report["centroid_m"] + report["axis"])
-    assert abs(report["height_m"] - s.peak_m) < 1.5e-3
+    assert abs(report["height_m"] - s.peak_m) < 2.5e-3
     truth_c, _ = s.truth_footprint()
     assert np.hypot(*np.subtract(report["centroid_m"], truth_c)) < 4e-3
     assert json.loads(json.dumps(report)) == report

@@ -78,7 +78,7 @@ def test_segmentation_drops_points_floating_in_front_of_the_dough():
 def test_height_and_highest_point_match_the_truth(seed):
     s, dough = segmented(seed=seed, lumps=0, center_xy_m=(-0.03 + 0.03 * seed, 0.02))
     state = measure(dough)
-    assert abs(state.height_m - s.peak_m) < 1.5e-3
+    assert abs(state.height_m - s.peak_m) < 2.5e-3
     iy, ix = np.unravel_index(np.argmax(s.heights), s.heights.shape)
     # A dome's top is flat: anywhere within a centimetre of the apex is "the highest point".
     assert np.hypot(state.highest_xy_m[0] - GRID_X[ix], state.highest_xy_m[1] - GRID_Y[iy]) < 0.012

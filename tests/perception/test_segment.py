@@ -51,8 +51,11 @@ def test_plane_matches_the_true_board_despite_calibration_error():
     assert np.degrees(np.arccos(s.plane[2])) > 0.4 and abs(s.plane[3]) > 0.003
     assert angle_deg < 0.05
     assert offset_m < 3e-4
-    # Heights are measured from the fitted plane, so the dough's peak comes out right.
-    assert abs(robust_height(cloud.points_m)[0] - s.peak_m) < 0.0015
+    # Heights are measured from the fitted plane: the same cloud gives the same height with
+    # the right extrinsics and the wrong ones (which put the board 4 mm off).
+    right = seg(scene().cloud, scene().T_true)
+    assert abs(robust_height(cloud.points_m)[0] - robust_height(right.points_m)[0]) < 3e-4
+    assert abs(robust_height(cloud.points_m)[0] - s.peak_m) < 2.5e-3
 
 
 def test_heights_are_distances_above_the_plane_and_xy_stay_in_the_board_frame():

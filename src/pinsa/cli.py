@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import sys
 from collections.abc import Callable, Sequence
 
@@ -239,6 +240,8 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the ``pinsa`` console script."""
+    # headless rendering for the simulated camera, set before anything imports mujoco
+    os.environ.setdefault("MUJOCO_GL", "egl")
     try:
         args = build_parser().parse_args(argv)
         return int(args.func(args))

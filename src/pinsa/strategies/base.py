@@ -6,6 +6,7 @@ import abc
 import importlib
 from dataclasses import dataclass, replace
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -21,11 +22,14 @@ class StrategyContext:
         workspace_m: board-frame (xmin, xmax, ymin, ymax) where a press may land.
         height_threshold_m: H_th; the dough is flat below it.
         model_path: a predictor file, for the strategies that need one.
+        dough_model: parameters of the dough model the twin planners simulate presses with
+            (``pinsa.sim.dough.DoughParams``; None: the shipped defaults).
     """
 
     workspace_m: tuple[float, float, float, float]
     height_threshold_m: float = 0.025
     model_path: Path | None = None
+    dough_model: Any = None
 
 
 class Strategy(abc.ABC):
@@ -70,6 +74,9 @@ _REGISTRY: dict[str, str] = {
     "nn-greedy": "pinsa.strategies.nn_greedy:NNGreedy",
     "human-like": "pinsa.strategies.human_like:HumanLike",
     "greedy-random": "pinsa.strategies.greedy:GreedyRandom",
+    # beyond the paper: several presses per scan planned on a dough model
+    "twin-greedy": "pinsa.strategies.twin:TwinGreedy",
+    "twin-search": "pinsa.strategies.twin:TwinSearch",
 }
 
 

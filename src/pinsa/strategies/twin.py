@@ -1,0 +1,140 @@
+"""Beyond the paper: plan several presses per scan on a model of the dough (a "twin").
+
+The paper's NN-Greedy predicts only the next highest point, because its multi-step predictors
+were unreliable; so it presses twice per scan. Here the planner keeps a full height-map model:
+it builds a ``Dough`` from the scan's height map and simulates each planned press on it, so the
+next press is chosen on the *predicted* dough, as many times as the model is trusted
+(``max_per_scan``), then the camera checks. The scan is what costs time (Home + capture +
+processing, ~4.4 s of the paper's ~7.9 s per Greedy press), so fewer scans for the same presses
+nearly halves T.
+
+Two ways to choose each press on the twin:
+
+- ``twin-greedy``: the twin's highest point (the paper's Greedy rule, K times per scan).
+- ``twin-search``: among the twin's highest candidate points, the one whose simulated press
+  leaves the least dough volume above H_th (ties: the lower resulting peak). It looks one press
+  ahead, where Greedy only looks at where the dough is tallest.
+
+Assumption, stated: the twin uses the dough model of ``pinsa.sim.dough`` with parameters
+``StrategyContext.dough_model`` (default: the shipped ``DoughParams``). In simulation that is the
+physics the simulator runs, seen only through the camera's noisy, partly occluded height map; on
+hardware the parameters must be fitted to press data (``pinsa collect``). The benchmark also runs
+the twin with deliberately wrong parameters to show what model error costs.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from scipy import ndimage
+
+from pinsa.errors import InputError
+from pinsa.perception.heightmap import height_map
+from pinsa.strategies.base import Strategy, StrategyContext
+from pinsa.types import DoughState, PressPoint
+
+
+class TwinGreedy(Strategy):
+    """Up to ``max_per_scan`` presses per scan, each at the twin's highest point."""
+
+    name = "twin-greedy"
+    max_per_scan = 5
+    #: stop planning once the twin is this far below H_th: the camera confirms, it is cheap then
+    margin_m = 0.0
+
+    def __init__(self, context: StrategyContext) -> None:
+        super().__init__(context)
+        from pinsa.sim.dough import DoughParams
+
+        self.params = context.dough_model or DoughParams()
+
+    def twin(self, state: DoughState) -> object:
+        """A dough model built from the scan's height map on the model's own grid."""
+        from pinsa.sim.dough import Dough
+
+        p = self.params
+        x0, x1, y0, y1 = p.grid_extent_m
+        ny, nx = p.grid_shape()
+        if nx != ny or abs((x0 + x1) / 2) > 1e-12 or abs((y0 + y1) / 2) > 1e-12:
+            raise InputError("twin planner: the dough model grid must be square and centred")
+        hm = height_map(state.cloud.points_m, (0.0, 0.0), nx, p.cell_m)
+        # a 3x3 median removes single-cell depth noise the model would treat as real peaks
+        hm = ndimage.median_filter(hm, size=3, mode="constant")
+        hm[[0, -1], :] = 0.0
+        hm[:, [0, -1]] = 0.0
+        return Dough(hm, p)
+
+    def first(self, state: DoughState, twin: object) -> tuple[float, float] | None:
+        """The scan's first press: the measured highest point, as Greedy would."""
+        return state.highest_xy_m
+
+    def choose(self, twin: object, yaw_rad: float) -> tuple[float, float] | None:
+        """The next press on the twin (None: nothing worth pressing)."""
+        return twin.highest_xy_m()  # type: ignore[attr-defined]
+
+    def plan(self, state: DoughState, rng: np.random.Generator) -> list[PressPoint]:
+        """The highest point measured, then presses chosen on the twin after each simulated one."""
+        twin = self.twin(state)
+        yaw = state.yaw_rad
+        th = self.context.height_threshold_m - self.margin_m
+        first = self.first(state, twin) or state.highest_xy_m
+        source = "highest" if first == state.highest_xy_m else "twin"
+        plan = [PressPoint((float(first[0]), float(first[1])), yaw, source)]
+        for k in range(self.max_per_scan):
+            try:
+                twin.press(plan[-1].xy_m, yaw)  # type: ignore[attr-defined]
+            except InputError:
+                break  # the model's grid cannot hold this press: let the camera look
+            if k == self.max_per_scan - 1 or twin.height_m() <= th:  # type: ignore[attr-defined]
+                break
+            xy = self.choose(twin, yaw)
+            if xy is None:
+                break
+            plan.append(PressPoint((float(xy[0]), float(xy[1])), yaw, "twin"))
+        return plan
+
+
+class TwinSearch(TwinGreedy):
+    """Each press minimises the twin's dough volume above H_th after it (one-press lookahead)."""
+
+    name = "twin-search"
+    candidates = 12
+    #: candidates closer than this to a better one are skipped (they would press the same dough)
+    spacing_m = 0.01
+
+    def first(self, state: DoughState, twin: object) -> tuple[float, float] | None:
+        """The scan's first press is chosen on the twin too."""
+        return self.choose(twin, state.yaw_rad)
+
+    def choose(self, twin: object, yaw_rad: float) -> tuple[float, float] | None:
+        """The candidate press that leaves the least volume above the threshold."""
+        th = self.context.height_threshold_m
+        best: tuple[float, float, tuple[float, float]] | None = None
+        for xy in self.candidate_points(twin):
+            trial = twin.copy()  # type: ignore[attr-defined]
+            try:
+                trial.press(xy, yaw_rad)
+            except InputError:
+                continue
+            excess = float(np.clip(trial.h_m - th, 0.0, None).sum())
+            score = (excess, float(trial.h_m.max()), xy)
+            if best is None or score[:2] < best[:2]:
+                best = score
+        return None if best is None else best[2]
+
+    def candidate_points(self, twin: object) -> list[tuple[float, float]]:
+        """The twin's highest cells above H_th, at least ``spacing_m`` apart, tallest first."""
+        h = twin.h_m  # type: ignore[attr-defined]
+        xs, ys = twin.x_m, twin.y_m  # type: ignore[attr-defined]
+        order = np.argsort(h, axis=None)[::-1]
+        picked: list[tuple[float, float]] = []
+        th = self.context.height_threshold_m
+        for flat in order[:4000]:
+            i, j = np.unravel_index(flat, h.shape)
+            if h[i, j] <= th:
+                break
+            xy = (float(xs[j]), float(ys[i]))
+            if all(np.hypot(xy[0] - a, xy[1] - b) >= self.spacing_m for a, b in picked):
+                picked.append(xy)
+                if len(picked) == self.candidates:
+                    break
+        return picked

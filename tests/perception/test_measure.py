@@ -13,6 +13,7 @@ from pinsa.perception.measure import (
     robust_height,
 )
 from pinsa.perception.segment import segment_dough
+from pinsa.perception.synthetic import default_view, render_cloud
 from pinsa.types import DoughCloud, Plane
 
 FLAT = Plane((0.0, 0.0, 1.0), 0.0)
@@ -123,6 +124,26 @@ def test_footprint_hidden_by_an_oblique_view_is_completed(seed):
     assert blind.centroid_xy_m[0] - truth_c[0] > 3e-3
     raw_c, _ = principal_axis(dough.points_m[:, :2])
     assert raw_c[0] - truth_c[0] > 0.01
+
+
+@pytest.mark.parametrize("seed", [0, 1])
+def test_physics_doughs_before_and_after_pressing(seed):
+    dough_mod = pytest.importorskip("pinsa.sim.dough")
+    rng = np.random.default_rng(seed)
+    dough = dough_mod.Dough.random(dough_mod.DoughParams(), rng)
+    T, K = default_view()
+    for n_presses in (0, 10):
+        for _ in range(n_presses):
+            xy = dough.highest_xy_m()
+            dough.press(xy, dough_mod.press_yaw_rad(dough, xy))
+        cam = render_cloud(dough.h_m, dough.x_m, dough.y_m, T, K, rng)
+        state = measure(segment_dough(cam, T, PerceptionConfig(), rng))
+        X, Y = np.meshgrid(dough.x_m, dough.y_m)
+        on = dough.h_m > 0.003
+        truth_c, truth_a = principal_axis(np.column_stack([X[on], Y[on]]))
+        assert abs(state.height_m - dough.height_m()) < 4e-3
+        assert np.hypot(*np.subtract(state.centroid_xy_m, truth_c)) < 5e-3
+        assert axis_error_deg(state.axis_xy, truth_a) < 8.0
 
 
 def test_footprint_counts_each_cell_once():

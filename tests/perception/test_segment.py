@@ -5,7 +5,7 @@ import pytest
 from perception_scenes import GRID_X, GRID_Y, scene
 
 from pinsa.config import PerceptionConfig
-from pinsa.errors import InputError, PerceptionError
+from pinsa.errors import ConfigError, InputError, PerceptionError
 from pinsa.geometry import apply, invert
 from pinsa.perception.measure import robust_height
 from pinsa.perception.segment import segment_dough
@@ -153,6 +153,13 @@ def test_board_without_dough_raises():
 def test_bad_arrays_are_input_errors(points, match):
     with pytest.raises(InputError, match=match):
         segment_dough(points, np.eye(4), CFG, np.random.default_rng(0))
+
+
+def test_bad_settings_are_config_errors():
+    with pytest.raises(ConfigError, match="roi_m"):
+        seg(scene().cloud, scene().T_true, cfg=dataclasses.replace(CFG, roi_m=(1, 0, 0, 1, 0, 1)))
+    with pytest.raises(ConfigError, match="ransac_sample"):
+        seg(scene().cloud, scene().T_true, cfg=dataclasses.replace(CFG, ransac_sample=0))
 
 
 def test_bad_transform_is_an_input_error():

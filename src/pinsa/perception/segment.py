@@ -19,7 +19,7 @@ from numpy.typing import NDArray
 from scipy import ndimage
 
 from pinsa.config import PerceptionConfig
-from pinsa.errors import InputError, PerceptionError
+from pinsa.errors import ConfigError, InputError, PerceptionError
 from pinsa.geometry import check_transform
 from pinsa.types import DoughCloud, Plane
 
@@ -219,7 +219,8 @@ def segment_dough(
         centre in the cloud's coordinates (``viewpoint_m``).
 
     Raises:
-        InputError: the cloud is not a float (N, 3)/(H, W, 3) array, or the transform is bad.
+        InputError: the cloud is not a float (N, 3)/(H, W, 3) array, or the transform is bad
+            (``ConfigError``, a kind of it, for invalid ``cfg`` values).
         PerceptionError: no valid points, too few in the ROI, no board plane, or no dough on it.
 
     Example:
@@ -233,6 +234,10 @@ def segment_dough(
     """
     pts = _as_points(points_m)
     T = check_transform(T_board_camera, "segment_dough: T_board_camera")
+    try:
+        cfg.validate()
+    except ValueError as exc:
+        raise ConfigError(f"segment_dough: bad perception settings: {exc}") from None
     roi, n_valid = _crop(pts, T, cfg.roi_m)
     if n_valid == 0:
         raise PerceptionError("segment_dough: the cloud has no valid points (all zero or NaN)")

@@ -54,7 +54,11 @@ def test_human_like_points_lie_on_the_axis_2cm_apart_within_jitter():
     assert len(base) == 7  # floor(0.16 m extent / 2 cm) minus the grid's half-cell edges
     plan = strat.plan(state, np.random.default_rng(1))
     offsets = np.array([p.xy_m for p in plan]) - base
-    assert np.all(np.abs(offsets) <= 0.01) and np.any(np.abs(offsets) > 1e-4)
+    along = offsets @ axis
+    across = offsets @ np.array([-axis[1], axis[0]])
+    # within the pressing areas: 2 cm along the spine, half the half-width (4 cm) across it
+    assert np.all(np.abs(along) <= 0.01) and np.all(np.abs(across) <= 0.02 + 1e-9)
+    assert np.abs(across).max() > 0.005  # the areas are really used, not just the spine
     assert all(p.source == "spine" for p in plan)
 
 

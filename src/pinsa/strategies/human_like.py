@@ -11,14 +11,18 @@ from pinsa.types import DoughState, PressPoint
 class HumanLike(Strategy):
     """Presses along the principal axis through the centroid, ``spacing_m`` apart, all in one scan.
 
-    The points span the dough's extent along the axis (the footprint's projection), centred on it;
-    each gets a uniform random offset in a square of side ``jitter_m`` (the pressing areas of the
-    paper's Fig. 6), so consecutive scans do not hit the same spots.
+    The points span the dough's extent along the axis (the footprint's projection), centred on it.
+    Each gets a uniform random offset inside its pressing area (the paper's Fig. 6): ``jitter_m``
+    along the spine, and across it ``lateral_fraction`` of the dough's half-width each way. The
+    paper gives no size for the areas; with the lateral offset a press along the spine alone
+    never reaches ridges left beside it (measured: 3 of 6 doughs not flat in 100 presses), which
+    no human would leave, so the areas are taken as half the dough's width.
     """
 
     name = "human-like"
     spacing_m = 0.02
     jitter_m = 0.02
+    lateral_fraction = 0.5
 
     def spine_points(self, state: DoughState) -> np.ndarray:
         """The un-jittered spine points, (K, 2), from one end of the dough to the other."""
@@ -31,9 +35,20 @@ class HumanLike(Strategy):
         offsets = (np.arange(n) - (n - 1) / 2.0) * self.spacing_m + (s_min + s_max) / 2.0
         return centre + offsets[:, None] * axis
 
+    def lateral_half_range_m(self, state: DoughState) -> float:
+        """How far across the spine a press may be offset, each way."""
+        axis = np.asarray(state.axis_xy, dtype=float)
+        normal = np.array([-axis[1], axis[0]])
+        v = (state.cloud.points_m[:, :2] - np.asarray(state.centroid_xy_m)) @ normal
+        return self.lateral_fraction * float(v.max() - v.min()) / 2
+
     def plan(self, state: DoughState, rng: np.random.Generator) -> list[PressPoint]:
         """Jittered spine points, all pressed before the next scan."""
         base = self.spine_points(state)
-        jitter = rng.uniform(-self.jitter_m / 2, self.jitter_m / 2, size=base.shape)
-        pts = base + jitter
+        axis = np.asarray(state.axis_xy, dtype=float)
+        normal = np.array([-axis[1], axis[0]])
+        half = self.lateral_half_range_m(state)
+        along = rng.uniform(-self.jitter_m / 2, self.jitter_m / 2, size=(len(base), 1))
+        across = rng.uniform(-half, half, size=(len(base), 1))
+        pts = base + along * axis + across * normal
         return [PressPoint((float(x), float(y)), state.yaw_rad, "spine") for x, y in pts]

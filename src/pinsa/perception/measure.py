@@ -14,12 +14,15 @@ Two choices differ from the paper's plain formulas, on purpose:
   slope, so the mean and PCA of raw points drift toward the camera (by ~2 cm on the default
   station). Both are computed instead from the *footprint*: an occupancy grid of
   ``FOOTPRINT_CELL_M`` cells (closed with a 3x3 element and hole-filled), each occupied cell
-  counting once whatever its point density. The camera also hides the foot of the far slope;
-  when the cloud knows its viewpoint, the footprint is completed there: the cells in the dough's
-  shadow (board hidden behind it, found by casting each height cell's top away from the camera)
-  that fall inside an ellipse fitted to the *visible* footprint edge (Halir-Flusser direct
-  least squares, edge cells next to the shadow excluded) count as dough. The ellipse only ever
-  adds shadow cells, so an odd shape costs at most the hidden strip.
+  counting once whatever its point density. The camera also hides the foot of the far slope,
+  which still pulls the footprint toward the camera (~4-9 mm, axis off by ~4-8°). When the cloud
+  knows its viewpoint, that part is filled in from the geometry of the shadow: each height
+  cell's top casts a ray down to the board; where the ray leaves the seen footprint, the dough
+  goes on under it and is taken to cover the first ``HIDDEN_FILL`` (half) of the hidden stretch,
+  the bound for a flank shaped like an elliptic arc (see ``_hidden_dough``). On rendered physics
+  doughs, fresh and pressed, this leaves the centroid ~2-3 mm (worst 4 mm) and the axis ~1-2°
+  (worst 7°) from the true footprint's. A far flank the camera sees whole casts its shadow
+  inside the seen footprint, so nothing is added there.
 """
 
 from __future__ import annotations

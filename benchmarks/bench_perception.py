@@ -89,14 +89,20 @@ def _frames() -> list[Frame]:
     return frames
 
 
-def _median_ms(fn: Callable[[], Any], repeats: int) -> tuple[float, Any]:
-    out = fn()  # warm-up (and the result)
+def _time_ms(fn: Callable[[], Any], repeats: int) -> tuple[float, float, Any]:
+    """(median ms, fastest ms, result) over ``repeats`` runs after one warm-up run."""
+    out = fn()
     times = []
     for _ in range(repeats):
         t0 = time.perf_counter()
         fn()
         times.append(time.perf_counter() - t0)
-    return statistics.median(times) * 1e3, out
+    return statistics.median(times) * 1e3, min(times) * 1e3, out
+
+
+def _median_ms(fn: Callable[[], Any], repeats: int) -> tuple[float, Any]:
+    median, _, out = _time_ms(fn, repeats)
+    return median, out
 
 
 def _plane_err(normal: np.ndarray, offset: float, truth: np.ndarray) -> tuple[float, float]:
@@ -122,7 +128,7 @@ def _ours(f: Frame) -> dict[str, float]:
         state = measure(cloud)
         return cloud, state, predictor_height_map(cloud.points_m, state.centroid_xy_m)
 
-    t_all, (cloud, state, _) = _median_ms(full, REPEATS)
+    t_all, best, (cloud, state, _) = _time_ms(full, REPEATS)
     t_seg, _ = _median_ms(seg, REPEATS)
     t_meas, _ = _median_ms(lambda: measure(cloud), REPEATS)
     t_map, _ = _median_ms(
@@ -134,6 +140,7 @@ def _ours(f: Frame) -> dict[str, float]:
     angle, offset = _plane_err(np.array(cloud.plane.normal), cloud.plane.offset_m, f.plane)
     return {
         "total": t_all,
+        "best": best,
         "segment": t_seg,
         "measure": t_meas,
         "map": t_map,
@@ -170,11 +177,12 @@ def _open3d(f: Frame, o3d: Any, clean: bool) -> dict[str, float]:
         centroid, axis = principal_axis(pts[:, :2])
         return model, H, centroid, axis, predictor_height_map(pts, centroid)
 
-    t_all, (model, H, centroid, axis, _) = _median_ms(full, O3D_REPEATS)
+    t_all, best, (model, H, centroid, axis, _) = _time_ms(full, O3D_REPEATS)
     t_seg, _ = _median_ms(seg, O3D_REPEATS)
     angle, offset = _plane_err(model[:3], float(model[3]), f.plane)
     return {
         "total": t_all,
+        "best": best,
         "segment": t_seg,
         "angle": angle,
         "offset": offset,
@@ -227,16 +235,18 @@ def run() -> str:
         f"{N_FRAMES} rendered 640x576 frames ({n_valid} valid points each, median), ~5 cm dough,"
         " 1.5 mm noise at 1 m, outliers, flying pixels, clutter; extrinsics off by 0.5° / 4 mm."
         f" Times: median of {REPEATS} runs per frame (Open3D {O3D_REPEATS}), then the median over"
-        " frames; one thread (OMP/OpenBLAS = 1). Errors: median over frames (worst in brackets).",
+        " frames, and the fastest single run in brackets (the machine is shared); one thread"
+        " (OMP/OpenBLAS = 1). Errors: median over frames (worst in brackets).",
         "",
-        "| pipeline | ms/frame | segment ms | plane normal error ° | plane offset error mm |"
-        " H error mm | centroid error mm | axis error ° |",
+        "| pipeline | ms/frame (fastest) | segment ms | plane normal error ° |"
+        " plane offset error mm | H error mm | centroid error mm | axis error ° |",
         "|---|---|---|---|---|---|---|---|",
     ]
 
     def row(name: str, r: list[dict[str, float]]) -> str:
         return (
-            f"| {name} | {_med(r, 'total'):.1f} | {_med(r, 'segment'):.1f} |"
+            f"| {name} | {_med(r, 'total'):.1f} ({min(x['best'] for x in r):.1f}) |"
+            f" {_med(r, 'segment'):.1f} |"
             f" {_med(r, 'angle'):.3f} ({_worst(r, 'angle'):.3f}) |"
             f" {_med(r, 'offset'):.2f} ({_worst(r, 'offset'):.2f}) |"
             f" {_med(r, 'dH'):+.1f} ({_worst(r, 'dH'):.1f}) |"

@@ -356,8 +356,12 @@ def _less(rows: Any, a: str, b: str, metric: str, label: str) -> str:
         p = 1.0
     else:
         p = float(wilcoxon(xa, xb, alternative="less", zero_method="zsplit").pvalue)
-    ok = xa.mean() < xb.mean() and p < 0.05
-    verdict = "reproduced" if ok else "NOT reproduced"
+    if xa.mean() < xb.mean() and p < 0.05:
+        verdict = "reproduced"
+    elif xa.mean() < xb.mean():
+        verdict = f"same direction, not significant over {d.size} seeds"
+    else:
+        verdict = "NOT reproduced"
     return (
         f"{label}: {verdict}: {a} {xa.mean():.1f} vs {b} {xb.mean():.1f} {metric} "
         f"(ratio {xb.mean() / xa.mean():.2f}; {a} lower on {int((d < 0).sum())}/{d.size} seeds; "

@@ -110,11 +110,16 @@ def simulate_episode(
     timing: str = "paper",
     model_path: str | Path | None = None,
     on_scan: Callable[[ScanRecord, int], None] | None = None,
+    dough_model: Any = None,
 ) -> SimEpisode:
     """Build the simulated station for ``seed`` and flatten its dough with a strategy.
 
     The seed alone fixes the dough, every sensor noise sample and every strategy draw, so the same
-    arguments give the same episode bit for bit.
+    arguments give the same episode bit for bit (with ``timing="measured"`` the charged processing
+    time is measured, so T varies with the machine's load; presses and heights do not).
+
+    ``dough_model`` gives the twin planners other dough parameters than the simulator's (a model
+    error study); the simulated dough always follows ``config.dough``.
 
     Raises:
         InputError: unknown strategy or timing profile, or a missing model for nn-greedy.
@@ -125,6 +130,7 @@ def simulate_episode(
         workspace_m=config.board.workspace_m,
         height_threshold_m=config.task.height_threshold_m,
         model_path=Path(model_path) if model_path is not None else None,
+        dough_model=dough_model,
     )
     strategy = make_strategy(strategy_name, context)
     rng = np.random.default_rng(seed)

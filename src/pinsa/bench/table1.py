@@ -465,7 +465,7 @@ def pressing_areas_png(episode: Any, config: StationConfig) -> bytes:
     st = scan.state
     pts = st.cloud.points_m
     fig, ax = plt.subplots(figsize=(5.5, 5), constrained_layout=True)
-    ax.scatter(pts[::7, 0], pts[::7, 1], c=pts[::7, 2] * 1000, s=1, cmap="viridis")
+    ax.scatter(pts[:, 0], pts[:, 1], c=pts[:, 2] * 1000, s=0.3, cmap="viridis", rasterized=True)
     c, a = np.asarray(st.centroid_xy_m), np.asarray(st.axis_xy)
     s = (pts[:, :2] - c) @ a
     ends = np.array([c + s.min() * a, c + s.max() * a])

@@ -155,7 +155,20 @@ class TaskConfig:
         stall_scans: end as ``stalled`` when H fell less than ``stall_min_drop_m`` over this many
             scans.
         stall_min_drop_m: see ``stall_scans``.
-        capture_retries: extra captures tried when a frame is unusable.
+        capture_retries: extra captures tried when a frame is unusable (no frame, no markers,
+            a frame the checks below reject, no dough found).
+        max_press_failures: failed presses (protective stop, motion timeout) the episode takes:
+            after each the arm goes Home and the dough is scanned afresh; this many end it as
+            ``aborted``. 1 (the default) aborts at the first: a cobot's protective stop may mean
+            it touched someone.
+        calibration_file: where the last good (two-marker) calibration is kept, JSON; when the
+            markers are not seen it is used instead, if it was made for this station layout.
+            Empty: none kept (the loop then refuses to start without markers).
+        min_valid_fraction: a frame whose board ROI has depth in fewer of its pixels than this
+            is rejected (a partly dropped frame would hide part of the dough).
+        max_below_board_fraction: a frame with more than this share of its ROI points over
+            1 cm below the board surface is rejected (nothing can be seen under the board: a
+            noise burst, or a calibration that no longer fits).
     """
 
     height_threshold_m: float = 0.025
@@ -163,6 +176,10 @@ class TaskConfig:
     stall_scans: int = 6
     stall_min_drop_m: float = 0.0005
     capture_retries: int = 2
+    max_press_failures: int = 1
+    calibration_file: str = ""
+    min_valid_fraction: float = 0.9
+    max_below_board_fraction: float = 0.01
 
     def validate(self) -> None:
         """Check the thresholds."""
@@ -170,6 +187,16 @@ class TaskConfig:
             raise ValueError("height_threshold_m must be in (0, 0.2) m")
         if self.max_presses < 1 or self.stall_scans < 2 or self.capture_retries < 0:
             raise ValueError("max_presses >= 1, stall_scans >= 2, capture_retries >= 0")
+        if self.stall_min_drop_m < 0:
+            raise ValueError("stall_min_drop_m must be >= 0")
+        if self.capture_retries > 100:
+            raise ValueError("capture_retries must be <= 100")
+        if self.max_press_failures < 1:
+            raise ValueError("max_press_failures must be >= 1")
+        if not 0.0 < self.min_valid_fraction <= 1.0:
+            raise ValueError("min_valid_fraction must be in (0, 1]")
+        if not 0.0 <= self.max_below_board_fraction <= 1.0:
+            raise ValueError("max_below_board_fraction must be in [0, 1]")
 
 
 def _dough_params() -> Any:
@@ -190,9 +217,18 @@ def _camera_noise() -> Any:
     return DepthNoise()
 
 
+def _faults() -> Any:
+    from pinsa.sim.faults import FaultConfig
+
+    return FaultConfig()
+
+
 @dataclass(frozen=True)
 class StationConfig:
-    """The whole station: board, markers, camera, perception, task, robot, simulated dough."""
+    """The whole station: board, markers, camera, perception, task, robot, simulated dough.
+
+    ``faults`` are injected by the simulated station only (all 0 by default: a healthy station).
+    """
 
     board: BoardConfig = BoardConfig()
     markers: MarkersConfig = MarkersConfig()
@@ -202,6 +238,7 @@ class StationConfig:
     robot: Any = field(default_factory=_robot_config)
     noise: Any = field(default_factory=_camera_noise)
     dough: Any = field(default_factory=_dough_params)
+    faults: Any = field(default_factory=_faults)
 
     def replace(self, **changes: Any) -> StationConfig:
         """A copy with whole sections replaced."""
@@ -211,6 +248,7 @@ class StationConfig:
 def _section_types() -> dict[str, type]:
     from pinsa.sim.camera import DepthNoise
     from pinsa.sim.dough import DoughParams
+    from pinsa.sim.faults import FaultConfig
     from pinsa.sim.robot import RobotConfig
 
     return {
@@ -222,6 +260,7 @@ def _section_types() -> dict[str, type]:
         "robot": RobotConfig,
         "noise": DepthNoise,
         "dough": DoughParams,
+        "faults": FaultConfig,
     }
 
 
@@ -348,6 +387,50 @@ def _validate_all(cfg: StationConfig, where: str) -> None:
     rx0, rx1, ry0, ry1, _, _ = cfg.perception.roi_m
     if x0 < rx0 or x1 > rx1 or y0 < ry0 or y1 > ry1:
         raise ConfigError(f"{where}: [board] workspace_m must lie inside [perception] roi_m")
+    _check_camera_view(cfg, where)
+
+
+def _check_camera_view(cfg: StationConfig, where: str) -> None:
+    """The camera must stand above the board and see its centre (both only wrong together)."""
+    import numpy as np
+
+    cam = cfg.camera
+    eye = np.asarray(cam.position_world_m, dtype=float)
+    axis = np.asarray(cam.target_world_m, dtype=float) - eye
+    if np.linalg.norm(axis) < 0.05:
+        raise ConfigError(
+            f"{where}: [camera] target_world_m must lie at least 5 cm from position_world_m "
+            "(it sets the viewing direction)"
+        )
+    axis /= np.linalg.norm(axis)
+    if abs(axis[2]) > 1.0 - 1e-9:
+        raise ConfigError(
+            f"{where}: [camera] looks straight up or down; tilt it (move target_world_m in x "
+            "or y) so the image has an 'up'"
+        )
+    b = cfg.board
+    yaw = math.radians(b.yaw_deg)
+    c, s = math.cos(yaw), math.sin(yaw)
+    d = eye - np.asarray(b.origin_world_m, dtype=float)
+    eye_board = np.array([c * d[0] + s * d[1], -s * d[0] + c * d[1], d[2]])
+    if eye_board[2] <= 0.05:
+        raise ConfigError(
+            f"{where}: [camera] position_world_m is {eye_board[2]:.3f} m above the board surface "
+            "(inside or under the board); it must be more than 0.05 m above it"
+        )
+    # the board origin must be in front of the camera and inside the image
+    x = np.cross(axis, [0.0, 0.0, 1.0])
+    x /= np.linalg.norm(x)
+    y = np.cross(axis, x)
+    p = np.asarray(b.origin_world_m, dtype=float) - eye
+    z = float(p @ axis)
+    u = cam.fx * float(p @ x) / z + cam.cx if z > 0 else -1.0
+    v = cam.fy * float(p @ y) / z + cam.cy if z > 0 else -1.0
+    if z <= 0 or not (0 <= u < cam.width and 0 <= v < cam.height):
+        raise ConfigError(
+            f"{where}: [camera] does not see the board's centre {b.origin_world_m} (it projects "
+            f"outside the {cam.width}x{cam.height} image); aim target_world_m at the board"
+        )
 
 
 def _toml_value(v: Any) -> str:
@@ -363,7 +446,8 @@ def _toml_value(v: Any) -> str:
 
 
 def _toml_table(obj: Any, name: str, out: list[str]) -> None:
-    scalars, tables = [], []
+    scalars: list[tuple[str, Any]] = []
+    tables: list[tuple[str, Any]] = []
     for f in dataclasses.fields(obj):
         v = getattr(obj, f.name)
         (tables if dataclasses.is_dataclass(v) else scalars).append((f.name, v))

@@ -17,14 +17,19 @@ an explicit outcome.
 
 from __future__ import annotations
 
+import json
+import math
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field, replace
+from datetime import UTC, datetime
+from pathlib import Path
+from typing import Any
 
 import numpy as np
 
 from pinsa.config import StationConfig
-from pinsa.errors import HardwareError, PerceptionError, SafetyError
+from pinsa.errors import HardwareError, InputError, PerceptionError, PinsaError, SafetyError
 from pinsa.geometry import invert
 from pinsa.station.base import Station
 from pinsa.strategies.base import Strategy
@@ -33,15 +38,36 @@ from pinsa.types import Calibration, DoughState, Frame, PressPoint
 OUTCOMES = ("flat", "max_presses", "stalled", "perception_failed", "aborted")
 
 
+#: Nothing can be seen this far under the board surface; points there are noise.
+BELOW_BOARD_M = 0.01
+#: The board plane fitted in the depth may tilt this much from the calibrated board's z ...
+MAX_PLANE_TILT_DEG = 2.0
+#: ... and lie this far from z = 0 before the calibration is taken not to fit the scene.
+MAX_PLANE_OFFSET_M = 0.01
+#: A dough with at least ``ROI_EDGE_POINTS`` points this close to the ROI's side may reach past
+#: it: the camera's crop cuts it, so its state is incomplete.
+ROI_EDGE_MARGIN_M = 0.01
+ROI_EDGE_POINTS = 10
+
+
+class FrameRejectedError(PerceptionError):
+    """A frame the loop will not measure from (empty, partly dropped, too noisy)."""
+
+
 class CameraPerception:
     """The paper's perception: markers for the extrinsics, then segment and measure each frame.
 
-    The loop takes any object with these two methods, so a test or a learned perception can
-    stand in without touching the loop.
+    Before a frame is segmented it is checked (``check_frame``): a frame with no depth, with
+    too little of the board ROI covered, or with points under the board is rejected, so a
+    dropped or noisy frame cannot give a wrong state.
+
+    The loop takes any object with ``calibrate`` and ``measure``, so a test or a learned
+    perception can stand in without touching the loop.
     """
 
     def __init__(self, config: StationConfig) -> None:
         self.config = config
+        self._roi_pixels: tuple[int, np.ndarray] | None = None
 
     def calibrate(self, frame: Frame) -> Calibration:
         """Camera extrinsics from the two ArUco markers in the frame's image."""
@@ -52,13 +78,155 @@ class CameraPerception:
     def measure(
         self, frame: Frame, calibration: Calibration, rng: np.random.Generator
     ) -> DoughState:
-        """Segment the dough out of the frame's cloud and measure it."""
+        """Check the frame, then segment the dough out of its cloud and measure it.
+
+        Raises:
+            FrameRejectedError: the frame fails ``check_frame``.
+            PerceptionError: no board plane or no dough in it.
+        """
         from pinsa.perception import measure, segment_dough
 
+        self.check_frame(frame, calibration)
         cloud = segment_dough(
             frame.points_m, calibration.T_board_camera, self.config.perception, rng
         )
         return measure(cloud)
+
+    def roi_pixels(self, frame: Frame, calibration: Calibration) -> np.ndarray:
+        """Flat indices of the pixels whose ray meets the board inside the ROI (cached)."""
+        key = id(calibration)
+        if self._roi_pixels is not None and self._roi_pixels[0] == key:
+            return self._roi_pixels[1]
+        K = frame.intrinsics
+        T = calibration.T_board_camera
+        u = (np.arange(K.width) - K.cx) / K.fx
+        v = (np.arange(K.height) - K.cy) / K.fy
+        rays = np.stack(np.broadcast_arrays(u[None, :], v[:, None], 1.0), axis=-1).reshape(-1, 3)
+        d = rays @ T[:3, :3].T
+        t = T[:3, 3]
+        with np.errstate(divide="ignore", invalid="ignore"):
+            s = -t[2] / d[:, 2]
+        x = t[0] + s * d[:, 0]
+        y = t[1] + s * d[:, 1]
+        x0, x1, y0, y1 = self.config.perception.roi_m[:4]
+        hit = (s > 0) & (x >= x0) & (x <= x1) & (y >= y0) & (y <= y1)
+        idx = np.flatnonzero(hit)
+        self._roi_pixels = (key, idx)
+        return idx
+
+    def check_frame(self, frame: Frame, calibration: Calibration) -> None:
+        """Reject a frame that is empty, partly dropped or too noisy to measure from.
+
+        Raises:
+            FrameRejectedError: with the figure that failed and its limit.
+        """
+        task = self.config.task
+        depth = np.asarray(frame.depth_m).reshape(-1)
+        if depth.size == 0 or not np.any(depth > 0):
+            raise FrameRejectedError("frame rejected: no valid depth at all (an empty frame)")
+        idx = self.roi_pixels(frame, calibration)
+        if idx.size == 0:
+            raise FrameRejectedError(
+                "frame rejected: the calibration puts no pixel on the board ROI"
+            )
+        ok = depth[idx] > 0
+        fraction = float(ok.mean())
+        if fraction < task.min_valid_fraction:
+            raise FrameRejectedError(
+                f"frame rejected: only {fraction:.0%} of the board ROI has depth (need "
+                f"{task.min_valid_fraction:.0%}): part of the frame was dropped"
+            )
+        pts = np.asarray(frame.points_m).reshape(-1, 3)[idx[ok]]
+        z = pts @ calibration.T_board_camera[2, :3] + calibration.T_board_camera[2, 3]
+        below = float(np.mean(z < -BELOW_BOARD_M))
+        if below > task.max_below_board_fraction:
+            raise FrameRejectedError(
+                f"frame rejected: {below:.1%} of the ROI points lie over "
+                f"{BELOW_BOARD_M * 100:.0f} cm under the board (limit "
+                f"{task.max_below_board_fraction:.1%}): a noise burst or a calibration that "
+                "no longer fits"
+            )
+
+
+def _layout(config: StationConfig) -> dict[str, Any]:
+    """What a calibration depends on: the camera's intrinsics and the marker and board layout."""
+    c, m, b = config.camera, config.markers, config.board
+    return {
+        "intrinsics": [c.width, c.height, c.fx, c.fy, c.cx, c.cy],
+        "dictionary": m.dictionary,
+        "markers": [[k.id, k.size_m, list(k.center_m), k.yaw_deg] for k in (m.board, m.base)],
+        "board": [list(b.origin_world_m), b.yaw_deg],
+    }
+
+
+class CalibrationFile:
+    """The last good calibration, kept in a JSON file so a restart can use it.
+
+    Only a two-marker calibration is saved (written atomically). It is loaded back only when it
+    was made for the same intrinsics and marker/board layout and its transforms are rigid; the
+    loop then still checks every scan's board plane against it (``MAX_PLANE_TILT_DEG``), which
+    catches a camera that was moved since (not one shifted within the board's plane).
+
+    Args:
+        path: the JSON file (``[task] calibration_file``).
+        config: the station (for the layout the calibration must match).
+    """
+
+    FORMAT_VERSION = 1
+
+    def __init__(self, path: str | Path, config: StationConfig) -> None:
+        self.path = Path(path)
+        self.layout = json.loads(json.dumps(_layout(config)))
+
+    def save(self, calibration: Calibration) -> None:
+        """Keep ``calibration`` as the last good one.
+
+        Raises:
+            InputError: the file cannot be written.
+        """
+        from pinsa.atomic import write_json_atomic
+
+        write_json_atomic(
+            self.path,
+            {
+                "format_version": self.FORMAT_VERSION,
+                "kind": "pinsa calibration",
+                "saved_utc": datetime.now(UTC).isoformat(timespec="seconds"),
+                "layout": self.layout,
+                "T_board_camera": calibration.T_board_camera.tolist(),
+                "T_world_camera": calibration.T_world_camera.tolist(),
+                "reprojection_px": calibration.reprojection_px,
+                "markers_seen": list(calibration.markers_seen),
+            },
+        )
+
+    def load(self) -> tuple[Calibration | None, str]:
+        """The kept calibration, or None and why not (missing, unreadable, another layout)."""
+        from pinsa.geometry import check_transform
+
+        where = str(self.path)
+        try:
+            doc = json.loads(self.path.read_text(encoding="utf-8"))
+        except FileNotFoundError:
+            return None, f"{where} does not exist yet"
+        except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
+            return None, f"{where} is unreadable ({type(exc).__name__})"
+        try:
+            if not isinstance(doc, dict) or doc.get("kind") != "pinsa calibration":
+                return None, f"{where} is not a pinsa calibration file"
+            if doc.get("format_version") != self.FORMAT_VERSION:
+                return None, f"{where} has format_version {doc.get('format_version')!r}"
+            if doc.get("layout") != self.layout:
+                return None, f"{where} was made for another camera or marker/board layout"
+            T_bc = check_transform(doc["T_board_camera"], f"{where} T_board_camera")
+            T_wc = check_transform(doc["T_world_camera"], f"{where} T_world_camera")
+            rms = float(doc["reprojection_px"])
+            seen = tuple(int(i) for i in doc["markers_seen"])
+        except (InputError, KeyError, TypeError, ValueError) as exc:
+            return None, f"{where} is malformed ({str(exc) or type(exc).__name__})"
+        if not math.isfinite(rms) or rms < 0:
+            return None, f"{where} is malformed (reprojection_px {rms})"
+        return Calibration(T_bc, T_wc, rms, seen), f"{where}, saved {doc.get('saved_utc')}"
 
 
 @dataclass(frozen=True)
@@ -120,6 +288,7 @@ class Episode:
     duration_s: float
     events: tuple[Event, ...] = field(default=())
     calibration_s: float = 0.0
+    calibration_source: str = ""
 
     @property
     def presses(self) -> int:
@@ -167,6 +336,20 @@ def run_episode(
 ) -> Episode:
     """Flatten the dough on ``station`` with ``strategy`` until an outcome is reached.
 
+    Faults are met with bounded responses (DESIGN.md 6), each logged in ``Episode.events``:
+
+    - no frame: up to ``capture_retries`` more captures, then ``perception_failed``;
+    - a frame that is empty, partly dropped or too noisy, or whose board plane disagrees with
+      the calibration: rejected, another capture, then ``perception_failed``;
+    - markers not seen: more captures; one marker only: the one-marker calibration; none: the
+      last good calibration from ``[task] calibration_file``; without one the loop refuses to
+      start (``perception_failed``);
+    - a failed press (protective stop, motion timeout): the rest of the plan is dropped (its
+      state is stale), the arm goes Home, and the dough is scanned afresh; the
+      ``max_press_failures``-th failure ends the episode ``aborted``;
+    - a dough reaching past the ROI's side: ``aborted`` (its state is incomplete);
+    - the robot cannot go Home or move at all: ``aborted``.
+
     Args:
         station: a connected station (camera, robot, clock).
         strategy: chooses press points from each measured state.
@@ -176,11 +359,16 @@ def run_episode(
         perception: frame -> calibration and state (default: ``CameraPerception(config)``).
 
     Returns:
-        The episode; its ``outcome`` is one of ``OUTCOMES``. The robot is at Home afterwards.
+        The episode; its ``outcome`` is one of ``OUTCOMES``. The robot is at Home afterwards
+        whenever it can move.
     """
     run = _Run(station, strategy, config, rng, on_scan, perception or CameraPerception(config))
     try:
-        outcome, reason = run.execute()
+        try:
+            outcome, reason = run.execute()
+        except HardwareError as exc:
+            run.log("hardware_failed", str(exc))
+            outcome, reason = "aborted", f"hardware: {exc}"
     finally:
         run.ensure_home()
     return Episode(
@@ -190,9 +378,27 @@ def run_episode(
         scans=tuple(run.scans),
         calibration=run.calibration,
         duration_s=station.clock.now_s() - run.t0_s,
-        events=tuple(run.events),
+        events=_with_injected(run.events, station),
         calibration_s=run.calibration_s,
+        calibration_source=run.calibration_source,
     )
+
+
+def _with_injected(events: list[Event], station: Station) -> tuple[Event, ...]:
+    """The loop's events merged in time with the faults a simulated station injected.
+
+    The injected faults are the simulator's truth: they go into the log only, never into a
+    decision. Each comes before the loop's response to it (same time, fault first).
+    """
+    injector = getattr(station, "faults", None)
+    injected = [
+        Event(f.time_s, f"fault:{f.name}", f.detail) for f in getattr(injector, "events", ())
+    ]
+    if not injected:
+        return tuple(events)
+    both = [(e.time_s, 0, i, e) for i, e in enumerate(injected)]
+    both += [(e.time_s, 1, i, e) for i, e in enumerate(events)]
+    return tuple(e for *_, e in sorted(both, key=lambda t: t[:3]))
 
 
 class _Run:
@@ -213,9 +419,15 @@ class _Run:
         self.scans: list[ScanRecord] = []
         self.events: list[Event] = []
         self.calibration: Calibration | None = None
+        self.calibration_source = ""
         self.t0_s = station.clock.now_s()
         self.n_presses = 0
+        self.press_failures = 0
+        #: press attempts that reached the robot; a state measured before the last one is stale
+        self.attempts = 0
         self.calibration_s = 0.0
+        path = config.task.calibration_file
+        self.store = CalibrationFile(path, config) if path else None
 
     def log(self, kind: str, message: str) -> None:
         self.events.append(Event(self.station.clock.now_s(), kind, message))
@@ -234,11 +446,16 @@ class _Run:
         T_world_board = self.calibration.T_world_camera @ invert(self.calibration.T_board_camera)
         self.station.robot.set_board_frame(T_world_board)
         while True:
+            if not self.station.robot.at_home:
+                # never look with the arm in the camera's view
+                self.log("not_home", "the arm is not at Home before a scan: moving it there")
+                home_s += self.go_home()
             try:
                 record, perception_s = self.scan(home_s)
             except PerceptionError as exc:
                 self.log("perception_failed", str(exc))
                 return "perception_failed", str(exc)
+            measured_after = self.attempts
             ended = self.ended(record)
             plan: list[PressPoint] = []
             t_plan = time.perf_counter()
@@ -257,15 +474,35 @@ class _Run:
                 return ended
             if not plan:
                 return "aborted", f"strategy {self.strategy.name} planned no press"
-            presses, failure = self.press_all(plan)
+            presses, failure = self.press_all(plan, measured_after)
             self.scans[-1] = replace(record, presses=presses)
-            if failure:
+            if failure is None:
+                home_s = self.go_home()
+                continue
+            if not presses:  # nothing reached the robot: every target was refused
                 return "aborted", failure
+            # a press failed part-way: stop, go Home, and only then decide
+            self.press_failures += 1
             home_s = self.go_home()
+            self.log("press_recovered", f"arm moved Home after the failed press ({home_s:.1f} s)")
+            if self.press_failures >= task.max_press_failures:
+                return "aborted", (
+                    f"press failed ({self.press_failures} of {task.max_press_failures} "
+                    f"allowed): {failure}"
+                )
+            self.log(
+                "press_retry",
+                f"failure {self.press_failures} of {task.max_press_failures} allowed: the state "
+                "before it is stale, scanning afresh",
+            )
 
     def ended(self, record: ScanRecord) -> tuple[str, str] | None:
         """The outcome this scan ends the episode with, or None to go on pressing."""
         task = self.config.task
+        edge = self.roi_edge(record.state)
+        if edge:
+            self.log("dough_outside_roi", edge)
+            return "aborted", f"{edge}; centre the dough on the board and start again"
         if record.height_m <= task.height_threshold_m:
             return "flat", (
                 f"H = {record.height_m * 1000:.1f} mm <= {task.height_threshold_m * 1000:.1f} mm"
@@ -282,6 +519,24 @@ class _Run:
                 )
         return None
 
+    def roi_edge(self, state: DoughState) -> str:
+        """Why the dough may reach past the ROI's side (its state is incomplete), or ''."""
+        x0, x1, y0, y1 = self.config.perception.roi_m[:4]
+        xy = np.asarray(state.cloud.points_m)[:, :2]
+        m = ROI_EDGE_MARGIN_M
+        for hit, side in (
+            (xy[:, 0] < x0 + m, f"x = {x0:+.3f}"),
+            (xy[:, 0] > x1 - m, f"x = {x1:+.3f}"),
+            (xy[:, 1] < y0 + m, f"y = {y0:+.3f}"),
+            (xy[:, 1] > y1 - m, f"y = {y1:+.3f}"),
+        ):
+            if int(np.count_nonzero(hit)) >= ROI_EDGE_POINTS:
+                return (
+                    f"the dough reaches the ROI's side at {side} m: part of it may lie beyond "
+                    "what the camera crops"
+                )
+        return ""
+
     def go_home(self) -> float:
         result = self.station.robot.home()
         if not result.ok:
@@ -289,10 +544,55 @@ class _Run:
         return result.duration_s
 
     def calibrate(self) -> Calibration:
-        cal = self.perception.calibrate(self.capture())
-        if len(cal.markers_seen) < 2:
-            self.log("calibration_partial", f"calibrated from markers {cal.markers_seen} only")
-        return cal
+        """Markers, retried for both; then one marker; then the kept calibration; else refuse.
+
+        Raises:
+            PerceptionError: no calibration at all (the loop refuses to start).
+        """
+        attempts = self.config.task.capture_retries + 1
+        partial: Calibration | None = None
+        for attempt in range(1, attempts + 1):
+            frame = self.capture()
+            try:
+                cal = self.perception.calibrate(frame)
+            except PerceptionError as exc:
+                self.log("calibration_failed", f"attempt {attempt}/{attempts}: {exc}")
+                continue
+            if len(cal.markers_seen) >= 2:
+                self.calibration_source = "markers"
+                if self.store is not None:
+                    self.store.save(cal)
+                return cal
+            self.log(
+                "calibration_partial",
+                f"attempt {attempt}/{attempts}: markers {cal.markers_seen} only; "
+                "looking again for both",
+            )
+            partial = partial or cal
+        if partial is not None:
+            self.log(
+                "calibration_partial",
+                f"using the calibration from marker {partial.markers_seen} alone (less accurate)",
+            )
+            self.calibration_source = "one marker"
+            return partial
+        if self.store is None:
+            raise PerceptionError(
+                f"markers not seen in {attempts} frames and no last good calibration kept "
+                "([task] calibration_file is not set); uncover the markers and start again"
+            )
+        kept, note = self.store.load()
+        if kept is None:
+            raise PerceptionError(
+                f"markers not seen in {attempts} frames and no usable last good calibration "
+                f"({note}); uncover the markers and start again"
+            )
+        self.log(
+            "calibration_fallback",
+            f"markers not seen in {attempts} frames: using the last good calibration ({note})",
+        )
+        self.calibration_source = "file"
+        return kept
 
     def capture(self) -> Frame:
         retries = self.config.task.capture_retries
@@ -304,7 +604,7 @@ class _Run:
         raise PerceptionError(f"no frame from the camera after {retries + 1} attempts")
 
     def scan(self, home_s: float) -> tuple[ScanRecord, float]:
-        """Capture and measure; retry captures whose frame cannot be segmented.
+        """Capture and measure; retry captures whose frame cannot be used.
 
         Returns:
             The record (processing not yet charged) and the perception time it took.
@@ -320,10 +620,18 @@ class _Run:
             t_proc = time.perf_counter()
             try:
                 state = self.perception.measure(frame, self.calibration, self.rng)
+                check_state(state)
             except PerceptionError as exc:
                 last_error = exc
                 clock.charge_processing(time.perf_counter() - t_proc)
-                self.log("segmentation_failed", f"attempt {attempt + 1}/{retries + 1}: {exc}")
+                kind = (
+                    "frame_rejected"
+                    if isinstance(exc, FrameRejectedError)
+                    else "calibration_mismatch"
+                    if isinstance(exc, CalibrationMismatchError)
+                    else "segmentation_failed"
+                )
+                self.log(kind, f"attempt {attempt + 1}/{retries + 1}: {exc}")
                 continue
             record = ScanRecord(
                 index=len(self.scans),
@@ -337,15 +645,26 @@ class _Run:
             return record, time.perf_counter() - t_proc
         raise PerceptionError(f"scan failed after {retries + 1} attempts: {last_error}")
 
-    def press_all(self, plan: list[PressPoint]) -> tuple[tuple[PressRecord, ...], str]:
-        """Press each point; a refused target is skipped and logged, a failed press aborts."""
+    def press_all(
+        self, plan: list[PressPoint], measured_after: int
+    ) -> tuple[tuple[PressRecord, ...], str | None]:
+        """Press each point of one scan's plan; a refused target is skipped and logged.
+
+        Returns:
+            The presses that reached the robot, and None, or why the plan stopped: every target
+            refused (no press), or a press that failed (the rest of the plan is dropped).
+        """
         records: list[PressRecord] = []
-        for point in plan:
+        for k, point in enumerate(plan):
+            if self.attempts != measured_after + len(records):
+                # a press failed since this state was measured: never press from it
+                raise AssertionError("pinsa bug: a press from a stale state")
             try:
                 result = self.station.robot.press(point)
             except SafetyError as exc:
                 self.log("target_refused", str(exc))
                 continue
+            self.attempts += 1
             self.n_presses += 1
             records.append(
                 PressRecord(
@@ -360,14 +679,53 @@ class _Run:
             )
             if not result.ok:
                 self.log("press_failed", result.message)
+                if k + 1 < len(plan):
+                    self.log(
+                        "plan_discarded",
+                        f"{len(plan) - k - 1} planned presses dropped: their state is stale",
+                    )
                 return tuple(records), f"press failed: {result.message}"
         if not records:
             return (), "every planned target was refused by the safety envelope"
-        return tuple(records), ""
+        return tuple(records), None
 
     def ensure_home(self) -> None:
         robot = self.station.robot
-        if robot.connected and not robot.at_home:
+        if not (robot.connected and not robot.at_home):
+            return
+        try:
             result = robot.home()
-            if not result.ok:
-                self.log("home_failed", result.message)
+        except PinsaError as exc:
+            self.log("home_failed", str(exc))
+            return
+        if not result.ok:
+            self.log("home_failed", result.message)
+
+
+class CalibrationMismatchError(PerceptionError):
+    """The board plane seen in the depth does not lie where the calibration puts the board."""
+
+
+def check_state(state: DoughState) -> None:
+    """Refuse a state no press may come from: non-finite values, a board plane off the board.
+
+    The plane check catches a calibration that no longer fits the scene (a camera moved since
+    a kept calibration was made); it cannot see a shift within the board's own plane.
+
+    Raises:
+        PerceptionError: a non-finite state (``CalibrationMismatchError`` for the plane).
+    """
+    values = (state.height_m, *state.highest_xy_m, *state.centroid_xy_m, *state.axis_xy)
+    if not all(math.isfinite(v) for v in values):
+        raise PerceptionError(f"the measured state is not finite: {values}")
+    n = np.asarray(state.cloud.plane.normal, dtype=float)
+    tilt = math.degrees(
+        math.acos(min(1.0, abs(float(n[2])) / max(float(np.linalg.norm(n)), 1e-12)))
+    )
+    offset = abs(float(state.cloud.plane.offset_m))
+    if tilt > MAX_PLANE_TILT_DEG or offset > MAX_PLANE_OFFSET_M:
+        raise CalibrationMismatchError(
+            f"the board plane in the depth is {tilt:.1f} deg and {offset * 1000:.0f} mm off the "
+            f"calibrated board (limits {MAX_PLANE_TILT_DEG:.0f} deg, "
+            f"{MAX_PLANE_OFFSET_M * 1000:.0f} mm): the calibration does not fit the scene"
+        )

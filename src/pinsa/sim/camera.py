@@ -30,6 +30,7 @@ from scipy.ndimage import maximum_filter, minimum_filter
 
 from pinsa.config import CameraConfig
 from pinsa.errors import HardwareError
+from pinsa.sim.faults import FaultInjector
 from pinsa.station.base import Camera, SimClock
 from pinsa.types import Frame, Intrinsics
 
@@ -167,6 +168,8 @@ class SimCamera(Camera):
         noise: the ``[noise]`` section.
         clock: the station clock; each frame advances it by ``1 / fps``.
         rng: the camera's own generator (noise).
+        faults: injected camera faults (``pinsa.sim.faults.FaultInjector``); None: a healthy
+            camera.
     """
 
     def __init__(
@@ -176,6 +179,7 @@ class SimCamera(Camera):
         noise: DepthNoise,
         clock: SimClock,
         rng: np.random.Generator,
+        faults: FaultInjector | None = None,
     ) -> None:
         super().__init__()
         from pinsa.sim.scene import SimScene
@@ -187,6 +191,7 @@ class SimCamera(Camera):
         self.noise = noise
         self.clock = clock
         self.rng = rng
+        self.faults = faults
         self.intrinsics = intrinsics_of(camera)
         self._renderer: object | None = None
         self._uploaded_version = -1
@@ -253,12 +258,19 @@ class SimCamera(Camera):
     def _capture(self, timeout_s: float) -> Frame:
         import cv2
 
+        if self.faults is not None:
+            self.faults.capture_timeout(timeout_s)
         depth_true, rgb = self.render_exact()
         depth = self.noise.apply(depth_true, self.rng)
         grey = cv2.cvtColor(rgb, cv2.COLOR_RGB2GRAY).astype(np.float64)
         if self.noise.ir_sigma > 0:
             grey += self.noise.ir_sigma * self.rng.standard_normal(grey.shape)
         image = np.clip(np.rint(grey), 0, 255).astype(np.uint8)
+        if self.faults is not None:
+            # after the sensor's own noise, from the injector's generator: the camera's stream
+            # is the same with or without faults
+            depth, empty = self.faults.corrupt_depth(depth, self.noise.sigma_m)
+            image = self.faults.corrupt_image(image, empty, self.markers_px)
         self.clock.advance(self.noise.average_frames / self.camera_cfg.fps)
         return Frame(
             depth_m=depth,
@@ -267,3 +279,24 @@ class SimCamera(Camera):
             intrinsics=self.intrinsics,
             timestamp_s=self.clock.now_s(),
         )
+
+    def markers_px(self) -> list[tuple[str, NDArray[np.float64]]]:
+        """The board and base markers' black squares in the image, true poses, (4, 2) pixels."""
+        from pinsa.geometry import apply, invert
+        from pinsa.perception.markers import marker_corners_m
+
+        mk = self.scene.cfg.markers
+        T_camera_world = invert(self.scene.T_world_camera)
+        out = []
+        for name, world in (
+            ("board", apply(self.scene.T_world_board, marker_corners_m(mk.board))),
+            ("base", marker_corners_m(mk.base)),
+        ):
+            p = apply(T_camera_world, world)
+            uv = p[:, :2] / p[:, 2:3]
+            px = uv * [self.intrinsics.fx, self.intrinsics.fy] + [
+                self.intrinsics.cx,
+                self.intrinsics.cy,
+            ]
+            out.append((name, px))
+        return out

@@ -36,6 +36,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -44,6 +45,7 @@ from ruckig import InputParameter, Result, Ruckig, Trajectory
 from pinsa.errors import ConfigError, InputError, SafetyError
 from pinsa.geometry import apply, invert
 from pinsa.perception.markers import T_world_board_from_config
+from pinsa.sim.faults import FaultInjector, PressStop
 from pinsa.sim.kinematics import Kinematics, hand_rotation
 from pinsa.sim.scene import JOINT_LIMITS_DEG
 from pinsa.station.base import Robot, SimClock
@@ -287,6 +289,8 @@ class SimRobot(Robot):
         envelope: the safety envelope (workspace, approach height, reach).
         clock: the station clock, advanced by every motion.
         dough: the dough model (``pinsa.sim.dough.Dough``), pressed at the TCP's true xy.
+        faults: injected press faults (``pinsa.sim.faults.FaultInjector``); None: a healthy
+            arm.
     """
 
     def __init__(
@@ -297,6 +301,7 @@ class SimRobot(Robot):
         envelope: SafetyEnvelope,
         clock: SimClock,
         dough: object,
+        faults: FaultInjector | None = None,
     ) -> None:
         super().__init__(envelope)
         from pinsa.sim.scene import SimScene
@@ -312,6 +317,7 @@ class SimRobot(Robot):
         self.profile = profile
         self.clock = clock
         self.dough = dough
+        self.faults = faults
         self.kin = Kinematics(
             scene.model, scene.tcp_site_id, scene.qpos_adr, scene.joint_limits_rad
         )
@@ -478,22 +484,78 @@ class SimRobot(Robot):
         xy = apply(T_board_world, p_tcp)[:2]
         x_board = T_board_world[:3, :3] @ R_tcp[:, 0]
         yaw_board = math.atan2(float(x_board[1]), float(x_board[0]))
+        stop = None
+        if self.faults is not None:
+            n = (len(_reach.times_s), len(press.times_s), len(clear.times_s))
+            stop = self.faults.press_fault(n, lambda: self._free_samples(press))
+            if stop is not None and not stop.pressed:
+                return self._stop(point, segments, stop)
         try:
             self.dough.press((float(xy[0]), float(xy[1])), yaw_board)  # type: ignore[attr-defined]
         except InputError as exc:
             # The simulated grid cannot hold where this press would push the dough: a limit of
             # the simulation, reported as a failed press with nothing moved.
             return PressResult(point=point, ok=False, duration_s=0.0, message=f"sim: {exc}")
+        self.last_contact_xy_m = (float(xy[0]), float(xy[1]))
+        self.last_contact_yaw_rad = yaw_board
+        self.presses_done += 1
+        if stop is not None:  # stopped on the way up: the dough was pressed
+            self.scene.write_heights(self.dough.h_m)  # type: ignore[attr-defined]
+            return self._stop(point, segments, stop)
+        if self.faults is not None:
+            pushed = self.faults.push_dough(self.dough, self.scene.cfg.perception.roi_m)
+            if pushed is not None:
+                d: Any = self.dough
+                d.h_m[...] = pushed[0]
         # Everything checked and the dough pressed: move the arm through its key poses.
         self.scene.set_joints(press.q_rad[-1])
         self.scene.write_heights(self.dough.h_m)  # type: ignore[attr-defined]
         self.scene.set_joints(clear.q_rad[-1])
         self.clock.advance(duration)
         self.last_plan = segments
-        self.last_contact_xy_m = (float(xy[0]), float(xy[1]))
-        self.last_contact_yaw_rad = yaw_board
-        self.presses_done += 1
         return PressResult(point=point, ok=True, duration_s=duration)
+
+    def _free_samples(self, press: Segment) -> int:
+        """Leading samples of the way down where the TCP is above the whole dough (no contact).
+
+        The TCP (middle fingertip) is the hand's lowest point, so above the dough's top nothing
+        of the hand touches it.
+        """
+        z = apply(invert(self.scene.T_world_board), press.tcp_world_m)[:, 2]
+        top = float(self.dough.height_m()) + 0.002  # type: ignore[attr-defined]
+        below = np.flatnonzero(z <= top)
+        return int(below[0]) if below.size else len(z)
+
+    def _stop(
+        self, point: PressPoint, segments: tuple[Segment, Segment, Segment], stop: PressStop
+    ) -> PressResult:
+        """Apply an injected stop: the arm halts at a sample of its checked path, time passes."""
+        seg = segments[stop.segment]
+        t_in = float(seg.times_s[stop.sample])
+        done = segments[: stop.segment]
+        duration = (
+            sum(s.duration_s for s in done)
+            + t_in
+            + self.profile.motion_overhead_s * (stop.segment + 1)
+        )
+        q = seg.q_rad[stop.sample]
+        self.scene.set_joints(q)
+        self.clock.advance(duration)
+        self.last_plan = (*done, seg)
+        z_mm = 1000 * float(apply(invert(self.scene.T_world_board), self.kin.fk(q)[0])[2])
+        share = 100 * t_in / seg.duration_s if seg.duration_s > 0 else 0.0
+        what = "protective stop" if stop.name == "press_stop" else "motion timeout"
+        dough = "the press had reached the board" if stop.pressed else "before contact"
+        message = (
+            f"{what} during {seg.name} ({share:.0f} %): arm stopped {z_mm:.0f} mm above the "
+            f"board, {dough}"
+        )
+        assert self.faults is not None
+        self.faults.record_press_stop(
+            stop,
+            f"{seg.name} at {share:.0f} %; dough {'pressed' if stop.pressed else 'not pressed'}",
+        )
+        return PressResult(point=point, ok=False, duration_s=duration, message=message)
 
     def plan_home(self) -> Segment:
         """Plan and check the joint move to Home (moves nothing)."""

@@ -23,12 +23,15 @@ Example:
 
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
 from numpy.typing import NDArray
 
 from pinsa.config import StationConfig
 from pinsa.sim.camera import SimCamera
 from pinsa.sim.dough import Dough
+from pinsa.sim.faults import FaultConfig, FaultInjector, widen_for_faults
 from pinsa.sim.robot import PROFILES, SimRobot, timing_profile
 from pinsa.sim.scene import SimScene
 from pinsa.station.base import SimClock, Station
@@ -47,6 +50,8 @@ class SimStation(Station):
         scene: the MuJoCo scene (model, data, poses).
         truth: the ``Dough`` being flattened.
         timing: the timing profile's name.
+        faults: the fault injector (None when left out); its ``events`` are the faults that
+            were injected, for the episode log.
     """
 
     camera: SimCamera
@@ -62,10 +67,12 @@ class SimStation(Station):
         dough: Dough,
         scene: SimScene,
         timing: str,
+        faults: FaultInjector | None = None,
     ) -> None:
         super().__init__(camera, robot, clock, truth=dough)
         self.scene = scene
         self.timing = timing
+        self.faults = faults
 
     @property
     def truth_T_world_board(self) -> F64:
@@ -91,7 +98,10 @@ def safety_envelope(cfg: StationConfig) -> SafetyEnvelope:
 
 
 def build_sim_station(
-    cfg: StationConfig, rng: np.random.Generator, timing: str = "paper"
+    cfg: StationConfig,
+    rng: np.random.Generator,
+    timing: str = "paper",
+    inject_faults: bool = True,
 ) -> SimStation:
     """Build the simulated station for one episode.
 
@@ -101,21 +111,33 @@ def build_sim_station(
             same station, bit for bit).
         timing: ``paper`` (calibrated to the paper's Table 1, fixed scan latency) or
             ``measured`` (the cobot's limits, processing charged as measured).
+        inject_faults: install the fault layer with ``cfg.faults`` (all rates 0 by default,
+            which changes nothing); False leaves it out (to test exactly that).
 
     Returns:
         The station, not yet connected (use it as a context manager), arm at Home, clock at 0.
 
     Raises:
         ConfigError: unknown timing profile (the message lists the known ones).
+        InputError: ``[faults] dough_pushed`` needs a wider dough grid than the board holds.
     """
     profile = timing_profile(cfg.robot, timing)  # fails first, before any work
+    faults: FaultConfig = cfg.faults
+    dough_params: Any = widen_for_faults(
+        cfg.dough, faults, cfg.perception.roi_m, cfg.board.size_m[1] / 2
+    )
+    if dough_params is not cfg.dough:
+        cfg = cfg.replace(dough=dough_params)
     dough = Dough.random(cfg.dough, rng)
     camera_rng = rng.spawn(1)[0]
+    # spawned after the camera's, so the camera's noise is the same with or without faults
+    fault_rng = rng.spawn(1)[0]
     scene = SimScene(cfg, cfg.dough.hand(), dough, cfg.robot.joint_limits_deg)
     clock = SimClock(processing_s=profile.scan_latency_s)
-    camera = SimCamera(scene, cfg.camera, cfg.noise, clock, camera_rng)
-    robot = SimRobot(scene, cfg.robot, profile, safety_envelope(cfg), clock, dough)
-    return SimStation(camera, robot, clock, dough, scene, timing)
+    injector = FaultInjector(faults, fault_rng, clock) if inject_faults else None
+    camera = SimCamera(scene, cfg.camera, cfg.noise, clock, camera_rng, injector)
+    robot = SimRobot(scene, cfg.robot, profile, safety_envelope(cfg), clock, dough, injector)
+    return SimStation(camera, robot, clock, dough, scene, timing, injector)
 
 
 __all__ = ["PROFILES", "SimStation", "build_sim_station", "safety_envelope"]

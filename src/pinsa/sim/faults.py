@@ -298,14 +298,14 @@ class FaultInjector:
     # -- robot ----------------------------------------------------------------------------------
 
     def press_fault(
-        self, n_samples: tuple[int, int, int], free_press_samples: int
+        self, n_samples: tuple[int, int, int], free_press_samples: Callable[[], int]
     ) -> PressStop | None:
         """Maybe stop this press part-way.
 
         Args:
             n_samples: samples of the (reach, press, clear) segments.
             free_press_samples: how many leading samples of the press segment are above the
-                dough (the hand cannot touch it there).
+                dough (the hand cannot touch it there); called only for a ``press_stop``.
 
         Returns:
             Where the arm stops, or None for a normal press.
@@ -314,7 +314,7 @@ class FaultInjector:
         n_reach, _, n_clear = n_samples
         if stop:
             # before contact: anywhere on the reach or the free part of the way down
-            k = int(self._how.integers(0, n_reach + max(free_press_samples, 0)))
+            k = int(self._how.integers(0, n_reach + max(free_press_samples(), 0)))
             seg, idx = (0, k) if k < n_reach else (1, k - n_reach)
             return PressStop(seg, idx, pressed=False, name="press_stop")
         if timeout:
@@ -328,15 +328,15 @@ class FaultInjector:
         """Log a press stop the robot applied."""
         self._record(stop.name, where)
 
-    def push_dough(self, h_m: F64, y_m: F64, roi_m: tuple[float, ...]) -> tuple[F64, str] | None:
+    def push_dough(self, dough: Any, roi_m: tuple[float, ...]) -> tuple[F64, str] | None:
         """Maybe slide the dough along y until it reaches ``dough_pushed_out_m`` past the ROI.
 
         Only y: the simulated grid is widened past the ROI in y alone (``widen_for_faults``),
         since the board marker sits just beyond the dough field in x.
 
         Args:
-            h_m: (ny, nx) heights; not changed.
-            y_m: the grid's cell centres along y.
+            dough: the dough grid (``h_m`` (ny, nx) heights and ``y_m`` row centres); read only
+                when the push fires, never changed.
             roi_m: the perception ROI (board frame).
 
         Returns:
@@ -345,6 +345,7 @@ class FaultInjector:
         (fire,) = self._fire(("dough_pushed",))
         if not fire:
             return None
+        h_m, y_m = np.asarray(dough.h_m), np.asarray(dough.y_m)
         sign = 1 if self._how.random() < 0.5 else -1
         rows = np.flatnonzero(h_m.any(axis=1))
         if rows.size == 0:

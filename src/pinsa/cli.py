@@ -42,6 +42,25 @@ def _cmd_segment(args: argparse.Namespace) -> int:
     return 0
 
 
+def _with_faults(station: str | None, spec: str | None, out_dir: str) -> str | None:
+    """The station file to run: ``station`` itself, or (``--faults``) a copy with those faults.
+
+    The copy is written as ``OUT/station.toml``, so the run folder holds exactly the station the
+    episode ran on and ``pinsa run --station OUT/station.toml`` repeats it.
+    """
+    if spec is None:
+        return station
+    from pinsa.atomic import write_bytes_atomic
+    from pinsa.config import load_station, to_toml
+    from pinsa.sim.faults import parse_faults
+
+    config = load_station(station)
+    config = config.replace(faults=parse_faults(spec, base=config.faults))
+    path = os.path.join(out_dir, "station.toml")
+    write_bytes_atomic(path, to_toml(config).encode())
+    return path
+
+
 def _cmd_run(args: argparse.Namespace) -> int:
     from pinsa.run import RunJob, run_flattening
 
@@ -51,7 +70,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
             seed=args.seed,
             timing=args.timing,
             out_dir=args.out,
-            station_path=args.station,
+            station_path=_with_faults(args.station, args.faults, args.out),
             model_path=args.model,
             max_presses=args.max_presses,
             progress=not args.quiet,
@@ -99,6 +118,13 @@ def _cmd_train(args: argparse.Namespace) -> int:
 def _cmd_bench(args: argparse.Namespace) -> int:
     from pinsa.bench.table1 import BenchJob, run_bench
 
+    faults = None
+    if args.faults is not None:
+        from pinsa.config import load_station
+        from pinsa.sim.faults import parse_faults
+
+        faults = parse_faults(args.faults, base=load_station(args.station).faults)
+
     result = run_bench(
         BenchJob(
             strategies=tuple(s for s in args.strategies.split(",") if s),
@@ -109,6 +135,8 @@ def _cmd_bench(args: argparse.Namespace) -> int:
             station_path=args.station,
             model_path=args.model,
             progress=not args.quiet,
+            faults=faults,
+            resume=args.resume,
         )
     )
     print(result.summary())
@@ -149,6 +177,16 @@ def _timing(p: argparse.ArgumentParser) -> None:
 
 def _station(p: argparse.ArgumentParser) -> None:
     p.add_argument("--station", default=None, help="station TOML file (default: the paper's)")
+
+
+def _faults(p: argparse.ArgumentParser) -> None:
+    p.add_argument(
+        "--faults",
+        default=None,
+        metavar="SPEC",
+        help="inject faults into the simulated station, e.g. camera_timeout=0.1,press_stop=0.05 "
+        "(rates per capture/press; updates the station file's [faults])",
+    )
 
 
 def _quiet(p: argparse.ArgumentParser) -> None:
@@ -192,6 +230,7 @@ def build_parser() -> argparse.ArgumentParser:
     _station(p)
     p.add_argument("--model", default=None, help="predictor for nn-greedy (from 'pinsa train')")
     p.add_argument("--max-presses", type=_positive_int, default=None, help="press budget")
+    _faults(p)
     _quiet(p)
     p.set_defaults(func=_cmd_run)
 
@@ -233,6 +272,12 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", default="out/bench", help="output folder (default out/bench)")
     _station(p)
     p.add_argument("--model", default=None, help="predictor for nn-greedy (default: train one)")
+    _faults(p)
+    p.add_argument(
+        "--resume",
+        action="store_true",
+        help="keep the episodes OUT/episodes.jsonl already holds and run only the rest",
+    )
     _quiet(p)
     p.set_defaults(func=_cmd_bench)
     return parser

@@ -3,14 +3,21 @@
 Each (strategy, seed) episode is independent, so they run through an ``Executor`` (processes by
 default). Seed ``k`` fixes dough ``k`` for every strategy, so strategies are compared on the same
 doughs and the comparisons below are paired by seed.
+
+Nothing finished is lost: each episode's row is appended to ``episodes.jsonl`` as it completes
+(one JSON line with its SHA-256, flushed and fsynced), so a benchmark killed at any moment and run
+again with ``resume=True`` (``pinsa bench --resume``) runs only the episodes not yet there and ends
+with the same rows as an uninterrupted run (``wall_s`` aside). A torn last line is dropped.
 """
 
 from __future__ import annotations
 
 import dataclasses
+import hashlib
 import io
 import json
 import math
+import os
 import sys
 import time
 from dataclasses import dataclass
@@ -57,6 +64,10 @@ class BenchJob:
         station_path: station TOML (None: the paper's station).
         model_path: predictor for nn-greedy (None: train one into ``out_dir/predictor``).
         progress: a progress bar across episodes on stderr.
+        first_seed: the first dough's seed.
+        faults: faults injected into every episode (None: the station file's ``[faults]``).
+        resume: keep the rows ``out_dir/episodes.jsonl`` already holds (from a run with the
+            same settings) and run only the missing episodes; False starts a new journal.
     """
 
     strategies: tuple[str, ...] = ("greedy", "nn-greedy", "human-like", "greedy-random")
@@ -68,6 +79,8 @@ class BenchJob:
     model_path: str | Path | None = None
     progress: bool = False
     first_seed: int = 0
+    faults: Any = None
+    resume: bool = False
 
 
 @dataclass(frozen=True)
@@ -80,6 +93,7 @@ class EpisodeSpec:
     station_path: str | None
     model_path: str | None
     picture_dir: str | None
+    faults: Any = None
 
 
 @dataclass(frozen=True)
@@ -106,6 +120,8 @@ def run_spec(spec: EpisodeSpec) -> EpisodeRow:
 
     t0 = time.perf_counter()
     config = load_station(spec.station_path)
+    if spec.faults is not None:
+        config = config.replace(faults=spec.faults)
     sim = simulate_episode(config, spec.strategy, spec.seed, spec.timing, spec.model_path)
     ep = sim.episode
     if spec.picture_dir is not None:
@@ -170,6 +186,8 @@ def run_bench(job: BenchJob) -> BenchResult:
     if job.timing not in ("paper", "measured"):
         raise InputError(f"--timing {job.timing!r}: known profiles are paper, measured")
     config = load_station(job.station_path)
+    if job.faults is not None:
+        config = config.replace(faults=job.faults)
     out_dir = Path(job.out_dir)
     try:
         out_dir.mkdir(parents=True, exist_ok=True)
@@ -182,16 +200,29 @@ def run_bench(job: BenchJob) -> BenchResult:
     seeds = range(job.first_seed, job.first_seed + job.seeds)
     station = str(job.station_path) if job.station_path is not None else None
     model = str(model_path) if model_path is not None else None
+    journal, done = BenchJournal.open(
+        out_dir / JOURNAL_NAME, journal_settings(job, config, model), job.resume
+    )
+    wanted = {(s, seed) for seed in seeds for s in job.strategies}
+    rows: list[EpisodeRow] = [r for key, r in done.items() if key in wanted]
     specs = [
         EpisodeSpec(
-            s, seed, job.timing, station, model, str(out_dir) if seed == job.first_seed else None
+            s,
+            seed,
+            job.timing,
+            station,
+            model,
+            str(out_dir) if seed == job.first_seed else None,
+            job.faults,
         )
         for seed in seeds
         for s in job.strategies
+        if (s, seed) not in done
     ]
-    rows: list[EpisodeRow] = []
-    bar = _bar(len(specs), job.progress)
+    bar = _bar(len(wanted), job.progress)
+    bar.update(len(rows))
     for row in make_executor(job.workers).imap_unordered(run_spec, specs):
+        journal.append(row)
         rows.append(row)
         bar.update(1)
         bar.set_postfix_str(f"{row.strategy} seed {row.seed}: N_a {row.presses}")
@@ -219,6 +250,139 @@ def run_bench(job: BenchJob) -> BenchResult:
     write_bytes_atomic(out_dir / "table1.md", md.encode())
     write_bytes_atomic(out_dir / "table1.png", table1_png(result.rows, job.strategies))
     return result
+
+
+JOURNAL_NAME = "episodes.jsonl"
+JOURNAL_FORMAT_VERSION = 1
+_JOURNAL_KIND = "pinsa bench journal"
+_FLOAT_FIELDS = {f.name for f in dataclasses.fields(EpisodeRow) if f.type in ("float", float)}
+
+
+def journal_settings(
+    job: BenchJob, config: StationConfig, model_path: str | None
+) -> dict[str, Any]:
+    """What an episode's row depends on besides (strategy, seed): rows are reused only if equal.
+
+    The station is compared by content (faults included), the predictor by its file's SHA-256.
+    """
+    station = json.dumps(dataclasses.asdict(config), sort_keys=True, default=str)
+    model = None
+    if model_path is not None and Path(model_path).is_file():
+        model = hashlib.sha256(Path(model_path).read_bytes()).hexdigest()
+    return {
+        "timing": job.timing,
+        "station_sha256": hashlib.sha256(station.encode()).hexdigest(),
+        "model_sha256": model,
+    }
+
+
+def _row_json(row: EpisodeRow) -> dict[str, Any]:
+    return {
+        k: (None if isinstance(v, float) and not math.isfinite(v) else v)
+        for k, v in dataclasses.asdict(row).items()
+    }
+
+
+def _digest(doc: dict[str, Any]) -> str:
+    return hashlib.sha256(json.dumps(doc, sort_keys=True, allow_nan=False).encode()).hexdigest()
+
+
+def _row_from_json(doc: Any) -> EpisodeRow:
+    if not isinstance(doc, dict):
+        raise ValueError("a row must be an object")
+    values: dict[str, Any] = {
+        k: (math.nan if k in _FLOAT_FIELDS and v is None else v) for k, v in doc.items()
+    }
+    return EpisodeRow(**values)
+
+
+class BenchJournal:
+    """The append-only log of finished episodes (``episodes.jsonl``).
+
+    Line 1 is a header with the settings; every other line is ``{"row": ..., "sha256": ...}``.
+    Each append is flushed and fsynced before the episode counts as done, so a kill loses at most
+    the episodes still running; a line cut by the kill fails its checksum and is dropped.
+    """
+
+    def __init__(self, path: Path) -> None:
+        self.path = path
+
+    @classmethod
+    def open(
+        cls, path: Path, settings: dict[str, Any], resume: bool
+    ) -> tuple[BenchJournal, dict[tuple[str, int], EpisodeRow]]:
+        """Start a journal, or (``resume``) keep the valid rows of the one at ``path``.
+
+        Returns:
+            The journal, ready to append, and the rows already done by (strategy, seed).
+
+        Raises:
+            InputError: ``resume`` and the journal there was written with other settings, or is
+                not a bench journal.
+        """
+        done: dict[tuple[str, int], EpisodeRow] = {}
+        if resume and path.exists():
+            done = cls._read(path, settings)
+        header = {"kind": _JOURNAL_KIND, "format_version": JOURNAL_FORMAT_VERSION}
+        lines = [json.dumps({**header, "settings": settings}, sort_keys=True)]
+        for row in done.values():
+            doc = _row_json(row)
+            lines.append(json.dumps({"row": doc, "sha256": _digest(doc)}, allow_nan=False))
+        # rewrite only the valid lines, atomically: a torn tail never stays behind
+        write_bytes_atomic(path, ("\n".join(lines) + "\n").encode())
+        return cls(path), done
+
+    @staticmethod
+    def _read(path: Path, settings: dict[str, Any]) -> dict[tuple[str, int], EpisodeRow]:
+        where = f"--resume: {path}"
+        try:
+            data = path.read_bytes()
+        except OSError as exc:
+            raise InputError(f"{where}: cannot read it ({exc.strerror})") from None
+        lines = data.split(b"\n")
+        try:
+            head = json.loads(lines[0])
+        except (json.JSONDecodeError, UnicodeDecodeError):
+            head = None
+        if not isinstance(head, dict) or head.get("kind") != _JOURNAL_KIND:
+            raise InputError(
+                f"{where}: not a pinsa bench journal; remove it or choose another --out"
+            )
+        if head.get("format_version") != JOURNAL_FORMAT_VERSION:
+            raise InputError(
+                f"{where}: journal format_version {head.get('format_version')!r}, this pinsa "
+                f"reads {JOURNAL_FORMAT_VERSION}; start again without --resume"
+            )
+        if head.get("settings") != settings:
+            old = head.get("settings") or {}
+            differ = sorted(k for k in settings if old.get(k) != settings[k])
+            raise InputError(
+                f"{where}: was written with other settings ({', '.join(differ) or 'unknown'} "
+                "differ); resume with the same --station, --timing, --faults and --model, or "
+                "choose another --out"
+            )
+        done: dict[tuple[str, int], EpisodeRow] = {}
+        # the part after the last newline is a line the kill cut short: never complete
+        for raw in lines[1:-1]:
+            try:
+                entry = json.loads(raw)
+                doc = entry["row"]
+                if entry["sha256"] != _digest(doc):
+                    continue
+                row = _row_from_json(doc)
+            except (json.JSONDecodeError, UnicodeDecodeError, KeyError, TypeError, ValueError):
+                continue
+            done[(row.strategy, row.seed)] = row
+        return done
+
+    def append(self, row: EpisodeRow) -> None:
+        """Add one finished episode, durably (flush and fsync before returning)."""
+        doc = _row_json(row)
+        line = json.dumps({"row": doc, "sha256": _digest(doc)}, allow_nan=False) + "\n"
+        with open(self.path, "ab") as f:
+            f.write(line.encode())
+            f.flush()
+            os.fsync(f.fileno())
 
 
 def ensure_predictor(folder: Path, station_path: str | Path | None, progress: bool) -> Path:

@@ -28,8 +28,9 @@ is not simulated: a stop is placed where the hand has not touched the dough yet 
 
 Randomness: the injector has its own generator, spawned from the episode's, so the episode's
 stream is untouched: with every rate 0 an episode is bit for bit the one without the fault layer.
-Whether a fault fires is drawn from one stream (the same uniform draws at every rate, so a higher
-rate fires a superset of a lower rate's faults), where and how from a second one.
+Whether a fault fires is drawn from one stream (a fixed set of uniforms per capture and per press,
+the same at every rate, so a higher rate fires a superset of a lower rate's faults), where and how
+from a second one.
 
 Example:
     >>> parse_faults("camera_timeout=0.1,marker_hidden=1").marker_hidden
@@ -65,6 +66,10 @@ FAULT_NAMES = (
 #: What a fault looks like, besides its rate.
 FAULT_PARAMETERS = ("partial_frame_area", "noise_burst_factor", "dough_pushed_out_m")
 
+#: Uniforms drawn per capture (timeout, empty, partial, burst, two markers) and per press
+#: (stop, timeout, push).
+_CAPTURE_DRAWS = 6
+_PRESS_DRAWS = 3
 #: Grey level of flour covering a marker in the IR image (bright, no pattern).
 FLOUR_GREY = 235
 #: A hidden marker's cover is this much larger than the black square (it hides the quiet zone).
@@ -199,6 +204,11 @@ class FaultInjector:
         self._whether, self._how = rng.spawn(2)
         self.clock = clock
         self.events: list[InjectedFault] = []
+        # Every capture draws all its camera uniforms at once, and every press all its press
+        # uniforms, whatever fires and whatever the rates: so the k-th capture meets the same
+        # numbers at every rate, and a higher rate fires a superset of a lower one's faults.
+        self._capture_u = np.ones(_CAPTURE_DRAWS)
+        self._press_u = np.ones(_PRESS_DRAWS)
 
     def _now(self) -> float:
         return float(self.clock.now_s())  # type: ignore[attr-defined]
@@ -206,9 +216,7 @@ class FaultInjector:
     def _record(self, name: str, detail: str) -> None:
         self.events.append(InjectedFault(self._now(), name, detail))
 
-    def _fire(self, names: Sequence[str]) -> list[bool]:
-        """One uniform per name, drawn whatever the rates (the streams stay aligned)."""
-        u = self._whether.random(len(names))
+    def _fire(self, names: Sequence[str], u: Sequence[float]) -> list[bool]:
         return [bool(ui < getattr(self.config, n)) for ui, n in zip(u, names, strict=True)]
 
     # -- camera ---------------------------------------------------------------------------------
@@ -219,7 +227,8 @@ class FaultInjector:
         Raises:
             HardwareError: the injected timeout.
         """
-        (fire,) = self._fire(("camera_timeout",))
+        self._capture_u = self._whether.random(_CAPTURE_DRAWS)
+        (fire,) = self._fire(("camera_timeout",), self._capture_u[:1])
         if fire:
             self.clock.advance(timeout_s)  # type: ignore[attr-defined]
             self._record("camera_timeout", f"no frame within {timeout_s:.1f} s")
@@ -237,7 +246,9 @@ class FaultInjector:
         Returns:
             The depth to report (a new array when a fault fired) and whether the frame is empty.
         """
-        empty, partial, burst = self._fire(("empty_frame", "partial_frame", "noise_burst"))
+        empty, partial, burst = self._fire(
+            ("empty_frame", "partial_frame", "noise_burst"), self._capture_u[1:4]
+        )
         if empty:
             self._record("empty_frame", "every depth pixel invalid, IR image black")
             return np.zeros_like(depth_m), True
@@ -278,7 +289,7 @@ class FaultInjector:
             markers_px: the board and base markers' names and (4, 2) pixel corners, computed
                 only when one is hidden.
         """
-        hidden = self._fire(("marker_hidden", "marker_hidden"))
+        hidden = self._fire(("marker_hidden", "marker_hidden"), self._capture_u[4:6])
         if empty:
             return np.zeros_like(image)
         if not any(hidden):
@@ -310,7 +321,8 @@ class FaultInjector:
         Returns:
             Where the arm stops, or None for a normal press.
         """
-        stop, timeout = self._fire(("press_stop", "motion_timeout"))
+        self._press_u = self._whether.random(_PRESS_DRAWS)
+        stop, timeout = self._fire(("press_stop", "motion_timeout"), self._press_u[:2])
         n_reach, _, n_clear = n_samples
         if stop:
             # before contact: anywhere on the reach or the free part of the way down
@@ -342,7 +354,8 @@ class FaultInjector:
         Returns:
             The slid heights and a description, or None when no push (or no room for one).
         """
-        (fire,) = self._fire(("dough_pushed",))
+        (fire,) = self._fire(("dough_pushed",), self._press_u[2:3])
+        self._press_u[2] = 1.0  # one push per press at most
         if not fire:
             return None
         h_m, y_m = np.asarray(dough.h_m), np.asarray(dough.y_m)

@@ -18,6 +18,8 @@ from __future__ import annotations
 import io
 import json
 import math
+import os
+import sys
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -37,6 +39,7 @@ MIN_DROP_M = 0.0015  # the smallest visible effect (camera noise), paper 4 condi
 MIN_HEIGHT_M = 0.0005  # "material there", conditions (b) and (c)
 PAPER_R_AREA = 0.73
 PAPER_R_DEPTH = 0.58
+METHODS = ("delaunay", "bin")
 
 F64 = NDArray[np.float64]
 
@@ -163,7 +166,8 @@ class PathResult:
         effects: one per sample.
         area: fit of A_press [m^2] against z_init [m].
         depth: fit of |dz_avg| [m] against z_init [m].
-        seconds_per_sample: wall time to build both maps and the effect, per sample.
+        seconds_per_sample: CPU time (``time.process_time``) to build both maps and the effect,
+            per sample, whatever the number of worker processes.
     """
 
     method: str
@@ -180,6 +184,33 @@ class PathResult:
         return z, a, d
 
 
+def sample_effect(dataset: PressDataset, i: int, method: str = "delaunay") -> PressEffect:
+    """The press effect of sample ``i``: both clouds mapped on the grid centred on the press."""
+    from pinsa.perception.heightmap import height_map
+
+    centre = (float(dataset.press_xy_m[i, 0]), float(dataset.press_xy_m[i, 1]))
+    maps = []
+    for c in (dataset.cloud_before[i], dataset.cloud_after[i]):
+        pts = dataset.cloud_points(int(c)).astype(np.float64)
+        if method == "delaunay":
+            maps.append(height_map(pts, centre, GRID_CELLS, GRID_CELL_M, method="delaunay"))
+        else:
+            maps.append(height_map(pts, centre, GRID_CELLS, GRID_CELL_M, method="bin"))
+    Z_b, Z_a = maps
+    return press_effect(Z_b, Z_a)
+
+
+def _path_result(method: str, effects: list[PressEffect], seconds_per_sample: float) -> PathResult:
+    z = np.array([e.z_init_m for e in effects])
+    return PathResult(
+        method=method,
+        effects=tuple(effects),
+        area=pearson_fit(z, [e.area_m2 for e in effects]),
+        depth=pearson_fit(z, [e.mean_drop_m for e in effects]),
+        seconds_per_sample=seconds_per_sample,
+    )
+
+
 def analyze_dataset(
     dataset: PressDataset, method: str = "delaunay", indices: ArrayLike | None = None
 ) -> PathResult:
@@ -193,33 +224,80 @@ def analyze_dataset(
     Returns:
         Per-sample effects and the two fits.
     """
-    from pinsa.perception.heightmap import height_map
-
+    if method not in METHODS:
+        raise InputError(f"analysis: unknown method {method!r}; known: {', '.join(METHODS)}")
     idx = np.arange(dataset.n_samples) if indices is None else np.asarray(indices, dtype=int)
-    effects = []
-    t0 = time.perf_counter()
-    for i in idx:
-        centre = (float(dataset.press_xy_m[i, 0]), float(dataset.press_xy_m[i, 1]))
-        maps = [
-            height_map(
-                dataset.cloud_points(int(c)).astype(np.float64),
-                centre,
-                GRID_CELLS,
-                GRID_CELL_M,
-                method=method,
-            )
-            for c in (dataset.cloud_before[i], dataset.cloud_after[i])
-        ]
-        effects.append(press_effect(maps[0], maps[1]))
-    dt = (time.perf_counter() - t0) / max(len(idx), 1)
-    z = np.array([e.z_init_m for e in effects])
-    return PathResult(
-        method=method,
-        effects=tuple(effects),
-        area=pearson_fit(z, [e.area_m2 for e in effects]),
-        depth=pearson_fit(z, [e.mean_drop_m for e in effects]),
-        seconds_per_sample=dt,
-    )
+    t0 = time.process_time()
+    effects = [sample_effect(dataset, int(i), method) for i in idx]
+    return _path_result(method, effects, (time.process_time() - t0) / max(len(idx), 1))
+
+
+_WORKER_DATASET: dict[str, PressDataset] = {}
+_THREAD_VARS = ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS")
+
+
+def _effects_chunk(args: tuple[str, str, list[int]]) -> tuple[list[PressEffect], float]:
+    """Worker: effects of a block of samples and the CPU seconds they took."""
+    path, method, idx = args
+    if path not in _WORKER_DATASET:
+        _WORKER_DATASET.clear()
+        _WORKER_DATASET[path] = load_dataset(path)
+    ds = _WORKER_DATASET[path]
+    t0 = time.process_time()
+    effects = [sample_effect(ds, i, method) for i in idx]
+    return effects, time.process_time() - t0
+
+
+def _analyze_parallel(
+    path: Path, dataset: PressDataset, n: int, methods: tuple[str, ...], workers: int, bar: Any
+) -> dict[str, PathResult]:
+    """Both paths over the first ``n`` samples, in ``workers`` processes (1: in this one).
+
+    The result does not depend on ``workers``: every sample is a pure function of its clouds.
+    """
+    chunk = 20
+    jobs = [
+        (str(path), m, list(range(k, min(k + chunk, n))))
+        for m in methods
+        for k in range(0, n, chunk)
+    ]
+    effects: dict[str, list[PressEffect]] = {m: [] for m in methods}
+    cpu: dict[str, float] = dict.fromkeys(methods, 0.0)
+
+    def take(job: tuple[str, str, list[int]], out: tuple[list[PressEffect], float]) -> None:
+        effects[job[1]] += out[0]
+        cpu[job[1]] += out[1]
+        if bar is not None:
+            bar.update(len(job[2]))
+
+    if workers <= 1:
+        _WORKER_DATASET.clear()
+        _WORKER_DATASET[str(path)] = dataset
+        try:
+            for job in jobs:
+                take(job, _effects_chunk(job))
+        finally:
+            _WORKER_DATASET.clear()
+    else:
+        import multiprocessing
+        from concurrent.futures import ProcessPoolExecutor
+
+        # spawn, not fork: the parent may hold threads (BLAS, HDF5) that a fork would copy.
+        # One BLAS thread per worker: idle BLAS threads spin and steal the other workers' cores.
+        ctx = multiprocessing.get_context("spawn")
+        saved = {k: os.environ.get(k) for k in _THREAD_VARS}
+        os.environ.update(dict.fromkeys(_THREAD_VARS, "1"))
+        try:
+            with ProcessPoolExecutor(max_workers=workers, mp_context=ctx) as pool:
+                for job, out in zip(jobs, pool.map(_effects_chunk, jobs), strict=True):
+                    take(job, out)
+        finally:
+            for k, v in saved.items():
+                if v is None:
+                    os.environ.pop(k, None)
+                else:
+                    os.environ[k] = v
+    return {m: _path_result(m, effects[m], cpu[m] / max(n, 1)) for m in methods}
 
 
 @dataclass(frozen=True)
@@ -231,12 +309,17 @@ class AnalyzeJob:
         out_dir: where press_effect.json and press_effect.png go.
         fast_path: also run the fast binning height map and report the difference.
         max_samples: analyse only the first N samples (None: all).
+        workers: processes for the height maps (None: the machine's cores, at most 8); the
+            result is the same for any number.
+        progress: a progress bar on stderr (None: when stderr is a terminal).
     """
 
     dataset_path: str | Path
     out_dir: str | Path
     fast_path: bool = True
     max_samples: int | None = None
+    workers: int | None = None
+    progress: bool | None = None
 
 
 @dataclass(frozen=True, eq=False)
@@ -342,9 +425,25 @@ def run_analyze(job: AnalyzeJob) -> AnalyzeResult:
         raise InputError(
             f"{job.dataset_path}: {dataset.n_samples} presses; the analysis needs at least 3"
         )
-    idx = np.arange(n)
-    paper = analyze_dataset(dataset, "delaunay", idx)
-    fast = analyze_dataset(dataset, "bin", idx) if job.fast_path else None
+    methods = ("delaunay", "bin") if job.fast_path else ("delaunay",)
+    workers = job.workers if job.workers is not None else min(os.cpu_count() or 1, 8)
+    if n < 60:
+        workers = 1  # starting processes costs more than it saves
+    show = sys.stderr.isatty() if job.progress is None else job.progress
+    bar = None
+    if show:
+        from tqdm import tqdm
+
+        bar = tqdm(total=n * len(methods), unit="press", desc="analyze", file=sys.stderr)
+    try:
+        results = _analyze_parallel(
+            Path(job.dataset_path), dataset, n, methods, max(1, workers), bar
+        )
+    finally:
+        if bar is not None:
+            bar.close()
+    paper = results["delaunay"]
+    fast = results.get("bin")
     kinds = tuple(KINDS[int(k)] for k in dataset.kind[:n])
     doc: dict[str, Any] = {
         "format_version": ANALYSIS_FORMAT_VERSION,

@@ -1,0 +1,542 @@
+"""``pinsa collect``: press many random doughs on the simulated station and record each press.
+
+::
+
+    for dough_id = 0, 1, 2, ...                  rng = default_rng([seed, dough_id])
+        station = build_sim_station(cfg, rng)     a new random dough, the same scene
+        calibrate from the markers, then until flat / cap / stalled:
+            scan -> segment -> state              (the cloud as the camera saw it)
+            press highest point (70 %) or a random footprint point (30 %), yaw along the spine
+        commit the dough: OUT.parts/dough_<id>.h5 (temp file + fsync + rename)
+    OUT = the first N presses of all doughs       (temp file + rename), OUT.parts removed
+
+Each dough depends only on (seed, dough_id) and the settings, never on the press budget (a dough
+is always pressed to its natural end and cut afterwards), so the dataset is the length-N prefix of
+one deterministic stream: a collection killed at any moment and resumed with ``--resume`` ends
+with exactly the samples of an uninterrupted run, and a finished one can be extended. A kill loses
+at most the dough being pressed, never a committed one.
+
+Backends: ``station`` (the default: the MuJoCo station, its noisy depth camera, marker
+calibration and segmentation, exactly what the loop sees) and ``model`` (the dough physics alone,
+the cloud taken from the true height field's cells; no camera, for fast ablations and tests).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import shutil
+import sys
+import time
+from collections import Counter
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from pinsa import __version__
+from pinsa.config import StationConfig, load_station
+from pinsa.errors import InputError, PerceptionError
+from pinsa.learning.dataset import (
+    FORMAT_VERSION,
+    DatasetMeta,
+    DoughRecord,
+    PressDataset,
+    concat_records,
+    load_dataset,
+    write_dataset,
+)
+from pinsa.strategies.base import Strategy, StrategyContext
+from pinsa.types import DoughCloud, DoughState, Plane, PressPoint
+
+BACKENDS = ("station", "model")
+MAX_EMPTY_DOUGHS = 10
+
+
+@dataclass(frozen=True)
+class CollectJob:
+    """What ``pinsa collect`` does.
+
+    Attributes:
+        out_path: the dataset file (.h5); ``<out_path>.parts/`` holds committed doughs meanwhile.
+        presses: presses (samples) to record.
+        seed: seeds every dough (with its id), the press choice and all sensor noise.
+        resume: continue (or extend) the collection already at ``out_path``.
+        station_path: a station TOML file (None: the paper's station).
+        progress: a progress bar with rate and ETA on stderr.
+        highest_fraction: share of presses at the highest point; the rest at random footprint
+            points, so the data covers what every strategy asks for.
+        max_presses_per_dough: a dough not flat after this many presses is replaced.
+        backend: ``station`` (camera, markers, segmentation) or ``model`` (dough physics only).
+        timing: the station's timing profile (does not change the samples).
+    """
+
+    out_path: str | Path
+    presses: int = 2000
+    seed: int = 0
+    resume: bool = False
+    station_path: str | Path | None = None
+    progress: bool = False
+    highest_fraction: float = 0.7
+    max_presses_per_dough: int = 40
+    backend: str = "station"
+    timing: str = "paper"
+
+    def settings(self) -> dict[str, Any]:
+        """What fixes the sample stream besides the station (stored as ``collection_json``)."""
+        return {
+            "highest_fraction": self.highest_fraction,
+            "max_presses_per_dough": self.max_presses_per_dough,
+            "backend": self.backend,
+            "rng": "numpy default_rng([seed, dough_id]) per dough",
+        }
+
+    def validate(self) -> None:
+        """Check the settings.
+
+        Raises:
+            InputError: a value out of range.
+        """
+        if self.presses < 1:
+            raise InputError(f"collect: --presses must be >= 1, got {self.presses}")
+        if self.seed < 0:
+            raise InputError(f"collect: --seed must be >= 0, got {self.seed}")
+        if not 0.0 <= self.highest_fraction <= 1.0:
+            raise InputError(
+                f"collect: highest_fraction must be in [0, 1], got {self.highest_fraction}"
+            )
+        if self.max_presses_per_dough < 1:
+            raise InputError("collect: max_presses_per_dough must be >= 1")
+        if self.backend not in BACKENDS:
+            raise InputError(
+                f"collect: unknown backend {self.backend!r}; known: {', '.join(BACKENDS)}"
+            )
+
+
+@dataclass(frozen=True)
+class CollectResult:
+    """What a collection produced."""
+
+    path: Path
+    n_samples: int
+    n_doughs: int
+    kinds: dict[str, int]
+    end_reasons: dict[str, int]
+    resumed_samples: int
+    new_doughs: int
+    wall_s: float
+    samples_per_s: float
+    backend: str
+    notes: tuple[str, ...] = field(default=())
+
+    def summary(self) -> str:
+        """The human-readable summary printed by the CLI."""
+        kinds = ", ".join(f"{v} {k}" for k, v in self.kinds.items())
+        reasons = ", ".join(f"{v} {k}" for k, v in sorted(self.end_reasons.items()))
+        lines = [
+            f"pinsa collect: {self.n_samples} presses on {self.n_doughs} doughs -> {self.path}",
+            f"  press points   {kinds}",
+            f"  doughs ended   {reasons}",
+            f"  this run       {self.new_doughs} new doughs in {self.wall_s:.1f} s "
+            f"({self.samples_per_s:.1f} presses/s, {self.backend} backend)",
+        ]
+        if self.resumed_samples:
+            lines.append(f"  resumed        {self.resumed_samples} presses were already committed")
+        lines += [f"  note           {n}" for n in self.notes]
+        return "\n".join(lines)
+
+
+class MixStrategy(Strategy):
+    """The collection's press choice: the highest point, or sometimes a random footprint point."""
+
+    name = "collect-mix"
+
+    def __init__(self, context: StrategyContext, highest_fraction: float) -> None:
+        super().__init__(context)
+        self.highest_fraction = highest_fraction
+
+    def plan(self, state: DoughState, rng: np.random.Generator) -> list[PressPoint]:
+        """One press per scan, along the spine."""
+        from pinsa.strategies.greedy import random_footprint_point
+
+        if rng.uniform() < self.highest_fraction:
+            return [PressPoint(state.highest_xy_m, state.yaw_rad, "highest")]
+        return [PressPoint(random_footprint_point(state, rng), state.yaw_rad, "random")]
+
+
+@dataclass
+class _Pressed:
+    """One dough's scans and presses while they happen (before they become a record).
+
+    ``pairs`` holds (press, scan before, scan after) for every clean sample: a single successful
+    press between two consecutive scans.
+    """
+
+    clouds: list[DoughCloud] = field(default_factory=list)
+    true_height_m: list[float] = field(default_factory=list)
+    pairs: list[tuple[PressPoint, int, int]] = field(default_factory=list)
+    end_reason: str = ""
+    T_board_camera: np.ndarray = field(default_factory=lambda: np.eye(4))
+
+    def record(self, dough_id: int) -> DoughRecord:
+        return DoughRecord(
+            dough_id=dough_id,
+            clouds=tuple(self.clouds),
+            true_height_m=tuple(self.true_height_m),
+            before=tuple(b for _, b, _ in self.pairs),
+            after=tuple(a for _, _, a in self.pairs),
+            press_xy_m=tuple(p.xy_m for p, _, _ in self.pairs),
+            yaw_rad=tuple(p.yaw_rad for p, _, _ in self.pairs),
+            kind=tuple(p.source for p, _, _ in self.pairs),
+            end_reason=self.end_reason,
+            T_board_camera=np.asarray(self.T_board_camera, dtype=np.float64),
+        )
+
+
+def dough_rng(seed: int, dough_id: int) -> np.random.Generator:
+    """The generator of one dough: a function of (seed, dough_id) only."""
+    return np.random.default_rng([seed, dough_id])
+
+
+def model_cloud(h_m: np.ndarray, x_m: np.ndarray, y_m: np.ndarray, min_z_m: float) -> DoughCloud:
+    """The true height field as a cloud: one point per cell centre higher than ``min_z_m``."""
+    i, j = np.nonzero(h_m > min_z_m)
+    pts = np.column_stack([x_m[j], y_m[i], h_m[i, j]]).astype(np.float64)
+    return DoughCloud(points_m=pts, plane=Plane((0.0, 0.0, 1.0), 0.0), n_roi_points=len(pts))
+
+
+def _strategy(config: StationConfig, job: CollectJob) -> MixStrategy:
+    context = StrategyContext(
+        workspace_m=config.board.workspace_m,
+        height_threshold_m=config.task.height_threshold_m,
+    )
+    return MixStrategy(context, job.highest_fraction)
+
+
+def press_dough_on_station(
+    config: StationConfig, job: CollectJob, dough_id: int, on_press: Callable[[], None]
+) -> DoughRecord:
+    """Press one dough on the simulated station, through the loop, as the camera sees it.
+
+    Args:
+        config: the station.
+        job: collection settings (press mix, per-dough cap, timing).
+        dough_id: which dough of the stream.
+        on_press: called after each scan that follows a press (progress).
+
+    Returns:
+        The dough's record, pressed to its natural end.
+    """
+    from pinsa.loop import ScanRecord, run_episode
+    from pinsa.sim.station import build_sim_station
+
+    cfg = config.replace(
+        task=dataclasses.replace(config.task, max_presses=job.max_presses_per_dough)
+    )
+    rng = dough_rng(job.seed, dough_id)
+    station = build_sim_station(cfg, rng, timing=job.timing)
+    truth: Any = station.truth
+    true_h: list[float] = []
+
+    def on_scan(record: ScanRecord, presses: int) -> None:
+        true_h.append(float(truth.height_m()))
+        if presses:
+            on_press()
+
+    with station:
+        episode = run_episode(station, _strategy(cfg, job), cfg, rng, on_scan=on_scan)
+    pressed = _Pressed(
+        clouds=[s.state.cloud for s in episode.scans],
+        true_height_m=true_h[: len(episode.scans)],
+        end_reason="cap" if episode.outcome == "max_presses" else episode.outcome,
+    )
+    if episode.calibration is not None:
+        pressed.T_board_camera = episode.calibration.T_board_camera
+    for k, scan in enumerate(episode.scans[:-1]):
+        # a sample is one successful press between two scans; a press that stopped part-way
+        # (a fault) leaves a dough that is neither "before" nor "after" it, so it is left out
+        if len(scan.presses) == 1 and scan.presses[0].ok:
+            p = scan.presses[0]
+            pressed.pairs.append((PressPoint(p.xy_m, p.yaw_rad, p.source, p.note), k, k + 1))
+    return pressed.record(dough_id)
+
+
+def press_dough_on_model(
+    config: StationConfig, job: CollectJob, dough_id: int, on_press: Callable[[], None]
+) -> DoughRecord:
+    """Press one dough of the physics model directly; the cloud is the true height field.
+
+    The same press choice, thresholds and stall rule as on the station, without a camera.
+    """
+    from pinsa.perception.measure import measure
+    from pinsa.sim.dough import Dough
+
+    task = config.task
+    rng = dough_rng(job.seed, dough_id)
+    dough = Dough.random(config.dough, rng)
+    strategy = _strategy(config, job)
+    pressed = _Pressed()
+    heights: list[float] = []
+    while True:
+        cloud = model_cloud(dough.h_m, dough.x_m, dough.y_m, config.perception.above_plane_m)
+        try:
+            state = measure(cloud)
+        except PerceptionError:
+            pressed.end_reason = "perception_failed"
+            if pressed.pairs:
+                pressed.pairs.pop()  # its after scan failed: no sample
+            break
+        pressed.clouds.append(cloud)
+        pressed.true_height_m.append(dough.height_m())
+        heights.append(state.height_m)
+        if pressed.pairs:
+            on_press()
+        if state.height_m <= task.height_threshold_m:
+            pressed.end_reason = "flat"
+            break
+        if len(pressed.pairs) >= job.max_presses_per_dough:
+            pressed.end_reason = "cap"
+            break
+        n = task.stall_scans
+        if len(heights) >= n and heights[-n] - heights[-1] < task.stall_min_drop_m:
+            pressed.end_reason = "stalled"
+            break
+        point = strategy.safe_plan(state, rng)[0]
+        try:
+            dough.press(point.xy_m, point.yaw_rad)
+        except InputError:
+            pressed.end_reason = "aborted"
+            break
+        k = len(pressed.clouds) - 1
+        pressed.pairs.append((point, k, k + 1))
+    return pressed.record(dough_id)
+
+
+_PRESS_DOUGH = {"station": press_dough_on_station, "model": press_dough_on_model}
+
+
+def parts_dir_for(out_path: Path) -> Path:
+    """Where committed doughs wait until the collection finishes."""
+    return out_path.with_name(out_path.name + ".parts")
+
+
+def _part_path(parts: Path, dough_id: int) -> Path:
+    return parts / f"dough_{dough_id:06d}.h5"
+
+
+def _header(meta: DatasetMeta) -> dict[str, Any]:
+    return {
+        "format_version": FORMAT_VERSION,
+        "seed": meta.seed,
+        "station_json": meta.station_json,
+        "collection_json": meta.collection_json,
+    }
+
+
+def _check_same(where: Path, meta: DatasetMeta, other: DatasetMeta) -> None:
+    for name, flag in (("seed", "--seed"), ("station_json", "--station"), ("collection_json", "")):
+        if getattr(meta, name) != getattr(other, name):
+            what = f"a different {flag}" if flag else "different collection settings"
+            raise InputError(
+                f"{where}: was collected with {what}; resume with the same settings "
+                "or choose another --out"
+            )
+
+
+def _load_committed(
+    job: CollectJob, meta: DatasetMeta, out: Path, parts: Path
+) -> list[DoughRecord]:
+    """Records already committed by earlier runs (the finished file, then the parts)."""
+    committed: list[list[DoughRecord]] = []
+    if out.exists():
+        done = load_dataset(out)
+        _check_same(out, meta, done.meta)
+        committed.append(done.to_records())
+    if parts.is_dir():
+        header_path = parts / "header.json"
+        try:
+            header = json.loads(header_path.read_text(encoding="utf-8"))
+        except (OSError, UnicodeDecodeError, json.JSONDecodeError):
+            header = None
+        if header is not None and header != _header(meta):
+            raise InputError(
+                f"{parts}: holds a collection with other settings (seed, station or mix); "
+                "resume with the same settings or delete the folder"
+            )
+        found = []
+        for path in sorted(parts.glob("dough_*.h5")):
+            part = load_dataset(path)
+            _check_same(path, meta, part.meta)
+            found += part.to_records()
+        committed.append(found)
+    return concat_records(committed)
+
+
+def _plan_resume(records: list[DoughRecord], presses: int) -> tuple[list[DoughRecord], int, bool]:
+    """Keep the committed prefix of the stream.
+
+    Returns:
+        (records to keep, next dough id to press, whether the budget is already met).
+    """
+    kept: list[DoughRecord] = []
+    total = 0
+    expected = 0
+    for rec in records:
+        if rec.dough_id != expected:
+            break  # a gap (a part lost by hand): redo from the first missing dough
+        if total >= presses:
+            return kept, expected, True
+        if rec.end_reason == "budget" and total + rec.n_samples < presses:
+            break  # cut short by an earlier, smaller --presses: press it again in full
+        kept.append(rec)
+        total += rec.n_samples
+        expected += 1
+    return kept, expected, total >= presses
+
+
+def _cut(records: list[DoughRecord], presses: int) -> list[DoughRecord]:
+    """The first ``presses`` samples of the stream; the dough that crosses it is cut."""
+    out: list[DoughRecord] = []
+    total = 0
+    for rec in records:
+        if total >= presses:
+            break
+        need = presses - total
+        out.append(rec.truncated(need) if rec.n_samples > need else rec)
+        total += out[-1].n_samples
+    return out
+
+
+def station_json(config: StationConfig) -> str:
+    """The whole station config as canonical JSON (every section, defaults included)."""
+    return json.dumps(dataclasses.asdict(config), sort_keys=True)
+
+
+def run_collect(job: CollectJob) -> CollectResult:
+    """Collect (or resume) a press-effect dataset.
+
+    Raises:
+        InputError: bad settings, an interrupted collection found without ``--resume``, or a
+            resume with different settings.
+        PerceptionError: many doughs in a row gave no press (the station cannot see the dough).
+    """
+    from pinsa.atomic import write_json_atomic
+
+    job.validate()
+    t0 = time.perf_counter()
+    config = load_station(job.station_path)
+    out = Path(job.out_path)
+    if out.is_dir():
+        raise InputError(f"--out {out}: is a folder; give a dataset file such as data.h5")
+    parts = parts_dir_for(out)
+    meta = DatasetMeta(
+        seed=job.seed,
+        presses_requested=job.presses,
+        station_json=station_json(config),
+        collection_json=json.dumps(job.settings(), sort_keys=True),
+        pinsa_version=__version__,
+    )
+    notes: list[str] = []
+    if job.resume:
+        kept, next_id, done = _plan_resume(_load_committed(job, meta, out, parts), job.presses)
+        if not kept and not out.exists() and not parts.exists():
+            notes.append("nothing to resume: started a new collection")
+    else:
+        if parts.exists():
+            raise InputError(
+                f"{parts}: an interrupted collection is there; continue it with --resume, "
+                "or delete that folder to start over"
+            )
+        kept, next_id, done = [], 0, False
+    resumed = sum(r.n_samples for r in kept)
+    records = list(kept)
+    total = resumed
+    new_doughs = 0
+    new_samples = 0
+    empty_in_a_row = 0
+    if not done:
+        try:
+            parts.mkdir(parents=True, exist_ok=True)
+        except OSError as exc:
+            raise InputError(f"{parts}: cannot create the folder ({exc.strerror})") from None
+        write_json_atomic(parts / "header.json", _header(meta))
+        bar = _progress_bar(job, min(total, job.presses))
+        press_dough = _PRESS_DOUGH[job.backend]
+        shown = [min(total, job.presses)]
+
+        def on_press() -> None:
+            if bar is not None and shown[0] < job.presses:
+                shown[0] += 1
+                bar.update()
+
+        try:
+            dough_id = next_id
+            while total < job.presses:
+                if bar is not None:
+                    bar.set_postfix(dough=dough_id)
+                rec = press_dough(config, job, dough_id, on_press)
+                # commit: the part is complete on disk before the next dough starts
+                write_dataset(_part_path(parts, dough_id), PressDataset.from_records(meta, [rec]))
+                records.append(rec)
+                total += rec.n_samples
+                new_samples += rec.n_samples
+                new_doughs += 1
+                shown[0] = min(total, job.presses)
+                if bar is not None:
+                    bar.n = shown[0]
+                    bar.refresh()
+                empty_in_a_row = 0 if rec.n_samples else empty_in_a_row + 1
+                if empty_in_a_row >= MAX_EMPTY_DOUGHS:
+                    raise PerceptionError(
+                        f"collect: {MAX_EMPTY_DOUGHS} doughs in a row gave no press "
+                        f"(last: {rec.end_reason}); check the station file"
+                    )
+                dough_id += 1
+        except KeyboardInterrupt:
+            print(
+                f"pinsa collect: {total} presses committed in {parts}; "
+                "continue with the same command and --resume",
+                file=sys.stderr,
+            )
+            raise
+        finally:
+            if bar is not None:
+                bar.close()
+    final = PressDataset.from_records(meta, _cut(records, job.presses))
+    write_dataset(out, final)
+    if parts.exists():
+        shutil.rmtree(parts, ignore_errors=True)
+    wall = time.perf_counter() - t0
+    if final.n_samples < job.presses:
+        notes.append(f"only {final.n_samples} of {job.presses} presses")
+    return CollectResult(
+        path=out,
+        n_samples=final.n_samples,
+        n_doughs=final.n_doughs,
+        kinds=final.kind_counts(),
+        end_reasons=dict(Counter(final.dough_end_reason)),
+        resumed_samples=min(resumed, job.presses),
+        new_doughs=new_doughs,
+        wall_s=wall,
+        samples_per_s=new_samples / wall if wall > 0 else 0.0,
+        backend=job.backend,
+        notes=tuple(notes),
+    )
+
+
+def _progress_bar(job: CollectJob, initial: int) -> Any:
+    if not job.progress:
+        return None
+    from tqdm import tqdm
+
+    return tqdm(
+        total=job.presses,
+        initial=initial,
+        unit="press",
+        desc="collect",
+        file=sys.stderr,
+        dynamic_ncols=True,
+        smoothing=0.05,
+    )

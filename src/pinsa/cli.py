@@ -166,6 +166,16 @@ def _positive_int(text: str) -> int:
     return value
 
 
+def _seed(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a whole number >= 0, got {text!r}") from None
+    if value < 0:
+        raise argparse.ArgumentTypeError(f"expected a whole number >= 0, got {value}")
+    return value
+
+
 def _timing(p: argparse.ArgumentParser) -> None:
     p.add_argument(
         "--timing",
@@ -214,7 +224,7 @@ def build_parser() -> argparse.ArgumentParser:
         default=None,
         help="XMIN,XMAX,YMIN,YMAX,ZMIN,ZMAX board-frame metres (use --roi=-0.2,...)",
     )
-    p.add_argument("--seed", type=int, default=0, help="RANSAC seed")
+    p.add_argument("--seed", type=_seed, default=0, help="RANSAC seed")
     p.set_defaults(func=_cmd_segment)
 
     p = sub.add_parser("station", help="print a station file (the defaults, or --station checked)")
@@ -224,7 +234,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("run", help="one simulated flattening episode: summary, episode.json/png")
     p.add_argument("--strategy", default="greedy", help="press-point strategy (default greedy)")
-    p.add_argument("--seed", type=int, default=0, help="seed of the dough and all noise")
+    p.add_argument("--seed", type=_seed, default=0, help="seed of the dough and all noise")
     _timing(p)
     p.add_argument("--out", default="out/run", help="output folder (default out/run)")
     _station(p)
@@ -237,7 +247,7 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("collect", help="collect a press-effect dataset on the simulated station")
     p.add_argument("--out", required=True, help="dataset file (.h5)")
     p.add_argument("--presses", type=_positive_int, default=2000, help="presses to record")
-    p.add_argument("--seed", type=int, default=0, help="seed of the doughs and the press choice")
+    p.add_argument("--seed", type=_seed, default=0, help="seed of the doughs and the press choice")
     p.add_argument("--resume", action="store_true", help="continue an interrupted collection")
     _station(p)
     _quiet(p)
@@ -252,7 +262,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("dataset", help="dataset file from 'pinsa collect'")
     p.add_argument("--out", required=True, help="model file (.pt); MODEL.json is written beside it")
     p.add_argument("--epochs", type=_positive_int, default=200, help="training epochs")
-    p.add_argument("--seed", type=int, default=0, help="seed of the split and the initial weights")
+    p.add_argument(
+        "--seed", type=_seed, default=0, help="seed of the split and the initial weights"
+    )
     p.set_defaults(func=_cmd_train)
 
     p = sub.add_parser("bench", help="every strategy on the same seeded doughs: Table 1")

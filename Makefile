@@ -50,3 +50,8 @@ bench-open3d: $(STAMP)
 
 clean:
 	rm -rf $(VENV) $(OUT) .pytest_cache .mypy_cache .ruff_cache
+
+## Reliability suite: faults, malformed inputs, kill-and-resume, envelope fuzzing -> RELIABILITY.md.
+.PHONY: reliability
+reliability: $(STAMP)
+	$(BIN)/python tests/reliability/suite.py --out RELIABILITY.md

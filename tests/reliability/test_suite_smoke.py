@@ -1,0 +1,31 @@
+"""A small slice of the reliability suite in the normal test run: generated malformed inputs and
+press targets, so a regression in error handling or in the envelope fails ``make test``."""
+
+from __future__ import annotations
+
+import suite  # the suite script beside this file (pytest puts its folder on sys.path)
+
+
+def test_generated_command_lines_give_clean_errors():
+    tally = suite.fuzz_arguments(60)
+    assert tally.tried >= 50 and tally.clean >= 40
+    assert tally.unclean == []
+
+
+def test_generated_station_files_and_clouds_give_clean_errors(tmp_path):
+    stations, built = suite.fuzz_station_files(24, tmp_path)
+    clouds, extrinsics = suite.fuzz_clouds(24, tmp_path)
+    for tally in (stations, built, clouds, extrinsics):
+        assert tally.unclean == []
+    assert stations.clean >= 15 and clouds.clean >= 10 and extrinsics.clean >= 5
+    assert stations.unnamed == []  # a station file's errors always name the file
+
+
+def test_no_generated_target_reaches_the_robot_outside_the_envelope(need_gl):
+    result = suite.fuzz_envelope(40)
+    c = result["counts"]
+    assert result["unsafe_motions"] == 0
+    assert c.get("random reached outside", 0) == 0 == c.get("adversarial reached outside", 0)
+    assert c["adversarial reached backend"] > 0  # the envelope does let legal targets through
+    loop = suite.fuzz_loop_targets(15)
+    assert loop["reached outside"] == 0 and loop["ended at Home"] == loop["episodes"]

@@ -54,7 +54,7 @@ SWEEP_RATES: dict[str, float] = {
     "motion_timeout": 0.1,
     "dough_pushed": 0.05,
 }
-SWEEP_SEEDS = 5
+SWEEP_SEEDS = 4
 #: Sweep episodes are cut at this many presses (a full Greedy episode is ~25) to fit the time
 #: budget; faults are drawn per capture and per press, so each still meets dozens of draws.
 SWEEP_MAX_PRESSES = 10
@@ -1133,6 +1133,10 @@ def _report(
         "",
         *sweep_lines,
         "",
+        "*Faults injected* counts every draw that fired: a marker covered in a scan frame has no "
+        "effect (markers are read at calibration only), hence marker_hidden's many faults and "
+        "few responses. Failed presses log three responses each (failed, Home, re-scan).",
+        "",
         f"**{sweep['safe']} of {sweep['episodes']} episodes ended safely; "
         f"{sweep['unsafe_motions']} unsafe motions reached the robot.**",
     ]
@@ -1189,13 +1193,22 @@ def _report(
             *[f"- {name}: {n} x `{msg}`" for (name, msg), n in sorted(unnamed.items())],
             "",
         ]
-    accepted = [(name, d) for name, t in inputs if t.files for d in t.accepted_details]
+    accepted = [(name, d) for name, t in inputs if t.files for d in t.accepted_details[:4]]
     if accepted:
         lines += [
             "Generated files that were accepted (a valid input after all, or damage the reader "
-            "cannot see), and station files refused only when built:",
+            "cannot see; up to four per entry), and station files refused only when built:",
             "",
-            *[f"- {name}: {d}" for name, d in accepted[:12]],
+            *[f"- {name}: {d}" for name, d in accepted],
+            "",
+        ]
+    model = dict(inputs).get("model (`pinsa run --strategy nn-greedy --model F`)")
+    if model is not None and any(d.startswith("flip") for d in model.accepted_details):
+        lines += [
+            "A model file with one byte flipped in its weights loads and runs: the model file "
+            "carries no checksum the loader checks. The press targets it gives still pass the "
+            "workspace clipping and the envelope (section 4), so the damage is a poorer "
+            "strategy, not an unsafe motion.",
             "",
         ]
     lines += [

@@ -216,7 +216,7 @@ class FaultInjector:
     def _record(self, name: str, detail: str) -> None:
         self.events.append(InjectedFault(self._now(), name, detail))
 
-    def _fire(self, names: Sequence[str], u: Sequence[float]) -> list[bool]:
+    def _fire(self, names: Sequence[str], u: F64) -> list[bool]:
         return [bool(ui < getattr(self.config, n)) for ui, n in zip(u, names, strict=True)]
 
     # -- camera ---------------------------------------------------------------------------------

@@ -251,9 +251,12 @@ def _effects_chunk(args: tuple[str, str, list[int]]) -> tuple[list[PressEffect],
 def _analyze_parallel(
     path: Path, dataset: PressDataset, n: int, methods: tuple[str, ...], workers: int, bar: Any
 ) -> dict[str, PathResult]:
-    """Both paths over the first ``n`` samples, in ``workers`` processes (1: in this one).
+    """Both paths over the first ``n`` samples, in ``workers`` processes (0: in this one).
 
     The result does not depend on ``workers``: every sample is a pure function of its clouds.
+    Even one worker is a fresh process: there BLAS runs one thread, set before it loads; in a
+    process that loaded it with free threads, the Delaunay maps took ~10x longer (measured),
+    its idle threads spinning on the other core.
     """
     chunk = 20
     jobs = [
@@ -270,7 +273,7 @@ def _analyze_parallel(
         if bar is not None:
             bar.update(len(job[2]))
 
-    if workers <= 1:
+    if workers <= 0:
         _WORKER_DATASET.clear()
         _WORKER_DATASET[str(path)] = dataset
         try:
@@ -309,8 +312,8 @@ class AnalyzeJob:
         out_dir: where press_effect.json and press_effect.png go.
         fast_path: also run the fast binning height map and report the difference.
         max_samples: analyse only the first N samples (None: all).
-        workers: processes for the height maps (None: the machine's cores, at most 8); the
-            result is the same for any number.
+        workers: processes for the height maps (None: the machine's cores, at most 8; 0: this
+            process); the result is the same for any number.
         progress: a progress bar on stderr (None: when stderr is a terminal).
     """
 
@@ -355,6 +358,12 @@ class AnalyzeResult:
             f"{p.depth.slope:.3f} mm/mm",
             f"  Delaunay {p.seconds_per_sample * 1e3:.1f} ms/sample",
         ]
+        hk = self.extra.get("delaunay", {}).get("by_kind", {}).get("highest", {})
+        if hk.get("n"):
+            lines.append(
+                f"  highest-point presses only ({hk['n']}): r_area {_fmt(hk['r_area'])}, "
+                f"r_depth {_fmt(hk['r_depth'])}"
+            )
         if self.fast is not None:
             f = self.fast
             lines.append(
@@ -364,6 +373,10 @@ class AnalyzeResult:
             )
         lines.append(f"  wrote    {self.json_path}, {self.png_path}")
         return "\n".join(lines)
+
+
+def _fmt(v: float | None) -> str:
+    return "n/a" if v is None else f"{v:+.3f}"
 
 
 def _finite(v: float) -> float | None:
@@ -379,9 +392,17 @@ def _fit_dict(fit: Fit, unit: str) -> dict[str, Any]:
     }
 
 
-def _path_dict(res: PathResult) -> dict[str, Any]:
+def _path_dict(res: PathResult, kinds: tuple[str, ...]) -> dict[str, Any]:
     z, a, d = res.columns()
+    kind_arr = np.array(kinds)
+    by_kind = {}
+    for k in KINDS:
+        sel = kind_arr == k
+        # each press kind alone: the mix widens the z_init range, which by itself raises r
+        fa, fd = pearson_fit(z[sel], a[sel]), pearson_fit(z[sel], d[sel])
+        by_kind[k] = {"n": int(sel.sum()), "r_area": _finite(fa.r), "r_depth": _finite(fd.r)}
     return {
+        "by_kind": by_kind,
         "method": res.method,
         "r_area": _finite(res.area.r),
         "r_depth": _finite(res.depth.r),
@@ -428,7 +449,7 @@ def run_analyze(job: AnalyzeJob) -> AnalyzeResult:
     methods = ("delaunay", "bin") if job.fast_path else ("delaunay",)
     workers = job.workers if job.workers is not None else min(os.cpu_count() or 1, 8)
     if n < 60:
-        workers = 1  # starting processes costs more than it saves
+        workers = 0  # starting a process costs more than it saves
     show = sys.stderr.isatty() if job.progress is None else job.progress
     bar = None
     if show:
@@ -436,9 +457,7 @@ def run_analyze(job: AnalyzeJob) -> AnalyzeResult:
 
         bar = tqdm(total=n * len(methods), unit="press", desc="analyze", file=sys.stderr)
     try:
-        results = _analyze_parallel(
-            Path(job.dataset_path), dataset, n, methods, max(1, workers), bar
-        )
+        results = _analyze_parallel(Path(job.dataset_path), dataset, n, methods, workers, bar)
     finally:
         if bar is not None:
             bar.close()
@@ -460,10 +479,10 @@ def run_analyze(job: AnalyzeJob) -> AnalyzeResult:
             "min_drop_m": MIN_DROP_M,
             "min_height_m": MIN_HEIGHT_M,
         },
-        "delaunay": _path_dict(paper),
+        "delaunay": _path_dict(paper, kinds),
     }
     if fast is not None:
-        doc["fast"] = _path_dict(fast)
+        doc["fast"] = _path_dict(fast, kinds)
         doc["fast_vs_delaunay"] = _comparison(paper, fast)
     try:
         out_dir.mkdir(parents=True, exist_ok=True)

@@ -1,0 +1,179 @@
+"""Learning benchmark: collection speed, analysis time per press, training time and test error.
+
+- Collection: presses per second of ``run_collect`` on the simulated station (MuJoCo render,
+  depth noise, marker calibration per dough, segmentation, the loop) and on the dough model
+  alone (no camera), each the median of fresh collections on different seeds.
+- Analysis: CPU time per press of the paper's section-4 maps (two Delaunay maps, 1 mm grid
+  binned to 5 mm) and of the fast direct-binning path, one process, median of repeats.
+- Fig. 3 and the predictor: ``run_analyze`` and ``run_train`` (defaults: 200 epochs, seed 0,
+  split by dough 70/10/20) on a station dataset of ``PINSA_BENCH_PRESSES`` presses (default
+  2000, seed 0, what ``pinsa collect --presses 2000 --seed 0`` makes; cached in ``out/bench/``
+  and reused through ``--resume``, which gives the same samples) and on 2000 presses from the
+  dough model, where the clouds are the true height field.
+
+One thread for BLAS and OpenMP (set before numpy is imported when run as a script).
+Run: ``python benchmarks/bench_learning.py`` (about 10 minutes on the 2-core machine, plus
+about 7 minutes the first time, to collect the station dataset).
+"""
+
+from __future__ import annotations
+
+import os
+
+for _var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
+    os.environ[_var] = "1"
+os.environ.setdefault("MUJOCO_GL", "egl")
+
+import platform  # noqa: E402
+import shutil  # noqa: E402
+import statistics  # noqa: E402
+import tempfile  # noqa: E402
+import time  # noqa: E402
+from pathlib import Path  # noqa: E402
+
+import numpy as np  # noqa: E402
+
+from pinsa.errors import InputError  # noqa: E402
+from pinsa.learning.analysis import (  # noqa: E402
+    PAPER_R_AREA,
+    PAPER_R_DEPTH,
+    AnalyzeJob,
+    analyze_dataset,
+    run_analyze,
+)
+from pinsa.learning.collect import CollectJob, parts_dir_for, run_collect  # noqa: E402
+from pinsa.learning.dataset import load_dataset  # noqa: E402
+from pinsa.learning.train import PAPER_TEST_ERROR_M, TrainJob, run_train  # noqa: E402
+
+OUT = Path(os.environ.get("PINSA_BENCH_OUT", "out/bench"))
+STATION_PRESSES = int(os.environ.get("PINSA_BENCH_PRESSES", "2000"))
+MODEL_PRESSES = 2000
+SPEED_SEEDS = (101, 102, 103)
+SPEED_PRESSES = {"station": 20, "model": 200}
+ANALYSIS_SAMPLES = 30
+ANALYSIS_REPEATS = 3
+
+
+def _machine() -> str:
+    return f"{platform.processor() or platform.machine()}, {os.cpu_count()} cores"
+
+
+def collection_speed(backend: str) -> tuple[float, float]:
+    """Median and slowest presses/s over fresh collections on different seeds."""
+    rates = []
+    with tempfile.TemporaryDirectory() as tmp:
+        for seed in SPEED_SEEDS:
+            n = SPEED_PRESSES[backend]
+            path = Path(tmp) / f"{backend}_{seed}.h5"
+            t0 = time.perf_counter()
+            run_collect(CollectJob(out_path=path, presses=n, seed=seed, backend=backend))
+            rates.append(n / (time.perf_counter() - t0))
+    return statistics.median(rates), min(rates)
+
+
+def analysis_speed(path: Path) -> dict[str, float]:
+    """Median CPU seconds per press of each height-map path, in this one process."""
+    ds = load_dataset(path)
+    idx = np.arange(min(ANALYSIS_SAMPLES, ds.n_samples))
+    out = {}
+    for method in ("delaunay", "bin"):
+        times = [
+            analyze_dataset(ds, method, idx).seconds_per_sample for _ in range(ANALYSIS_REPEATS)
+        ]
+        out[method] = statistics.median(times)
+    return out
+
+
+def _dataset(backend: str, presses: int, seed: int) -> tuple[Path, float]:
+    """A cached dataset (collected once, then resumed = reused); the wall time spent now."""
+    path = OUT / f"learning_{backend}_{presses}_seed{seed}.h5"
+    job = CollectJob(out_path=path, presses=presses, seed=seed, backend=backend, resume=True)
+    t0 = time.perf_counter()
+    try:
+        run_collect(job)
+    except InputError:  # a cache from another station config: collect afresh
+        path.unlink(missing_ok=True)
+        shutil.rmtree(parts_dir_for(path), ignore_errors=True)
+        t0 = time.perf_counter()
+        run_collect(job)
+    return path, time.perf_counter() - t0
+
+
+def _cm(v: float | None) -> str:
+    return "-" if v is None else f"{v * 100:.2f} cm"
+
+
+def run() -> str:
+    """Measure and return the Markdown section."""
+    OUT.mkdir(parents=True, exist_ok=True)
+    station_rate = collection_speed("station")
+    model_rate = collection_speed("model")
+    station_path, station_wall = _dataset("station", STATION_PRESSES, 0)
+    model_path, _ = _dataset("model", MODEL_PRESSES, 0)
+    speeds = analysis_speed(station_path)
+    rows = []
+    for name, path in (("station", station_path), ("model", model_path)):
+        an = run_analyze(AnalyzeJob(path, OUT / f"analysis_{name}", progress=False))
+        tr = run_train(TrainJob(path, OUT / f"model_{name}.pt"))
+        rows.append((name, load_dataset(path), an, tr))
+    lines = [
+        "## Press-effect dataset, analysis and predictor (`pinsa.learning`)",
+        "",
+        f"Machine: {_machine()}. Command: `python benchmarks/bench_learning.py` "
+        f"(station dataset: `PINSA_BENCH_PRESSES={STATION_PRESSES}`).",
+        "",
+        "| figure | value |",
+        "|---|---|",
+        f"| collection, simulated station (render, noise, markers, segmentation), median of "
+        f"{len(SPEED_SEEDS)} x {SPEED_PRESSES['station']} presses (slowest) | "
+        f"{station_rate[0]:.1f} presses/s ({station_rate[1]:.1f}) |",
+        f"| collection, dough model only, median of {len(SPEED_SEEDS)} x "
+        f"{SPEED_PRESSES['model']} presses (slowest) | {model_rate[0]:.0f} presses/s "
+        f"({model_rate[1]:.0f}) |",
+        f"| analysis per press, Delaunay (paper: 2 maps, 1 mm grid -> 65x65 of 5 mm), "
+        f"one process, median of {ANALYSIS_REPEATS} x {ANALYSIS_SAMPLES} | "
+        f"{speeds['delaunay'] * 1e3:.0f} ms |",
+        f"| analysis per press, fast binning path | {speeds['bin'] * 1e3:.2f} ms "
+        f"({speeds['delaunay'] / speeds['bin']:.0f}x faster) |",
+    ]
+    if station_wall > 60:
+        lines.append(
+            f"| collecting the {STATION_PRESSES}-press station dataset (this run) | "
+            f"{station_wall:.0f} s |"
+        )
+    lines += [
+        "",
+        "| dataset | presses / doughs | r_area (paper 0.73) | r_depth (paper 0.58) | "
+        "r fast path | predictor test error (paper 2.3 cm) | baseline: highest before | "
+        "baseline: highest excl. pressed | paper's plain MLP | training time |",
+        "|---|---|---|---|---|---|---|---|---|---|",
+    ]
+    for name, ds, an, tr in rows:
+        rep = tr.report
+        fast = an.fast
+        plain = rep.get("plain_paper_network") or {}
+        fast_r = "-" if fast is None else f"{fast.area.r:.2f} / {fast.depth.r:.2f}"
+        lines.append(
+            f"| {name} | {ds.n_samples} / {ds.n_doughs} | {an.r_area:.2f} | {an.r_depth:.2f} | "
+            f"{fast_r} | {_cm(rep['test_error_m'])} | "
+            f"{_cm(rep['baselines']['highest_before_m'])} | "
+            f"{_cm(rep['baselines']['highest_before_excluding_pressed_m'])} "
+            f"(r = {rep['baselines']['exclude_radius_m'] * 100:.1f} cm) | "
+            f"{_cm(plain.get('test_error_m'))} | {rep['train_time_s']:.0f} s "
+            f"({rep['epochs']} epochs x2, + {rep['prepare_time_s']:.0f} s features) |"
+        )
+    lines += [
+        "",
+        f"Paper: r_area {PAPER_R_AREA}, r_depth {PAPER_R_DEPTH}, predictor error "
+        f"{PAPER_TEST_ERROR_M * 100:.1f} cm. Errors are mean Euclidean distances on the test "
+        "doughs (never seen in training) to the highest point `measure` reports after the press. "
+        "The predictor is the paper's MLP (1227 -> 128 ReLU -> 2) in the hand's frame, its two "
+        "outputs a correction to the excluding baseline (the prior); 'paper's plain MLP' is the "
+        "same network regressing the xy directly, trained on the same split. Training time "
+        "covers both networks on one core.",
+    ]
+    return "\n".join(lines)
+
+
+if __name__ == "__main__":
+    print(run())

@@ -454,7 +454,7 @@ def fuzz_station_files(n: int, folder: Path) -> tuple[Tally, Tally]:
             st_ = build_sim_station(cfg, np.random.default_rng(0))
             with st_:
                 st_.camera.capture()
-            deeper.add("accepted", made=f"{p.name} built and captured")
+            deeper.add("accepted")
         except PinsaError as exc:
             deeper.add("clean")
             deeper.accepted_details.append(
@@ -898,17 +898,21 @@ def fuzz_envelope(n: int) -> dict[str, Any]:
     def send(x: float, y: float, yaw: float, kind: str) -> None:
         counts[f"{kind} tried"] += 1
         before = audit.calls
+        refused = False
         try:
             robot.press(PressPoint((x, y), yaw, "fuzz"))
         except SafetyError:
-            counts[f"{kind} refused"] += 1
+            refused = True
         except PinsaError:
             counts[f"{kind} other error"] += 1
         reached = audit.calls > before
         if reached:
             counts[f"{kind} reached backend"] += 1
+            counts[f"{kind} refused by backend"] += refused
             if not inside(x, y, yaw):
                 counts[f"{kind} reached outside"] += 1
+        else:
+            counts[f"{kind} refused by envelope"] += refused
         if not robot.at_home:
             robot.home()
 
@@ -1233,16 +1237,18 @@ def _report(
         "backend's own IK, joint-limit and board checks). *Reached the backend*: `_press` was "
         "called; every such call is audited as in section 1.",
         "",
-        "| targets | tried | refused | reached the backend | reached it outside the envelope |",
-        "|---|---|---|---|---|",
+        "| targets | tried | refused by the envelope | reached the backend | of those, refused "
+        "there (IK, joint limits, path below the board) | reached it outside the envelope |",
+        "|---|---|---|---|---|---|",
     ]
     for kind, what in (
         ("adversarial", "adversarial (edges +- 1 ulp, corners, NaN/inf, huge, yaw extremes)"),
         ("random", "random (hypothesis)"),
     ):
         lines.append(
-            f"| {what} | {c.get(f'{kind} tried', 0)} | {c.get(f'{kind} refused', 0)} | "
-            f"{c.get(f'{kind} reached backend', 0)} | {c.get(f'{kind} reached outside', 0)} |"
+            f"| {what} | {c.get(f'{kind} tried', 0)} | {c.get(f'{kind} refused by envelope', 0)} "
+            f"| {c.get(f'{kind} reached backend', 0)} | {c.get(f'{kind} refused by backend', 0)} "
+            f"| {c.get(f'{kind} reached outside', 0)} |"
         )
     lines += [
         "",

@@ -296,3 +296,16 @@ def test_injected_faults_are_merged_into_the_log_before_the_response():
     assert ep.events[0] == Event(0.0, "fault:camera_timeout", "no frame")
     times = [e.time_s for e in ep.events]
     assert times == sorted(times)
+
+
+# ---- camera timeouts -------------------------------------------------------------------------
+
+
+def test_camera_timeouts_are_retried_a_bounded_number_of_times():
+    def flaky(station):
+        station.camera.fail_next = 2  # the calibration capture and its first retry time out
+
+    ep, robot, _ = run(task=TaskConfig(capture_retries=2), station_extra=flaky)
+    assert ep.outcome == "flat" and kinds(ep).count("capture_failed") == 2 and robot.pressed
+    ep, robot, _ = run(task=TaskConfig(capture_retries=1), station_extra=flaky)
+    assert ep.outcome == "perception_failed" and "no frame" in ep.reason and not robot.pressed

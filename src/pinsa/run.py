@@ -224,6 +224,7 @@ def episode_to_dict(sim: SimEpisode) -> dict[str, Any]:
         "presses_per_s": episode.presses_per_s,
         "initial_height_m": _finite(episode.initial_height_m),
         "final_height_m": _finite(episode.final_height_m),
+        "calibration_source": episode.calibration_source,
         "calibration": None
         if cal is None
         else {

@@ -25,7 +25,7 @@ from typing import Any
 import numpy as np
 
 from pinsa.config import PerceptionConfig
-from pinsa.errors import InputError
+from pinsa.errors import InputError, PinsaError
 from pinsa.perception.io import read_cloud, read_extrinsics
 from pinsa.perception.measure import measure
 from pinsa.perception.segment import segment_dough
@@ -80,8 +80,12 @@ def run_segment(job: SegmentJob) -> dict[str, Any]:
     cfg = _config(job)
     T = read_extrinsics(job.extrinsics_path)
     points = read_cloud(job.cloud_path)
-    cloud = segment_dough(points, T, cfg, np.random.default_rng(job.seed))
-    state = measure(cloud)
+    try:
+        cloud = segment_dough(points, T, cfg, np.random.default_rng(job.seed))
+        state = measure(cloud)
+    except PinsaError as exc:
+        # the same message, said of the file the user gave
+        raise type(exc)(f"{job.cloud_path}: {exc}") from None
     return {
         "height_m": state.height_m,
         "centroid_m": list(state.centroid_xy_m),

@@ -49,7 +49,7 @@ OUT = Path(os.environ.get("PINSA_BENCH_OUT", "out/bench"))
 STATION_PRESSES = int(os.environ.get("PINSA_BENCH_PRESSES", "2000"))
 MODEL_PRESSES = 2000
 SPEED_SEEDS = (101, 102, 103)
-SPEED_PRESSES = {"station": 20, "model": 200}
+SPEED_PRESSES = {"station": 60, "model": 200}
 ANALYSIS_SAMPLES = 30
 ANALYSIS_REPEATS = 3
 

@@ -207,9 +207,10 @@ def build_network(spec: FeatureSpec) -> Any:
 class Predictor:
     """A trained next-highest-point predictor, ready for the ``nn-greedy`` strategy.
 
-    Example:
-        >>> p = Predictor.load("out/model.pt")  # doctest: +SKIP
-        >>> x, y = p.predict_next_highest(state, state.highest_xy_m)  # doctest: +SKIP
+    Example (needs a model from ``pinsa train``)::
+
+        predictor = Predictor.load("out/model.pt")
+        x, y = predictor.predict_next_highest(state, state.highest_xy_m)
     """
 
     def __init__(self, network: Any, spec: FeatureSpec, info: dict[str, Any] | None = None):

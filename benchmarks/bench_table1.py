@@ -54,10 +54,20 @@ def run(seeds: int = 20, workers: int | None = None) -> str:
     from pinsa.bench.table1 import BenchJob, run_bench
 
     out = Path("out/bench_table1")
+    # bench_learning (run before this one by `make bench`) trains the predictor on 2000 station
+    # presses from collection seed 0: doughs default_rng([0, i]), never a benchmark dough
+    # default_rng(k). Without it, run_bench collects and trains one itself (seed 1000).
+    cached = Path(os.environ.get("PINSA_BENCH_OUT", "out/bench")) / "model_station.pt"
+    model = cached if cached.exists() else None
     t0 = time.perf_counter()
     result = run_bench(
         BenchJob(
-            strategies=PAPER + BEYOND, seeds=seeds, timing="paper", workers=workers, out_dir=out
+            strategies=PAPER + BEYOND,
+            seeds=seeds,
+            timing="paper",
+            workers=workers,
+            out_dir=out,
+            model_path=model,
         )
     )
     wall = time.perf_counter() - t0
@@ -67,7 +77,8 @@ def run(seeds: int = 20, workers: int | None = None) -> str:
         f"## Table 1, reproduced over {seeds} seeds (`bench_table1`)",
         "",
         f"Timing profile `paper`; seeds 0-{seeds - 1}, the same doughs for every strategy; "
-        f"nn-greedy's predictor trained on collection seed 1000 (disjoint doughs). "
+        f"nn-greedy's predictor: `{model or 'trained by run_bench on collection seed 1000'}` "
+        f"(doughs disjoint from the benchmark's). "
         f"Files: `{out}/` (results.json, table1.md, table1.png, fig6_*.png, fig7_*.png).",
         "",
         result.summary().split("\n", 1)[1].rsplit("\n", 2)[0],

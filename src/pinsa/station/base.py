@@ -13,14 +13,14 @@ from typing import Self
 
 import numpy as np
 
-from pinsa.errors import HardwareError, SafetyError
+from pinsa.errors import HardwareError
 from pinsa.geometry import apply
 from pinsa.station.safety import SafetyEnvelope
 from pinsa.types import Frame, MotionResult, PressPoint, PressResult
 
 
-class Camera(abc.ABC):
-    """A fixed depth camera. Use as a context manager: ``with cam: frame = cam.capture()``."""
+class Device(abc.ABC):
+    """Lifecycle shared by every hardware seam: idempotent connect/close and a context manager."""
 
     def __init__(self) -> None:
         self._connected = False
@@ -42,24 +42,11 @@ class Camera(abc.ABC):
             self._connected = False
             self._close()
 
-    def capture(self, timeout_s: float = 1.0) -> Frame:
-        """Grab one frame.
-
-        Raises:
-            HardwareError: not connected, or no frame within ``timeout_s``.
-        """
-        if not self._connected:
-            raise HardwareError(f"{type(self).__name__}: capture() before connect()")
-        return self._capture(timeout_s)
-
     @abc.abstractmethod
     def _connect(self) -> None: ...
 
     @abc.abstractmethod
     def _close(self) -> None: ...
-
-    @abc.abstractmethod
-    def _capture(self, timeout_s: float) -> Frame: ...
 
     def __enter__(self) -> Self:
         self.connect()
@@ -71,7 +58,24 @@ class Camera(abc.ABC):
         self.close()
 
 
-class Robot(abc.ABC):
+class Camera(Device):
+    """A fixed depth camera. Use as a context manager: ``with cam: frame = cam.capture()``."""
+
+    def capture(self, timeout_s: float = 1.0) -> Frame:
+        """Grab one frame.
+
+        Raises:
+            HardwareError: not connected, or no frame within ``timeout_s``.
+        """
+        if not self._connected:
+            raise HardwareError(f"{type(self).__name__}: capture() before connect()")
+        return self._capture(timeout_s)
+
+    @abc.abstractmethod
+    def _capture(self, timeout_s: float) -> Frame: ...
+
+
+class Robot(Device):
     """A cobot with a hand end-effector that presses at board-frame points.
 
     The robot needs ``T_world_board`` (from calibration) before it can press: targets arrive in
@@ -79,26 +83,9 @@ class Robot(abc.ABC):
     """
 
     def __init__(self, envelope: SafetyEnvelope) -> None:
+        super().__init__()
         self.envelope = envelope
         self.T_world_board: np.ndarray | None = None
-        self._connected = False
-
-    @property
-    def connected(self) -> bool:
-        """Whether ``connect`` succeeded and ``close`` was not yet called."""
-        return self._connected
-
-    def connect(self) -> None:
-        """Open the controller connection (idempotent)."""
-        if not self._connected:
-            self._connect()
-            self._connected = True
-
-    def close(self) -> None:
-        """Release the controller (idempotent)."""
-        if self._connected:
-            self._connected = False
-            self._close()
 
     def set_board_frame(self, T_world_board: np.ndarray) -> None:
         """Tell the robot where the board is (from the camera calibration)."""
@@ -134,12 +121,6 @@ class Robot(abc.ABC):
             raise HardwareError(f"{type(self).__name__}: press before set_board_frame()")
 
     @abc.abstractmethod
-    def _connect(self) -> None: ...
-
-    @abc.abstractmethod
-    def _close(self) -> None: ...
-
-    @abc.abstractmethod
     def _press(
         self,
         point: PressPoint,
@@ -156,21 +137,6 @@ class Robot(abc.ABC):
     @abc.abstractmethod
     def at_home(self) -> bool:
         """Whether the arm is at Home (out of the camera's view)."""
-
-    def __enter__(self) -> Self:
-        self.connect()
-        return self
-
-    def __exit__(
-        self, et: type[BaseException] | None, ev: BaseException | None, tb: TracebackType | None
-    ) -> None:
-        self.close()
-
-
-def check_finite(*values: float, what: str) -> None:
-    """Raise SafetyError when any value is NaN or infinite."""
-    if not all(math.isfinite(v) for v in values):
-        raise SafetyError(f"{what}: non-finite target {values}; nothing moved")
 
 
 class Clock(abc.ABC):

@@ -5,3 +5,30 @@ import os
 os.environ.setdefault("MUJOCO_GL", "egl")
 os.environ.setdefault("OMP_NUM_THREADS", "1")
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+
+import numpy as np
+import pytest
+
+from pinsa.config import StationConfig
+from pinsa.errors import HardwareError
+
+
+@pytest.fixture(scope="session")
+def gl_ok() -> bool:
+    """Whether MuJoCo can open a headless GL context here (rendering tests skip otherwise)."""
+    from pinsa.sim.station import build_sim_station
+
+    station = build_sim_station(StationConfig(), np.random.default_rng(0))
+    try:
+        station.camera.connect()
+    except HardwareError:
+        return False
+    station.camera.close()
+    return True
+
+
+@pytest.fixture
+def need_gl(gl_ok: bool) -> None:
+    """Skip a test that renders when no GL context is available."""
+    if not gl_ok:
+        pytest.skip("no headless OpenGL context (set MUJOCO_GL=egl)")

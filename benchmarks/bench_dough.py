@@ -5,8 +5,6 @@ Run: ``python benchmarks/bench_dough.py`` (about a minute on one core).
 
 from __future__ import annotations
 
-import os
-import platform
 import statistics
 import time
 
@@ -28,16 +26,9 @@ FIG3_PRESSES = 20
 
 
 def _machine() -> str:
-    cpu = platform.processor() or platform.machine()
-    try:
-        with open("/proc/cpuinfo", encoding="utf-8") as f:
-            for line in f:
-                if line.startswith("model name"):
-                    cpu = line.split(":", 1)[1].strip()
-                    break
-    except OSError:
-        pass
-    return f"{cpu}, {os.cpu_count()} logical cores, Python {platform.python_version()}"
+    from run_all import machine  # the one description of the machine, beside this file
+
+    return machine()
 
 
 def press_speed(params: DoughParams) -> tuple[float, float, int]:

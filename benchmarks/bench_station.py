@@ -20,8 +20,6 @@ from __future__ import annotations
 
 import dataclasses
 import math
-import os
-import platform
 import statistics
 import time
 
@@ -45,16 +43,9 @@ _DOUGH_POINTS = np.array([[x, y, z] for x in _g for y in _g for z in (0.0, 0.03,
 
 
 def _machine() -> str:
-    cpu = platform.processor() or platform.machine()
-    try:
-        with open("/proc/cpuinfo", encoding="utf-8") as f:
-            for line in f:
-                if line.startswith("model name"):
-                    cpu = line.split(":", 1)[1].strip()
-                    break
-    except OSError:
-        pass
-    return f"{cpu}, {os.cpu_count()} logical cores, Python {platform.python_version()}"
+    from run_all import machine  # the one description of the machine, beside this file
+
+    return machine()
 
 
 def _gl_renderer(camera: object) -> str:

@@ -173,7 +173,9 @@ class TaskConfig:
 
     height_threshold_m: float = 0.025
     max_presses: int = 100
-    stall_scans: int = 6
+    # 12, not fewer: near H_th a large dough falls ~0.1 mm per Greedy press, and a window of 6
+    # scans ended 3 of 120 benchmark episodes that went on to be flat within 10 more presses
+    stall_scans: int = 12
     stall_min_drop_m: float = 0.0005
     capture_retries: int = 2
     max_press_failures: int = 1

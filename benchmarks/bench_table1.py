@@ -14,6 +14,7 @@ os.environ.setdefault("MUJOCO_GL", "egl")
 os.environ.setdefault("OMP_NUM_THREADS", "1")
 
 PAPER = ("greedy", "nn-greedy", "human-like", "greedy-random")
+CLAIM_STARTS = ("Greedy", "NN-Greedy", "NN-Greedy's", "Greedy-random", "Human-like")
 BEYOND = ("twin-greedy", "twin-search")
 
 
@@ -81,14 +82,18 @@ def run(seeds: int = 20, workers: int | None = None) -> str:
         f"(doughs disjoint from the benchmark's). "
         f"Files: `{out}/` (results.json, table1.md, table1.png, fig6_*.png, fig7_*.png).",
         "",
-        result.summary().split("\n", 1)[1].rsplit("\n", 2)[0],
+        *(
+            f"- {line}" if line.split(" ", 1)[0] in CLAIM_STARTS else line
+            for line in result.summary().split("\n", 1)[1].rsplit("\n", 2)[0].splitlines()
+        ),
         "",
         "Ratios (paired by seed):",
         "",
         *_ratio_lines(result.rows),
         "",
         f"Wall time: {wall:.0f} s for all {len(result.rows)} episodes "
-        f"(predictor collection and training included); the paper's four strategies' episodes "
+        f"({'the predictor reused from bench_learning' if model else 'predictor made here'}); "
+        f"the paper's four strategies' episodes "
         f"took {paper_wall:.0f} s of worker time in all, "
         f"{paper_wall / max(1, len(paper_only)):.1f} s per episode.",
     ]

@@ -16,7 +16,6 @@ The same runs through the fast direct-binning height map, and the two are compar
 from __future__ import annotations
 
 import io
-import json
 import math
 import os
 import sys
@@ -552,13 +551,9 @@ def load_analysis(path: str | Path) -> dict[str, Any]:
     Raises:
         InputError: missing, not JSON, or an unknown format_version.
     """
-    path = Path(path)
-    try:
-        doc = json.loads(path.read_text(encoding="utf-8"))
-    except FileNotFoundError:
-        raise InputError(f"{path}: not found; run: pinsa analyze DATASET --out DIR") from None
-    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
-        raise InputError(f"{path}: not a readable JSON file ({exc})") from None
-    if not isinstance(doc, dict) or doc.get("format_version") != ANALYSIS_FORMAT_VERSION:
-        raise InputError(f"{path}: unknown press_effect.json format_version")
+    from pinsa.atomic import read_json_versioned
+
+    doc: dict[str, Any] = read_json_versioned(
+        path, ANALYSIS_FORMAT_VERSION, "press_effect.json", "pinsa analyze DATASET --out DIR"
+    )
     return doc

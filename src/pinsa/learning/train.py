@@ -22,7 +22,6 @@ from __future__ import annotations
 
 import copy
 import io
-import json
 import sys
 import time
 from dataclasses import asdict, dataclass, field, replace
@@ -561,13 +560,9 @@ def load_report(path: str | Path) -> dict[str, Any]:
     Raises:
         InputError: missing, not JSON, or an unknown format_version.
     """
-    path = Path(path)
-    try:
-        doc = json.loads(path.read_text(encoding="utf-8"))
-    except FileNotFoundError:
-        raise InputError(f"{path}: not found; run: pinsa train DATASET --out MODEL.pt") from None
-    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
-        raise InputError(f"{path}: not a readable JSON file ({exc})") from None
-    if not isinstance(doc, dict) or doc.get("format_version") != MODEL_FORMAT_VERSION:
-        raise InputError(f"{path}: unknown model report format_version")
+    from pinsa.atomic import read_json_versioned
+
+    doc: dict[str, Any] = read_json_versioned(
+        path, MODEL_FORMAT_VERSION, "model report", "pinsa train DATASET --out MODEL.pt"
+    )
     return doc

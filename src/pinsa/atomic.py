@@ -1,4 +1,4 @@
-"""Atomic file writes: write beside the target, fsync, rename; a crash leaves old or new."""
+"""Atomic file writes (write beside the target, fsync, rename) and versioned JSON reads."""
 
 from __future__ import annotations
 

@@ -46,7 +46,7 @@ PAPER_TABLE1: dict[str, tuple[int, float, float]] = {
 # derives dough i from SeedSequence([PREDICTOR_SEED, i]), never equal to the benchmark's
 # SeedSequence(k) doughs, so no benchmark dough is in the training data.
 PREDICTOR_SEED = 1000
-PREDICTOR_PRESSES = 3000
+PREDICTOR_PRESSES = 1000  # ~4 min through the station at ~4 presses/s: keeps `pinsa bench` < 10 min
 
 METRICS = ("presses", "duration_s", "presses_per_s", "scans", "final_height_m", "wall_s")
 

@@ -1,0 +1,37 @@
+"""The default ``pinsa bench`` as a new user runs it: 4 strategies x 20 seeds, predictor included.
+
+Run: ``python benchmarks/bench_default.py`` (or ``make bench``). Nothing is reused: the predictor
+for nn-greedy is collected (1000 station presses, collection seed 1000) and trained in the run.
+"""
+
+from __future__ import annotations
+
+import os
+import tempfile
+import time
+
+os.environ.setdefault("MUJOCO_GL", "egl")
+os.environ.setdefault("OMP_NUM_THREADS", "1")
+
+
+def run() -> str:
+    from pinsa.bench.table1 import PREDICTOR_PRESSES, BenchJob, run_bench
+
+    with tempfile.TemporaryDirectory() as out:
+        t0 = time.perf_counter()
+        result = run_bench(BenchJob(out_dir=out))
+        wall = time.perf_counter() - t0
+    episodes_s = sum(r.wall_s for r in result.rows)
+    return (
+        "## The default `pinsa bench` from scratch (`bench_default`)\n\n"
+        f"`pinsa bench` with its defaults (the paper's 4 strategies x {result.job.seeds} seeds, "
+        f"timing `paper`, every core) in an empty folder: **{wall:.0f} s wall** ({wall / 60:.1f} "
+        f"min), of which collecting {PREDICTOR_PRESSES} station presses and training nn-greedy's "
+        f"predictor is the part the episodes' {episodes_s:.0f} s of worker time does not cover.\n\n"
+        + result.summary().split("\n", 1)[1].rsplit("\n", 2)[0]
+        + "\n"
+    )
+
+
+if __name__ == "__main__":
+    print(run())

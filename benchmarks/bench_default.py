@@ -26,8 +26,8 @@ def run() -> str:
         "## The default `pinsa bench` from scratch (`bench_default`)\n\n"
         f"`pinsa bench` with its defaults (the paper's 4 strategies x {result.job.seeds} seeds, "
         f"timing `paper`, every core) in an empty folder: **{wall:.0f} s wall** ({wall / 60:.1f} "
-        f"min), of which collecting {PREDICTOR_PRESSES} station presses and training nn-greedy's "
-        f"predictor is the part the episodes' {episodes_s:.0f} s of worker time does not cover.\n\n"
+        f"min) in all: collecting {PREDICTOR_PRESSES} station presses and training nn-greedy's "
+        f"predictor, then the 80 episodes ({episodes_s:.0f} s of worker time).\n\n"
         + result.summary().split("\n", 1)[1].rsplit("\n", 2)[0]
         + "\n"
     )

@@ -28,7 +28,10 @@ def run() -> str:
         f"timing `paper`, every core) in an empty folder: **{wall:.0f} s wall** ({wall / 60:.1f} "
         f"min) in all: collecting {PREDICTOR_PRESSES} station presses and training nn-greedy's "
         f"predictor, then the 80 episodes ({episodes_s:.0f} s of worker time).\n\n"
-        + result.summary().split("\n", 1)[1].rsplit("\n", 2)[0]
+        + "\n".join(
+            f"- {line}" if line[:1].isalpha() else line
+            for line in result.summary().split("\n", 1)[1].rsplit("\n", 2)[0].splitlines()
+        )
         + "\n"
     )
 

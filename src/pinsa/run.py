@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import io
 import math
 import sys
 from collections.abc import Callable
@@ -273,10 +272,9 @@ def episode_to_dict(sim: SimEpisode) -> dict[str, Any]:
 
 def episode_png(episode: Episode, config: StationConfig, title: str | None = None) -> bytes:
     """Height maps of the first and last scans (as the camera saw them), presses numbered."""
-    import matplotlib
+    from pinsa.plotting import figure_png, pyplot
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    plt = pyplot()
 
     from pinsa.perception.heightmap import height_map
 
@@ -339,7 +337,4 @@ def episode_png(episode: Episode, config: StationConfig, title: str | None = Non
         f"N_a = {episode.presses}, T = {episode.duration_s:.0f} s"
     )
     fig.suptitle(title or default_title)
-    buf = io.BytesIO()
-    fig.savefig(buf, format="png", dpi=110)
-    plt.close(fig)
-    return buf.getvalue()
+    return figure_png(fig, dpi=110)

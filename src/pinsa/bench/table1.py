@@ -14,7 +14,6 @@ from __future__ import annotations
 
 import dataclasses
 import hashlib
-import io
 import json
 import math
 import os
@@ -587,10 +586,9 @@ def check_claims(rows: list[EpisodeRow] | tuple[EpisodeRow, ...]) -> list[str]:
 
 def table1_png(rows: tuple[EpisodeRow, ...], strategies: tuple[str, ...]) -> bytes:
     """Bar charts of N_a and T per strategy: mean ± std, episodes as dots, the paper as crosses."""
-    import matplotlib
+    from pinsa.plotting import figure_png, pyplot
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    plt = pyplot()
 
     fig, axes = plt.subplots(1, 2, figsize=(10, 4), constrained_layout=True)
     x = np.arange(len(strategies))
@@ -611,18 +609,14 @@ def table1_png(rows: tuple[EpisodeRow, ...], strategies: tuple[str, ...]) -> byt
         ax.set_ylabel(label)
         ax.grid(axis="y", alpha=0.3)
     axes[0].legend(loc="lower right", fontsize=8)
-    buf = io.BytesIO()
-    fig.savefig(buf, format="png", dpi=110)
-    plt.close(fig)
-    return buf.getvalue()
+    return figure_png(fig, dpi=110)
 
 
 def pressing_areas_png(episode: Any, config: StationConfig) -> bytes:
     """Fig. 6: the first scan's footprint, the spine, and where this scan's presses could land."""
-    import matplotlib
+    from pinsa.plotting import figure_png, pyplot
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    plt = pyplot()
     from matplotlib.patches import Rectangle
 
     scan = episode.scans[0]
@@ -653,7 +647,4 @@ def pressing_areas_png(episode: Any, config: StationConfig) -> bytes:
     ax.set_ylabel("board y [m]")
     ax.set_title(f"{episode.strategy}: presses of the first scan (red: possible areas)")
     ax.legend(loc="upper right", fontsize=7)
-    buf = io.BytesIO()
-    fig.savefig(buf, format="png", dpi=110)
-    plt.close(fig)
-    return buf.getvalue()
+    return figure_png(fig, dpi=110)

@@ -15,7 +15,6 @@ The same runs through the fast direct-binning height map, and the two are compar
 
 from __future__ import annotations
 
-import io
 import math
 import os
 import sys
@@ -495,10 +494,9 @@ def run_analyze(job: AnalyzeJob) -> AnalyzeResult:
 
 def fig3_png(paper: PathResult, fast: PathResult | None, kinds: tuple[str, ...]) -> bytes:
     """The paper's Fig. 3: A_press and |dz_avg| against z_init, with the fitted lines."""
-    import matplotlib
+    from pinsa.plotting import figure_png, pyplot
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    plt = pyplot()
 
     rows = [paper] if fast is None else [paper, fast]
     fig, axes = plt.subplots(
@@ -539,10 +537,7 @@ def fig3_png(paper: PathResult, fast: PathResult | None, kinds: tuple[str, ...])
         row[0].set_title(f"{res.method} height maps: affected area")
         row[1].set_title(f"{res.method} height maps: height decrease")
     fig.suptitle(f"Press effect vs initial height ({len(paper.effects)} presses; paper Fig. 3)")
-    buf = io.BytesIO()
-    fig.savefig(buf, format="png", dpi=100)
-    plt.close(fig)
-    return buf.getvalue()
+    return figure_png(fig, dpi=100)
 
 
 def load_analysis(path: str | Path) -> dict[str, Any]:

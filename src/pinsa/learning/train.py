@@ -21,7 +21,6 @@ correction, included), so the prior is never made worse on the validation doughs
 from __future__ import annotations
 
 import copy
-import io
 import sys
 import time
 from dataclasses import asdict, dataclass, field, replace
@@ -511,10 +510,9 @@ def _choose_radius(
 
 def loss_png(report: dict[str, Any]) -> bytes:
     """Training and validation loss, and the validation error against the baselines."""
-    import matplotlib
+    from pinsa.plotting import figure_png, pyplot
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    plt = pyplot()
 
     curve = report["curve"]
     epochs = np.arange(1, len(curve["train_loss"]) + 1)
@@ -548,10 +546,7 @@ def loss_png(report: dict[str, Any]) -> bytes:
     fig.suptitle(
         f"one-step predictor: {report['sizes']['n_samples']} presses, seed {report['seed']}"
     )
-    buf = io.BytesIO()
-    fig.savefig(buf, format="png", dpi=100)
-    plt.close(fig)
-    return buf.getvalue()
+    return figure_png(fig, dpi=100)
 
 
 def load_report(path: str | Path) -> dict[str, Any]:

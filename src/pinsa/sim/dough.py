@@ -353,6 +353,29 @@ class Dough:
         return self.params.cell_m
 
     @classmethod
+    def from_cloud(cls, points_m: ArrayLike, params: DoughParams | None = None) -> Dough:
+        """A dough model of a measured cloud: its height map on the model's own grid.
+
+        The cloud's mean-height map is median-filtered (3x3) so that single-cell depth noise is
+        not taken for real peaks, and the grid's border is cleared, as ``Dough`` needs room.
+
+        Raises:
+            InputError: the grid of ``params`` is not square and centred on the board origin.
+        """
+        from pinsa.perception.heightmap import height_map
+
+        p = params if params is not None else DoughParams()
+        x0, x1, y0, y1 = p.grid_extent_m
+        ny, nx = p.grid_shape()
+        if nx != ny or abs((x0 + x1) / 2) > 1e-12 or abs((y0 + y1) / 2) > 1e-12:
+            raise InputError("a dough model of a cloud needs a square grid centred on the board")
+        hm = height_map(points_m, (0.0, 0.0), nx, p.cell_m)
+        hm = ndimage.median_filter(hm, size=3, mode="constant")
+        hm[[0, -1], :] = 0.0
+        hm[:, [0, -1]] = 0.0
+        return cls(hm, p)
+
+    @classmethod
     def random(cls, params: DoughParams, rng: np.random.Generator) -> Dough:
         """A fresh dough: an oblong dome with smooth lumps at a random position and yaw.
 

@@ -25,10 +25,8 @@ the twin with deliberately wrong parameters to show what model error costs.
 from __future__ import annotations
 
 import numpy as np
-from scipy import ndimage
 
 from pinsa.errors import InputError
-from pinsa.perception.heightmap import height_map
 from pinsa.strategies.base import Strategy, StrategyContext
 from pinsa.types import DoughState, PressPoint
 
@@ -51,17 +49,7 @@ class TwinGreedy(Strategy):
         """A dough model built from the scan's height map on the model's own grid."""
         from pinsa.sim.dough import Dough
 
-        p = self.params
-        x0, x1, y0, y1 = p.grid_extent_m
-        ny, nx = p.grid_shape()
-        if nx != ny or abs((x0 + x1) / 2) > 1e-12 or abs((y0 + y1) / 2) > 1e-12:
-            raise InputError("twin planner: the dough model grid must be square and centred")
-        hm = height_map(state.cloud.points_m, (0.0, 0.0), nx, p.cell_m)
-        # a 3x3 median removes single-cell depth noise the model would treat as real peaks
-        hm = ndimage.median_filter(hm, size=3, mode="constant")
-        hm[[0, -1], :] = 0.0
-        hm[:, [0, -1]] = 0.0
-        return Dough(hm, p)
+        return Dough.from_cloud(state.cloud.points_m, self.params)
 
     def first(self, state: DoughState, twin: object) -> tuple[float, float] | None:
         """The scan's first press: the measured highest point, as Greedy would."""

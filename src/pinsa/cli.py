@@ -109,7 +109,16 @@ def _cmd_train(args: argparse.Namespace) -> int:
     from pinsa.learning.train import TrainJob, run_train
 
     result = run_train(
-        TrainJob(dataset_path=args.dataset, model_path=args.out, epochs=args.epochs, seed=args.seed)
+        TrainJob(
+            dataset_path=args.dataset,
+            model_path=args.out,
+            epochs=args.epochs,
+            seed=args.seed,
+            model=args.model,
+            twin=not args.no_twin,
+            threads=args.threads,
+            progress=not args.quiet,
+        )
     )
     print(result.summary())
     return 0
@@ -261,10 +270,26 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("train", help="train the one-step highest-point predictor")
     p.add_argument("dataset", help="dataset file from 'pinsa collect'")
     p.add_argument("--out", required=True, help="model file (.pt); MODEL.json is written beside it")
-    p.add_argument("--epochs", type=_positive_int, default=200, help="training epochs")
+    p.add_argument(
+        "--model",
+        choices=("heatmap", "mlp"),
+        default="heatmap",
+        help="heatmap (default, beyond the paper) or mlp (the paper's network)",
+    )
+    p.add_argument(
+        "--no-twin", action="store_true", help="heat map without the dough model's forecast"
+    )
+    p.add_argument(
+        "--epochs",
+        type=_positive_int,
+        default=None,
+        help="most training epochs (default: 40 heatmap, 200 mlp)",
+    )
     p.add_argument(
         "--seed", type=_seed, default=0, help="seed of the split and the initial weights"
     )
+    p.add_argument("--threads", type=_positive_int, default=1, help="torch CPU threads")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=_cmd_train)
 
     p = sub.add_parser("bench", help="every strategy on the same seeded doughs: Table 1")

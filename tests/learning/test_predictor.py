@@ -99,7 +99,7 @@ def test_save_load_predict(tmp_path, model_dataset):
 
 
 def test_zero_correction_predicts_the_prior(model_dataset):
-    spec = FeatureSpec(prior="excluding", prior_radius_m=0.01)
+    spec = FeatureSpec(model="mlp", prior="excluding", prior_radius_m=0.01)
     net = build_network(spec)
     torch.nn.init.zeros_(net[-1].weight)
     torch.nn.init.zeros_(net[-1].bias)
@@ -127,7 +127,11 @@ def test_load_errors_say_how_to_get_a_model(tmp_path):
     for change, msg in (
         ({"format_version": 99}, "format_version 99 is not supported"),
         ({"kind": "something-else"}, "not a pinsa predictor model"),
-        ({"spec": {**doc["spec"], "hidden": 64}}, "model weights do not fit"),
+        ({"spec": {**doc["spec"], "width": 8}}, "model weights do not fit"),
+        ({"spec": {**doc["spec"], "model": "mlp"}}, "model weights do not fit"),
+        # a file of the first format (MLP only, no twin) gets a version message, not a misread
+        ({"format_version": 1, "kind": "pinsa-next-highest-mlp"}, "format_version 1 is not"),
+        ({"twin_params": {"cell_m": "big"}}, "twin_params.cell_m: expected a number"),
         ({"spec": {**doc["spec"], "bogus": 1}}, "field 'spec' is invalid"),
     ):
         bad = tmp_path / "bad.pt"
@@ -142,6 +146,13 @@ def test_load_errors_say_how_to_get_a_model(tmp_path):
 
 
 def test_spec_validation():
-    for kw in ({"cells": 34}, {"method": "nearest"}, {"frame": "camera"}, {"prior": "oracle"}):
+    for kw in (
+        {"cells": 34},
+        {"method": "nearest"},
+        {"frame": "camera"},
+        {"prior": "oracle"},
+        {"model": "forest"},
+        {"width": 0},
+    ):
         with pytest.raises(InputError):
             FeatureSpec(**kw).validate()

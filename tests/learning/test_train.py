@@ -40,6 +40,7 @@ def test_train_writes_model_report_and_curve(tmp_path, model_dataset):
         == (report["sizes"]["n_samples"])
     )
     assert len(report["curve"]["val_error_m"]) == 8
+    assert report["model"] == "heatmap" and b["twin_highest_m"] > 0
     assert report["plain_paper_network"]["test_error_m"] > 0
     assert 0 <= report["best_epoch"] <= 8
     # the kept epoch is never worse than the untrained correction (the prior) on validation
@@ -50,12 +51,24 @@ def test_train_writes_model_report_and_curve(tmp_path, model_dataset):
     json.dumps(report)  # plain JSON
 
 
-def test_same_seed_same_model(tmp_path, model_dataset):
-    kw = {"epochs": 4, "seed": 2, "compare_plain": False, "prior": "none"}
+@pytest.mark.parametrize("model", ["heatmap", "mlp"])
+def test_same_seed_same_model(tmp_path, model_dataset, model):
+    kw = {"epochs": 3, "seed": 2, "compare_plain": False, "prior": "none", "model": model}
     a = run_train(TrainJob(model_dataset, tmp_path / "a.pt", **kw))
     b = run_train(TrainJob(model_dataset, tmp_path / "b.pt", **kw))
     assert a.test_error_m == b.test_error_m
     assert a.report["curve"] == b.report["curve"]
+
+
+def test_patience_stops_and_keeps_the_best_epoch(tmp_path, model_dataset):
+    job = TrainJob(
+        model_dataset, tmp_path / "m.pt", epochs=200, patience=1, compare_plain=False, model="mlp"
+    )
+    report = run_train(job).report
+    curve, best = report["curve"]["val_error_m"], report["best_epoch"]
+    # stopped at the first epoch that did not improve on the best, and kept the best
+    assert len(curve) == best + 1 < 200
+    assert best == 0 or curve[best - 1] == min(curve)
 
 
 def test_bad_inputs(tmp_path, model_dataset):
@@ -67,3 +80,5 @@ def test_bad_inputs(tmp_path, model_dataset):
         run_train(TrainJob(model_dataset, tmp_path))
     with pytest.raises(InputError, match="frame"):
         run_train(TrainJob(model_dataset, tmp_path / "m.pt", frame="camera"))
+    with pytest.raises(InputError, match="--model must be one of"):
+        run_train(TrainJob(model_dataset, tmp_path / "m.pt", model="forest"))

@@ -403,7 +403,7 @@ def ensure_predictor(folder: Path, station_path: str | Path | None, progress: bo
             progress=progress,
         )
     )
-    run_train(TrainJob(dataset_path=data, model_path=model, epochs=200, seed=0))
+    run_train(TrainJob(dataset_path=data, model_path=model, seed=0))
     return model
 
 

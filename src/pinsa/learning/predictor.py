@@ -1,10 +1,17 @@
 """The one-step predictor (paper 5): where the highest point will be after a press.
 
-Input: the 35 x 35 height matrix of 1 cm squares centred on the dough's centroid, plus the press
-xy: 1227 values. One hidden layer of 128 ReLU units, 2 outputs (the xy of the highest point after
-the press). Trained with MSE and Adam (``pinsa.learning.train``).
+Two models share one file format, one feature frame and one ``Predictor``:
 
-Three choices beyond the paper, all keeping its network (1227 inputs, 128 ReLU, 2 outputs):
+- ``model="heatmap"`` (the default, beyond the paper; ``pinsa.learning.heatmap``): a small
+  convolutional network gives a probability for each cell of the 35 x 35 matrix, reading the
+  scan and (``twin=True``) a dough model's forecast of the press; the answer is the point of
+  least expected distance. It beats the paper's 2.3 cm, where the paper's network cannot on our
+  data (measured by ``pinsa train``, which reports both).
+- ``model="mlp"``: the paper's network. Input: the 35 x 35 height matrix of 1 cm squares centred
+  on the dough's centroid, plus the press xy: 1227 values. One hidden layer of 128 ReLU units,
+  2 outputs (the xy of the highest point after the press). Trained with MSE and Adam.
+
+Choices beyond the paper for both:
 
 - press xy and target are relative to the centroid, and every input is scaled to order one
   (heights / 2 cm, xy / 5 cm), so one learning rate suits all inputs;
@@ -12,20 +19,20 @@ Three choices beyond the paper, all keeping its network (1227 inputs, 128 ReLU, 
   (axes along and across the yaw the press is made with, which follows the dough's spine), so a
   dough seen at any yaw looks the same to the network and the hand always comes from the same
   side. ``frame="board"`` is the paper's board-aligned matrix;
-- ``prior="excluding"`` (the default): the network's 2 outputs are a correction added to a
-  hand-made prior, the highest point of the cloud outside a disc of ``prior_radius_m`` around the
-  press (the second baseline of ``pinsa train``). A plain MLP regressing the xy of an argmax from
-  ~2000 presses does worse than simply taking the highest point (measured: ``pinsa train``
-  reports both), because it has to relearn the argmax; with the prior it only learns where the
-  press moves the peak. ``prior="none"`` is the paper's plain regression.
+- for the MLP, ``prior="excluding"``: the 2 outputs are a correction added to a hand-made prior,
+  the highest point of the cloud outside a disc of ``prior_radius_m`` around the press (the second
+  baseline of ``pinsa train``). A plain MLP regressing the xy of an argmax from ~2000 presses does
+  worse than simply taking the highest point, because it has to relearn the argmax; with the prior
+  it only learns where the press moves the peak. ``prior="none"`` is the paper's plain regression.
 """
 
 from __future__ import annotations
 
+import json
 import math
 from dataclasses import asdict, dataclass
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -33,8 +40,14 @@ from numpy.typing import ArrayLike, NDArray
 from pinsa.errors import InputError, PerceptionError
 from pinsa.types import DoughCloud, DoughState
 
-MODEL_FORMAT_VERSION = 1
-MODEL_KIND = "pinsa-next-highest-mlp"
+if TYPE_CHECKING:
+    from pinsa.sim.dough import DoughParams
+
+MODEL_FORMAT_VERSION = 2
+MODEL_KIND = "pinsa-next-highest"
+#: The kind format_version 1 files carry (MLP only), so they get a version message.
+LEGACY_KINDS = ("pinsa-next-highest-mlp",)
+MODELS = ("heatmap", "mlp")
 TRAIN_HINT = "train one with: pinsa collect --out data.h5 && pinsa train data.h5 --out {path}"
 
 F64 = NDArray[np.float64]
@@ -55,6 +68,9 @@ class FeatureSpec:
         prior: ``excluding`` (outputs correct the highest point outside the pressed disc) or
             ``none`` (outputs are the xy, as in the paper).
         prior_radius_m: radius of the pressed disc the prior excludes.
+        model: ``heatmap`` (beyond the paper) or ``mlp`` (the paper's network).
+        twin: the heat map also reads a dough model's forecast of the press.
+        width: channels of the heat-map network's convolutions.
     """
 
     cells: int = 35
@@ -66,6 +82,9 @@ class FeatureSpec:
     hidden: int = 128
     prior: str = "excluding"
     prior_radius_m: float = 0.01
+    model: str = "heatmap"
+    twin: bool = True
+    width: int = 16
 
     @property
     def n_inputs(self) -> int:
@@ -92,6 +111,11 @@ class FeatureSpec:
             raise InputError(f"prior must be 'excluding' or 'none', got {self.prior!r}")
         if not self.prior_radius_m >= 0:
             raise InputError(f"prior_radius_m must be >= 0, got {self.prior_radius_m}")
+        if self.model not in MODELS:
+            names = ", ".join(MODELS)
+            raise InputError(f"predictor model must be one of {names}, got {self.model!r}")
+        if self.width < 1:
+            raise InputError(f"heat-map width must be >= 1, got {self.width}")
 
 
 def _rot(angle_rad: float) -> F64:
@@ -194,8 +218,13 @@ def prior_output(
 
 
 def build_network(spec: FeatureSpec) -> Any:
-    """The paper's MLP: n_inputs -> hidden ReLU -> 2."""
+    """The paper's MLP (n_inputs -> hidden ReLU -> 2), or the heat-map network."""
     import torch
+
+    if spec.model == "heatmap":
+        from pinsa.learning.heatmap import build_heatmap_network
+
+        return build_heatmap_network(spec)
 
     return torch.nn.Sequential(
         torch.nn.Linear(spec.n_inputs, spec.hidden),
@@ -213,10 +242,17 @@ class Predictor:
         x, y = predictor.predict_next_highest(state, state.highest_xy_m)
     """
 
-    def __init__(self, network: Any, spec: FeatureSpec, info: dict[str, Any] | None = None):
+    def __init__(
+        self,
+        network: Any,
+        spec: FeatureSpec,
+        info: dict[str, Any] | None = None,
+        twin_params: DoughParams | None = None,
+    ):
         self.network = network.eval()
         self.spec = spec
         self.info = dict(info or {})
+        self.twin_params = twin_params
 
     def predict_next_highest(
         self, state: DoughState, press_xy_m: ArrayLike, yaw_rad: float | None = None
@@ -232,20 +268,61 @@ class Predictor:
             Board-frame (x, y) in metres.
         """
         yaw = state.yaw_rad if yaw_rad is None else float(yaw_rad)
-        x = features(self.spec, state.cloud.points_m, state.centroid_xy_m, yaw, press_xy_m)
-        prior = prior_output(self.spec, state.cloud, state.centroid_xy_m, yaw, press_xy_m)
-        out = self.predict_scaled(x[None, :], prior[None, :])[0]
-        xy = decode_output(self.spec, out, state.centroid_xy_m, yaw)
+        pts, c = state.cloud.points_m, state.centroid_xy_m
+        x = features(self.spec, pts, c, yaw, press_xy_m)
+        if self.spec.model == "heatmap":
+            from pinsa.learning.heatmap import heatmap_inputs
+
+            inp, _ = heatmap_inputs(
+                self.spec,
+                self.matrix_m(x),
+                x[-2:] * self.spec.xy_scale_m,
+                pts,
+                c,
+                yaw,
+                press_xy_m,
+                self.twin_params,
+            )
+            rel = self.predict_heatmap(inp[None])[0]
+            xy = np.asarray(c, dtype=np.float64) + frame_rotation(self.spec, yaw) @ rel
+        else:
+            prior = prior_output(self.spec, state.cloud, c, yaw, press_xy_m)
+            out = self.predict_scaled(x[None, :], prior[None, :])[0]
+            xy = decode_output(self.spec, out, c, yaw)
         return float(xy[0]), float(xy[1])
 
+    def matrix_m(self, x: NDArray[np.float32]) -> F64:
+        """The (cells, cells) height matrix in metres, out of an MLP input row."""
+        n = self.spec.cells
+        return np.asarray(x[:-2], dtype=np.float64).reshape(n, n) * self.spec.height_scale_m
+
     def predict_scaled(self, X: ArrayLike, prior: ArrayLike) -> NDArray[np.float32]:
-        """Outputs in scaled feature-frame units: the network on (n, n_inputs) plus the prior."""
+        """MLP outputs in scaled feature-frame units: the network on (n, n_inputs) + the prior."""
         import torch
 
         with torch.no_grad():
             t = torch.as_tensor(np.asarray(X, dtype=np.float32))
             out = self.network(t).numpy()
         return np.asarray(out + np.asarray(prior, dtype=np.float32), dtype=np.float32)
+
+    def heatmap_probs(self, inputs: ArrayLike, batch: int = 256) -> F64:
+        """(n, cells^2) probabilities of the heat-map network on (n, C, cells, cells) inputs."""
+        import torch
+
+        from pinsa.learning.heatmap import softmax
+
+        x = np.asarray(inputs, dtype=np.float32)
+        out = []
+        with torch.no_grad():
+            for k in range(0, len(x), batch):
+                out.append(softmax(self.network(torch.as_tensor(x[k : k + batch])).numpy()))
+        return np.concatenate(out) if out else np.zeros((0, self.spec.cells**2))
+
+    def predict_heatmap(self, inputs: ArrayLike) -> F64:
+        """(n, 2) feature-frame answers (metres from the centroid) of the heat-map network."""
+        from pinsa.learning.heatmap import geometric_median
+
+        return geometric_median(self.spec, self.heatmap_probs(inputs))
 
     def save(self, path: str | Path, info: dict[str, Any] | None = None) -> None:
         """Write the weights and metadata atomically (a torch file of tensors and plain values).
@@ -264,6 +341,7 @@ class Predictor:
             "kind": MODEL_KIND,
             "spec": asdict(self.spec),
             "state_dict": self.network.state_dict(),
+            "twin_params": None if self.twin_params is None else asdict(self.twin_params),
             "info": dict(info if info is not None else self.info),
         }
         buf = io.BytesIO()
@@ -293,7 +371,7 @@ class Predictor:
             raise InputError(
                 f"{path}: not a readable pinsa model ({type(exc).__name__}); {hint}"
             ) from None
-        if not isinstance(doc, dict) or doc.get("kind") != MODEL_KIND:
+        if not isinstance(doc, dict) or doc.get("kind") not in (MODEL_KIND, *LEGACY_KINDS):
             raise InputError(f"{path}: not a pinsa predictor model; {hint}")
         version = doc.get("format_version")
         if version != MODEL_FORMAT_VERSION:
@@ -301,7 +379,7 @@ class Predictor:
                 f"{path}: model format_version {version} is not supported (this pinsa reads "
                 f"{MODEL_FORMAT_VERSION}); {hint}"
             )
-        for key in ("spec", "state_dict", "info"):
+        for key in ("spec", "state_dict", "twin_params", "info"):
             if key not in doc:
                 raise InputError(f"{path}: model is missing field {key!r}; {hint}")
         try:
@@ -309,10 +387,23 @@ class Predictor:
         except TypeError as exc:
             raise InputError(f"{path}: model field 'spec' is invalid ({exc}); {hint}") from None
         spec.validate()
+        twin_params = None
+        if doc["twin_params"] is not None:
+            from pinsa.config import from_table
+            from pinsa.errors import ConfigError
+            from pinsa.sim.dough import DoughParams
+
+            try:
+                # tuples as TOML arrays (lists), the form from_table reads
+                table = json.loads(json.dumps(doc["twin_params"]))
+                twin_params = from_table(DoughParams, table, f"{path} twin_params")
+            except (ConfigError, TypeError, ValueError) as exc:
+                raise InputError(f"{exc}; {hint}") from None
         network = build_network(spec)
         try:
             network.load_state_dict(doc["state_dict"])
         except (RuntimeError, KeyError, TypeError, AttributeError) as exc:
             first = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
             raise InputError(f"{path}: model weights do not fit ({first}); {hint}") from None
-        return cls(network, spec, doc["info"] if isinstance(doc["info"], dict) else {})
+        info = doc["info"] if isinstance(doc["info"], dict) else {}
+        return cls(network, spec, info, twin_params)

@@ -11,11 +11,15 @@ epoch to keep; the test doughs are used once, at the end, for the predictor and 
 - ``highest_before_excluding_pressed``: the highest point before the press outside a disc around
   the press point, the disc radius chosen on the training doughs.
 
-By default the network learns a correction to the second baseline (``prior="excluding"``, see
-``pinsa.learning.predictor``); the paper's plain network (``prior="none"``) is trained on the same
-split too and its test error reported beside, so the benefit of the prior is measured, not
-claimed. The kept epoch is the one with the lowest mean validation error (epoch 0, the untrained
-correction, included), so the prior is never made worse on the validation doughs.
+- ``twin_highest`` (heat map with twin): the highest point of the dough model after the press
+  is simulated on it, the forecast the heat map reads.
+
+The default model is the heat map (``pinsa.learning.heatmap``); ``--model mlp`` trains the paper's
+network as a correction to the second baseline (``prior="excluding"``). Either way the paper's
+plain network (``prior="none"``) is trained on the same split too and its test error reported
+beside, so what each choice gains is measured, not claimed. The kept epoch is the one with the
+lowest mean validation error (epoch 0, the untrained network, included), and training stops after
+``patience`` epochs without a better one.
 """
 
 from __future__ import annotations
@@ -23,9 +27,10 @@ from __future__ import annotations
 import copy
 import sys
 import time
+from collections.abc import Callable
 from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -33,6 +38,7 @@ from numpy.typing import NDArray
 from pinsa.atomic import write_bytes_atomic, write_json_atomic
 from pinsa.errors import InputError, PerceptionError
 from pinsa.learning.dataset import PressDataset, load_dataset
+from pinsa.learning.heatmap import heatmap_inputs, soft_target
 from pinsa.learning.predictor import (
     MODEL_FORMAT_VERSION,
     FeatureSpec,
@@ -45,7 +51,12 @@ from pinsa.learning.predictor import (
 )
 from pinsa.types import DoughState
 
+if TYPE_CHECKING:
+    from pinsa.sim.dough import DoughParams
+
 PAPER_TEST_ERROR_M = 0.023
+#: (epochs, learning rate) of each model when the job leaves them out.
+MODEL_DEFAULTS = {"heatmap": (40, 1e-3), "mlp": (200, 1e-3)}
 EXCLUDE_RADII_M = (0.005, 0.01, 0.015, 0.02, 0.03, 0.04)
 
 F64 = NDArray[np.float64]
@@ -58,16 +69,20 @@ class TrainJob:
     Attributes:
         dataset_path: a dataset from ``pinsa collect``.
         model_path: the model file to write; ``<stem>.json`` and ``<stem>_loss.png`` go beside it.
-        epochs: passes over the training presses.
+        epochs: passes over the training presses (None: 40 for the heat map, 200 for the MLP).
         seed: seeds the split, the initial weights and the batch order.
         test_fraction: share of the doughs held out for the test.
         val_fraction: share of the doughs held out to pick the epoch.
         batch_size: presses per Adam step.
-        learning_rate: Adam's step size.
+        learning_rate: Adam's step size (None: 1e-3 for both models).
         weight_decay: L2 penalty (Adam's ``weight_decay``).
         frame: ``hand`` or ``board`` (see ``pinsa.learning.predictor``).
         method: height-map method of the inputs, ``bin`` or ``delaunay``.
         hidden: hidden units (128 in the paper).
+        model: ``heatmap`` (beyond the paper) or ``mlp`` (the paper's network).
+        twin: the heat map also reads the dough model's forecast of each press.
+        width: channels of the heat map's convolutions.
+        patience: stop after this many epochs without a better validation error.
         prior: ``excluding`` (learn a correction to the second baseline) or ``none`` (the
             paper's plain regression).
         compare_plain: also train the plain network on the same split and report its error.
@@ -77,16 +92,20 @@ class TrainJob:
 
     dataset_path: str | Path
     model_path: str | Path
-    epochs: int = 200
+    epochs: int | None = None
     seed: int = 0
     test_fraction: float = 0.2
     val_fraction: float = 0.1
     batch_size: int = 64
-    learning_rate: float = 1e-3
+    learning_rate: float | None = None
     weight_decay: float = 1e-4
     frame: str = "hand"
     method: str = "bin"
     hidden: int = 128
+    model: str = "heatmap"
+    twin: bool = True
+    width: int = 16
+    patience: int = 20
     prior: str = "excluding"
     compare_plain: bool = True
     threads: int = 1
@@ -109,6 +128,8 @@ class PreparedData:
         sample_index: (n,) index of each press in the dataset.
         before_cloud: (n,) dataset cloud index of the scan before.
         dropped: presses skipped because a scan could not be measured.
+        inputs: (n, C, cells, cells) heat-map inputs (None for the MLP).
+        twin_xy_m: (n, 2) the twin's highest point after the press (NaN without twin).
     """
 
     X: NDArray[np.float32]
@@ -122,6 +143,28 @@ class PreparedData:
     sample_index: NDArray[np.int64]
     before_cloud: NDArray[np.int64]
     dropped: int
+    inputs: NDArray[np.float32] | None = None
+    twin_xy_m: F64 | None = None
+
+
+def twin_params_of(dataset: PressDataset) -> DoughParams:
+    """The dough model of the station the dataset was collected on (the twin's parameters).
+
+    Raises:
+        InputError: the dataset's station config has no readable ``dough`` section.
+    """
+    import json
+
+    from pinsa.config import from_table
+    from pinsa.sim.dough import DoughParams
+
+    try:
+        table = json.loads(dataset.meta.station_json)["dough"]
+    except (ValueError, KeyError, TypeError):
+        raise InputError(
+            "the dataset's station_json has no dough section; recollect it with pinsa collect"
+        ) from None
+    return from_table(DoughParams, table, "dataset station_json [dough]")
 
 
 def prepare(dataset: PressDataset, spec: FeatureSpec) -> PreparedData:
@@ -129,7 +172,8 @@ def prepare(dataset: PressDataset, spec: FeatureSpec) -> PreparedData:
 
     Args:
         dataset: a loaded dataset.
-        spec: the feature layout.
+        spec: the feature layout (``spec.model == "heatmap"`` also builds the heat-map inputs,
+            with the dataset's own dough model as the twin).
 
     Returns:
         The prepared arrays (presses whose scans cannot be measured are dropped and counted).
@@ -146,15 +190,34 @@ def prepare(dataset: PressDataset, spec: FeatureSpec) -> PreparedData:
                 states[i] = None
         return states[i]
 
+    heat = spec.model == "heatmap"
+    twin_params = twin_params_of(dataset) if heat and spec.twin else None
     rows: list[int] = []
     X, Y, tgt, cen, yaw, hb = [], [], [], [], [], []
+    inputs, twin_xy = [], []
     for i in range(dataset.n_samples):
         b, a = state(int(dataset.cloud_before[i])), state(int(dataset.cloud_after[i]))
         if b is None or a is None:
             continue
         y = float(dataset.yaw_rad[i])
-        X.append(features(spec, b.cloud.points_m, b.centroid_xy_m, y, dataset.press_xy_m[i]))
+        press = dataset.press_xy_m[i]
+        x = features(spec, b.cloud.points_m, b.centroid_xy_m, y, press)
+        X.append(x)
         Y.append(encode_target(spec, a.highest_xy_m, b.centroid_xy_m, y))
+        if heat:
+            n = spec.cells
+            inp, peak = heatmap_inputs(
+                spec,
+                x[:-2].reshape(n, n).astype(np.float64) * spec.height_scale_m,
+                x[-2:].astype(np.float64) * spec.xy_scale_m,
+                b.cloud.points_m,
+                b.centroid_xy_m,
+                y,
+                press,
+                twin_params,
+            )
+            inputs.append(inp)
+            twin_xy.append(peak if peak is not None else (np.nan, np.nan))
         tgt.append(a.highest_xy_m)
         cen.append(b.centroid_xy_m)
         yaw.append(y)
@@ -174,6 +237,10 @@ def prepare(dataset: PressDataset, spec: FeatureSpec) -> PreparedData:
         sample_index=idx,
         before_cloud=dataset.cloud_before[idx],
         dropped=dataset.n_samples - len(idx),
+        inputs=np.asarray(inputs, dtype=np.float32) if heat else None,
+        twin_xy_m=np.asarray(twin_xy, dtype=np.float64).reshape(-1, 2)
+        if heat and spec.twin
+        else None,
     )
 
 
@@ -240,14 +307,20 @@ class TrainResult:
                 f"(train {self.n_train}/{sizes['train_doughs']}, val {self.n_val}/"
                 f"{sizes['val_doughs']}, test {self.n_test}/{sizes['test_doughs']} "
                 "presses/doughs)",
-                f"  test error       {self.test_error_m * 100:.2f} cm "
-                f"(paper {PAPER_TEST_ERROR_M * 100:.1f} cm)",
+                f"  test error       {self.test_error_m * 100:.2f} cm, median "
+                f"{r['test_error_median_m'] * 100:.2f} cm ({r['model']}; paper "
+                f"{PAPER_TEST_ERROR_M * 100:.1f} cm)",
                 f"  baselines        highest before {self.baseline_highest_m * 100:.2f} cm; "
                 f"excluding the pressed region (r = {self.exclude_radius_m * 100:.0f} cm) "
-                f"{self.baseline_excluding_m * 100:.2f} cm",
+                f"{self.baseline_excluding_m * 100:.2f} cm"
+                + (
+                    f"; the twin's highest {r['baselines']['twin_highest_m'] * 100:.2f} cm"
+                    if r["baselines"].get("twin_highest_m") is not None
+                    else ""
+                ),
                 *(
                     [
-                        f"  paper's plain network (no prior) "
+                        f"  paper's network  (plain MLP, same split) "
                         f"{r['plain_paper_network']['test_error_m'] * 100:.2f} cm"
                     ]
                     if r.get("plain_paper_network")
@@ -274,11 +347,23 @@ def run_train(job: TrainJob) -> TrainResult:
     import torch
 
     t_start = time.perf_counter()
-    if job.epochs < 1 or job.batch_size < 1 or not (job.learning_rate > 0):
-        raise InputError("train: epochs, batch_size and learning_rate must be positive")
+    if job.model not in MODEL_DEFAULTS:
+        raise InputError(f"train: --model must be one of {', '.join(MODEL_DEFAULTS)}")
+    epochs = job.epochs if job.epochs is not None else MODEL_DEFAULTS[job.model][0]
+    lr = job.learning_rate if job.learning_rate is not None else MODEL_DEFAULTS[job.model][1]
+    if epochs < 1 or job.batch_size < 1 or not (lr > 0) or job.patience < 1:
+        raise InputError("train: epochs, batch_size, learning_rate and patience must be positive")
     if not (0 < job.test_fraction < 1 and 0 < job.val_fraction < 1):
         raise InputError("train: test_fraction and val_fraction must be in (0, 1)")
-    spec = FeatureSpec(method=job.method, frame=job.frame, hidden=job.hidden, prior=job.prior)
+    spec = FeatureSpec(
+        method=job.method,
+        frame=job.frame,
+        hidden=job.hidden,
+        prior=job.prior,
+        model=job.model,
+        twin=job.twin,
+        width=job.width,
+    )
     spec.validate()
     model_path = Path(job.model_path)
     json_path, png_path = side_paths(model_path)
@@ -299,40 +384,57 @@ def run_train(job: TrainJob) -> TrainResult:
             for c, p in zip(data.before_cloud, data.press_xy_m, strict=True)
         ]
     ).reshape(-1, 2)
-    P = _encode_all(spec, excl_xy, data) if spec.prior == "excluding" else np.zeros_like(data.Y)
+    use_prior = spec.model == "mlp" and spec.prior == "excluding"
+    P = _encode_all(spec, excl_xy, data) if use_prior else np.zeros_like(data.Y)
+    twin_params = twin_params_of(dataset) if spec.model == "heatmap" and spec.twin else None
     t_prepared = time.perf_counter()
 
     threads = torch.get_num_threads()
     torch.set_num_threads(job.threads)
     try:
-        network, curve, best_epoch = _fit(job, spec, data.X, data.Y, P, train, val)
+        if spec.model == "heatmap":
+            network, curve, best_epoch = _fit_heatmap(job, spec, data, train, val, epochs, lr)
+        else:
+            network, curve, best_epoch = _fit(job, spec, data.X, data.Y, P, train, val, epochs, lr)
         plain: dict[str, Any] | None = None
-        if job.compare_plain and spec.prior != "none":
-            plain_spec = replace(spec, prior="none")
+        if job.compare_plain and not (spec.model == "mlp" and spec.prior == "none"):
+            plain_spec = replace(spec, model="mlp", prior="none")
             zero = np.zeros_like(data.Y)
-            net_p, curve_p, best_p = _fit(job, plain_spec, data.X, data.Y, zero, train, val)
+            plain_epochs, plain_lr = MODEL_DEFAULTS["mlp"]
+            plain_epochs = job.epochs if job.epochs is not None else plain_epochs
+            plain_lr = job.learning_rate if job.learning_rate is not None else plain_lr
+            net_p, curve_p, best_p = _fit(
+                job, plain_spec, data.X, data.Y, zero, train, val, plain_epochs, plain_lr
+            )
             err_p = _errors(
-                _decode_all(plain_spec, Predictor(net_p, plain_spec), data, zero, test),
+                _predict_xy(plain_spec, Predictor(net_p, plain_spec), data, zero, test),
                 data.target_xy_m[test],
             )
             plain = {
                 "test_error_m": float(err_p.mean()),
+                "test_error_median_m": float(np.median(err_p)),
                 "best_epoch": best_p,
                 "val_error_m": curve_p["val_error_m"],
             }
     finally:
         torch.set_num_threads(threads)
     t_trained = time.perf_counter()
-    predictor = Predictor(network, spec)
+    predictor = Predictor(network, spec, twin_params=twin_params)
 
-    test_err = _errors(_decode_all(spec, predictor, data, P, test), data.target_xy_m[test])
-    train_err = _errors(_decode_all(spec, predictor, data, P, train), data.target_xy_m[train])
+    test_err = _errors(_predict_xy(spec, predictor, data, P, test), data.target_xy_m[test])
+    train_err = _errors(_predict_xy(spec, predictor, data, P, train), data.target_xy_m[train])
     base_high = _errors(data.highest_before_xy_m[test], data.target_xy_m[test])
     base_excl = _errors(excl_xy[test], data.target_xy_m[test])
     base_centroid = _errors(data.centroid_xy_m[test], data.target_xy_m[test])
+    base_twin = None
+    if data.twin_xy_m is not None:
+        twin_xy = data.twin_xy_m[test]
+        # a press the twin could not make forecasts no change: its highest point before
+        twin_xy = np.where(np.isnan(twin_xy), data.highest_before_xy_m[test], twin_xy)
+        base_twin = _errors(twin_xy, data.target_xy_m[test])
     report: dict[str, Any] = {
         "format_version": MODEL_FORMAT_VERSION,
-        "model": str(model_path),
+        "model_path": str(model_path),
         "dataset": str(job.dataset_path),
         "dataset_checksum_sha256": dataset.checksum(),
         "test_error_m": float(test_err.mean()),
@@ -346,6 +448,7 @@ def run_train(job: TrainJob) -> TrainResult:
             "exclude_radius_m": radius,
             "exclude_radius_train_errors_m": radius_scores,
             "centroid_before_m": float(base_centroid.mean()),
+            "twin_highest_m": None if base_twin is None else float(base_twin.mean()),
         },
         "plain_paper_network": plain,
         "sizes": {
@@ -364,7 +467,9 @@ def run_train(job: TrainJob) -> TrainResult:
             "parameters": int(sum(p.numel() for p in network.parameters())),
         },
         "seed": job.seed,
-        "epochs": job.epochs,
+        "model": spec.model,
+        "epochs": len(curve["val_error_m"]),
+        "max_epochs": epochs,
         "best_epoch": best_epoch,
         "settings": {
             k: v for k, v in asdict(job).items() if k not in ("dataset_path", "model_path")
@@ -403,18 +508,23 @@ def _encode_all(spec: FeatureSpec, xy: F64, data: PreparedData) -> NDArray[np.fl
     ).reshape(-1, 2)
 
 
-def _decode_all(
+def _predict_xy(
     spec: FeatureSpec,
     predictor: Predictor,
     data: PreparedData,
     P: NDArray[np.float32],
     idx: NDArray[np.int64],
 ) -> F64:
-    out = predictor.predict_scaled(data.X[idx], P[idx])
+    """Board-frame answers of the predictor for the presses ``idx``."""
+    if spec.model == "heatmap":
+        assert data.inputs is not None
+        rel = predictor.predict_heatmap(data.inputs[idx]) / spec.xy_scale_m
+    else:
+        rel = predictor.predict_scaled(data.X[idx], P[idx]).astype(np.float64)
     return np.array(
         [
             decode_output(spec, o, data.centroid_xy_m[i], data.yaw_rad[i])
-            for o, i in zip(out, idx, strict=True)
+            for o, i in zip(rel, idx, strict=True)
         ]
     ).reshape(-1, 2)
 
@@ -427,6 +537,8 @@ def _fit(
     P: NDArray[np.float32],
     train: NDArray[np.int64],
     val: NDArray[np.int64],
+    epochs: int,
+    lr: float,
 ) -> tuple[Any, dict[str, list[float]], int]:
     """Adam on the MSE of ``network(X) + P`` against ``Y``; keep the best validation epoch.
 
@@ -440,14 +552,11 @@ def _fit(
     if spec.prior != "none":
         torch.nn.init.zeros_(network[-1].weight)
         torch.nn.init.zeros_(network[-1].bias)
-    opt = torch.optim.Adam(
-        network.parameters(), lr=job.learning_rate, weight_decay=job.weight_decay
-    )
+    opt = torch.optim.Adam(network.parameters(), lr=lr, weight_decay=job.weight_decay)
     loss_fn = torch.nn.MSELoss()
     Xtr, Ytr, Ptr = (torch.as_tensor(a[train]) for a in (X, Y, P))
     Xva, Yva, Pva = (torch.as_tensor(a[val]) for a in (X, Y, P))
     rng = np.random.default_rng([job.seed, 0xBA7C4])
-    curve: dict[str, list[float]] = {"train_loss": [], "val_loss": [], "val_error_m": []}
 
     def validate() -> tuple[float, float]:
         network.eval()
@@ -457,26 +566,57 @@ def _fit(
             err = float(torch.linalg.norm(out - Yva, dim=1).mean()) * spec.xy_scale_m
             return float(loss_fn(out, Yva)), err
 
+    def step(b: Any) -> Any:
+        return loss_fn(network(Xtr[b]) + Ptr[b], Ytr[b])
+
+    return _epochs(job, network, opt, step, validate, len(train), epochs, rng)
+
+
+def _epochs(
+    job: TrainJob,
+    network: Any,
+    opt: Any,
+    step: Callable[[Any], Any],
+    validate: Callable[[], tuple[float, float]],
+    n_train: int,
+    epochs: int,
+    rng: np.random.Generator,
+) -> tuple[Any, dict[str, list[float]], int]:
+    """The epoch loop shared by both models: shuffled batches, validation, best epoch, patience.
+
+    Args:
+        job: batch size, patience and progress bar.
+        network: the torch module being trained.
+        opt: its optimiser.
+        step: the loss of one batch (a tensor of indices into the training rows).
+        validate: (validation loss, mean validation error in metres) of the network now.
+        n_train: training rows.
+        epochs: the most epochs to run.
+        rng: shuffles the batches.
+    """
+    import torch
+
+    curve: dict[str, list[float]] = {"train_loss": [], "val_loss": [], "val_error_m": []}
     _, err0 = validate()
     best = (err0, 0, copy.deepcopy(network.state_dict()))
     bar = None
     if job.progress:
         from tqdm import tqdm
 
-        bar = tqdm(total=job.epochs, unit="epoch", file=sys.stderr, dynamic_ncols=True)
-    for epoch in range(1, job.epochs + 1):
+        bar = tqdm(total=epochs, unit="epoch", file=sys.stderr, dynamic_ncols=True)
+    for epoch in range(1, epochs + 1):
         network.train()
-        order = torch.as_tensor(rng.permutation(len(train)))
+        order = torch.as_tensor(rng.permutation(n_train))
         total = 0.0
-        for k in range(0, len(train), job.batch_size):
+        for k in range(0, n_train, job.batch_size):
             b = order[k : k + job.batch_size]
             opt.zero_grad()
-            loss = loss_fn(network(Xtr[b]) + Ptr[b], Ytr[b])
+            loss = step(b)
             loss.backward()
             opt.step()
             total += float(loss.detach()) * len(b)
         val_loss, val_err = validate()
-        curve["train_loss"].append(total / len(train))
+        curve["train_loss"].append(total / n_train)
         curve["val_loss"].append(val_loss)
         curve["val_error_m"].append(val_err)
         if val_err < best[0]:
@@ -484,10 +624,52 @@ def _fit(
         if bar is not None:
             bar.set_postfix(val_cm=f"{val_err * 100:.2f}")
             bar.update()
+        if epoch - best[1] >= job.patience:
+            break
     if bar is not None:
         bar.close()
     network.load_state_dict(best[2])
     return network.eval(), curve, best[1]
+
+
+def _fit_heatmap(
+    job: TrainJob,
+    spec: FeatureSpec,
+    data: PreparedData,
+    train: NDArray[np.int64],
+    val: NDArray[np.int64],
+    epochs: int,
+    lr: float,
+) -> tuple[Any, dict[str, list[float]], int]:
+    """Adam on the cross-entropy of the heat map against the bilinearly spread true point."""
+    import torch
+
+    inputs = data.inputs
+    assert inputs is not None
+    torch.manual_seed(job.seed)
+    network = build_network(spec)
+    opt = torch.optim.Adam(network.parameters(), lr=lr, weight_decay=job.weight_decay)
+    rel = data.Y.astype(np.float64) * spec.xy_scale_m
+    T = soft_target(spec, rel)
+    Itr, Ttr = torch.as_tensor(inputs[train]), torch.as_tensor(T[train])
+    Iva, Tva = torch.as_tensor(inputs[val]), torch.as_tensor(T[val])
+    predictor = Predictor(network, spec)
+    rng = np.random.default_rng([job.seed, 0xBA7C4])
+
+    def cross_entropy(logits: Any, target: Any) -> Any:
+        return -(target * torch.log_softmax(logits, dim=1)).sum(dim=1).mean()
+
+    def validate() -> tuple[float, float]:
+        network.eval()
+        with torch.no_grad():
+            loss = float(cross_entropy(network(Iva), Tva))
+        err = np.hypot(*(predictor.predict_heatmap(inputs[val]) - rel[val]).T).mean()
+        return loss, float(err)
+
+    def step(b: Any) -> Any:
+        return cross_entropy(network(Itr[b]), Ttr[b])
+
+    return _epochs(job, network, opt, step, validate, len(train), epochs, rng)
 
 
 def _choose_radius(
@@ -521,23 +703,28 @@ def loss_png(report: dict[str, Any]) -> bytes:
     ax0.semilogy(epochs, curve["val_loss"], label="validation")
     ax0.axvline(report["best_epoch"], color="grey", ls=":", label="kept epoch")
     ax0.set_xlabel("epoch")
-    ax0.set_ylabel("MSE (scaled units)")
+    ax0.set_ylabel("loss (MSE or cross-entropy)")
     ax0.legend()
     ax0.grid(alpha=0.3)
     ax1.plot(epochs, np.asarray(curve["val_error_m"]) * 100, label="validation error")
     plain = report.get("plain_paper_network")
     if plain:
+        plain_err = np.asarray(plain["val_error_m"]) * 100
         ax1.plot(
-            epochs, np.asarray(plain["val_error_m"]) * 100, lw=0.8, label="validation, no prior"
+            np.arange(1, len(plain_err) + 1), plain_err, lw=0.8, label="validation, paper's MLP"
         )
     b = report["baselines"]
     for value, label, style in (
         (report["test_error_m"], "test error (kept epoch)", "-"),
         (b["highest_before_m"], "baseline: highest before", "--"),
         (b["highest_before_excluding_pressed_m"], "baseline: highest excl. pressed", "-."),
+        (b.get("twin_highest_m"), "baseline: twin's highest", (0, (3, 1, 1, 1))),
         (report["paper_test_error_m"], "paper: 2.3 cm", ":"),
     ):
-        ax1.axhline(value * 100, ls=style, lw=1, label=label, color="k" if style == "-" else None)
+        if value is not None:
+            ax1.axhline(
+                value * 100, ls=style, lw=1, label=label, color="k" if style == "-" else None
+            )
     ax1.set_xlabel("epoch")
     ax1.set_ylabel("mean Euclidean error [cm]")
     ax1.set_ylim(bottom=0)

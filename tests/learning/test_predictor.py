@@ -132,6 +132,7 @@ def test_load_errors_say_how_to_get_a_model(tmp_path):
         # a file of the first format (MLP only, no twin) gets a version message, not a misread
         ({"format_version": 1, "kind": "pinsa-next-highest-mlp"}, "format_version 1 is not"),
         ({"twin_params": {"cell_m": "big"}}, "twin_params.cell_m: expected a number"),
+        ({"weights_sha256": "0" * 64}, "weights are corrupt"),
         ({"spec": {**doc["spec"], "bogus": 1}}, "field 'spec' is invalid"),
     ):
         bad = tmp_path / "bad.pt"
@@ -139,6 +140,14 @@ def test_load_errors_say_how_to_get_a_model(tmp_path):
         with pytest.raises(InputError, match=msg) as err:
             Predictor.load(bad)
         assert "\n" not in str(err.value)
+    # one weight changed after saving (a flipped bit on disk) is caught, not used
+    flipped = {k: v.clone() for k, v in doc["state_dict"].items()}
+    first = sorted(flipped)[0]
+    flipped[first].view(-1)[0] += 1.0
+    bad = tmp_path / "flipped.pt"
+    torch.save({**doc, "state_dict": flipped}, bad)
+    with pytest.raises(InputError, match="checksum mismatch"):
+        Predictor.load(bad)
     bad = tmp_path / "missing.pt"
     torch.save({k: v for k, v in doc.items() if k != "state_dict"}, bad)
     with pytest.raises(InputError, match="missing field 'state_dict'"):

@@ -217,6 +217,18 @@ def prior_output(
     return encode_target(spec, xy, centroid_xy_m, yaw_rad)
 
 
+def weights_checksum(state_dict: dict[str, Any]) -> str:
+    """SHA-256 over the names, shapes and bytes of a network's tensors, in name order."""
+    import hashlib
+
+    h = hashlib.sha256()
+    for name in sorted(state_dict):
+        t = state_dict[name].detach().cpu().contiguous()
+        h.update(f"{name}:{tuple(t.shape)}:{t.dtype};".encode())
+        h.update(t.numpy().tobytes())
+    return h.hexdigest()
+
+
 def build_network(spec: FeatureSpec) -> Any:
     """The paper's MLP (n_inputs -> hidden ReLU -> 2), or the heat-map network."""
     import torch
@@ -336,11 +348,13 @@ class Predictor:
 
         from pinsa.atomic import write_bytes_atomic
 
+        state = self.network.state_dict()
         doc = {
             "format_version": MODEL_FORMAT_VERSION,
             "kind": MODEL_KIND,
             "spec": asdict(self.spec),
-            "state_dict": self.network.state_dict(),
+            "state_dict": state,
+            "weights_sha256": weights_checksum(state),
             "twin_params": None if self.twin_params is None else asdict(self.twin_params),
             "info": dict(info if info is not None else self.info),
         }
@@ -379,7 +393,7 @@ class Predictor:
                 f"{path}: model format_version {version} is not supported (this pinsa reads "
                 f"{MODEL_FORMAT_VERSION}); {hint}"
             )
-        for key in ("spec", "state_dict", "twin_params", "info"):
+        for key in ("spec", "state_dict", "weights_sha256", "twin_params", "info"):
             if key not in doc:
                 raise InputError(f"{path}: model is missing field {key!r}; {hint}")
         try:
@@ -399,6 +413,12 @@ class Predictor:
                 twin_params = from_table(DoughParams, table, f"{path} twin_params")
             except (ConfigError, TypeError, ValueError) as exc:
                 raise InputError(f"{exc}; {hint}") from None
+        try:
+            intact = weights_checksum(doc["state_dict"]) == doc["weights_sha256"]
+        except (AttributeError, TypeError):
+            intact = False
+        if not intact:
+            raise InputError(f"{path}: model weights are corrupt (checksum mismatch); {hint}")
         network = build_network(spec)
         try:
             network.load_state_dict(doc["state_dict"])

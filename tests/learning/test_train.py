@@ -82,3 +82,15 @@ def test_bad_inputs(tmp_path, model_dataset):
         run_train(TrainJob(model_dataset, tmp_path / "m.pt", frame="camera"))
     with pytest.raises(InputError, match="--model must be one of"):
         run_train(TrainJob(model_dataset, tmp_path / "m.pt", model="forest"))
+
+
+def test_cli_trains_either_model(tmp_path, model_dataset, capsys):
+    from pinsa.cli import main
+
+    for model, extra in (("mlp", []), ("heatmap", ["--no-twin"])):
+        out = tmp_path / f"{model}.pt"
+        argv = ["train", str(model_dataset), "--out", str(out), "--model", model, "--epochs", "2"]
+        assert main([*argv, "--quiet", *extra]) == 0
+        p = Predictor.load(out)
+        assert p.spec.model == model and p.spec.twin == (not extra)
+        assert f"({model};" in capsys.readouterr().out

@@ -20,7 +20,8 @@ Inputs, per cell of the 35 x 35 matrix (centred on the centroid, in the hand's f
 A few dilated 3 x 3 convolutions (receptive field 31 cells) give one logit per cell, plus a
 learned multiple of the forecast height (or, without twin, the scan height), so the untrained
 network already points at the forecast's highest cell. Cells with no dough get no probability.
-Trained with cross-entropy on the true point spread bilinearly over its 4 nearest cells.
+Trained with cross-entropy on the measured highest point after the press, spread bilinearly over
+its 4 nearest cells.
 
 Assumption, stated: in simulation the twin's dough physics is the simulator's (seen only through
 the camera); on hardware it must be fitted to press data, as for the twin planners.

@@ -136,21 +136,23 @@ def label_noise() -> dict[str, float]:
         rng = np.random.default_rng(seed)
         station = build_sim_station(cfg, rng)
         perception = CameraPerception(cfg)
-        calibration = perception.calibrate(station.camera.capture())
+        calibration: list[Any] = []  # from the markers, at the first scan (the camera is on)
 
         def on_scan(
             record: ScanRecord,
             presses: int,
             station: Any = station,
             perception: Any = perception,
-            calibration: Any = calibration,
+            calibration: list[Any] = calibration,
             rng: np.random.Generator = rng,
         ) -> None:
+            if not calibration:
+                calibration.append(perception.calibrate(station.camera.capture()))
             P = []
             for _ in range(RESCANS):
                 try:
                     frame = station.camera.capture()
-                    P.append(perception.measure(frame, calibration, rng).highest_xy_m)
+                    P.append(perception.measure(frame, calibration[0], rng).highest_xy_m)
                 except PinsaError:
                     continue
             Q = np.asarray(P)

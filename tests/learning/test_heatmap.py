@@ -8,13 +8,21 @@ import torch
 
 from pinsa.learning.dataset import load_dataset
 from pinsa.learning.heatmap import (
+    add_candidates,
     cell_centres,
     geometric_median,
     heatmap_inputs,
+    n_base_channels,
     n_channels,
     soft_target,
 )
-from pinsa.learning.predictor import FeatureSpec, Predictor, build_network, features
+from pinsa.learning.predictor import (
+    FeatureSpec,
+    Predictor,
+    build_network,
+    features,
+    frame_rotation,
+)
 from pinsa.perception.measure import measure
 from pinsa.sim.dough import Dough, DoughParams
 
@@ -71,7 +79,7 @@ def test_inputs_hold_the_scan_the_press_offset_and_the_twins_forecast():
     inp, peak = heatmap_inputs(
         SPEC, H, rel, state.cloud.points_m, state.centroid_xy_m, yaw, press, DoughParams()
     )
-    assert inp.shape == (n_channels(True), n, n) == (7, n, n)
+    assert inp.shape == (n_base_channels(True), n, n) == (7, n, n)
     np.testing.assert_allclose(inp[0], H / SPEC.height_scale_m, rtol=1e-6)
     # the offset channels vanish at the press point's cell (up to its place in the cell)
     r, c = (np.floor(rel / SPEC.cell_m + 0.5).astype(int) + n // 2)[::-1]
@@ -82,6 +90,15 @@ def test_inputs_hold_the_scan_the_press_offset_and_the_twins_forecast():
     assert set(np.unique(inp[1])) <= {0.0, 1.0} and inp[1][inp[0] > 0].all()
     bare, no_peak = heatmap_inputs(FeatureSpec(twin=False), H, rel)
     assert bare.shape == (4, n, n) and no_peak is None
+    # the candidates' blobs peak on their cells; a missing candidate is an empty channel
+    c = np.asarray(state.centroid_xy_m)
+    R = frame_rotation(SPEC, yaw)
+    excl = c + R @ np.array([0.03, -0.02])
+    full = add_candidates(SPEC, inp, c, yaw, excl, None)
+    assert full.shape == (n_channels(True), n, n) == (9, n, n)
+    r, q = np.unravel_index(np.argmax(full[7]), (n, n))
+    assert (r - n // 2, q - n // 2) == (-2, 3) and full[7].max() == pytest.approx(1.0)
+    assert not full[8].any()
 
 
 def test_untrained_network_points_at_the_forecast_peak():

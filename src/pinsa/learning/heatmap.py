@@ -15,11 +15,16 @@ Inputs, per cell of the 35 x 35 matrix (centred on the centroid, in the hand's f
 - with ``twin=True`` (the default): the highest height per cell of a dough model built from the
   scan (``Dough.from_cloud``) before and after the press is simulated on it, and their
   difference. The model forecasts where the press pushes dough up; the network learns how far to
-  trust it and how the camera will see the result.
+  trust it and how the camera will see the result;
+- two candidate answers as Gaussian blobs (sigma one cell): the highest point of the scan outside
+  the pressed disc (the second baseline of ``pinsa train``) and the twin's highest point. Their
+  exact places are sharper than any 1 cm cell: on noise-free clouds the first alone is 1.0 cm
+  off, a heat map without the blobs 1.6 cm.
 
-A few dilated 3 x 3 convolutions (receptive field 31 cells) give one logit per cell, plus a
-learned multiple of the forecast height (or, without twin, the scan height), so the untrained
-network already points at the forecast's highest cell. Cells with no dough get no probability.
+A few dilated 3 x 3 convolutions (receptive field 31 cells) give one logit per cell, plus learned
+multiples of the forecast height (or, without twin, the scan height) and of the first blob, so the
+untrained network already points at the forecast's highest cell. Cells with no dough get no
+probability.
 Trained with cross-entropy on the measured highest point after the press, spread bilinearly over
 its 4 nearest cells.
 
@@ -29,6 +34,7 @@ the camera); on hardware it must be fitted to press data, as for the twin planne
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
@@ -45,15 +51,36 @@ F64 = NDArray[np.float64]
 SCAN_CHANNELS = 4
 #: Channels from the twin: highest height per cell before and after the press, the change.
 TWIN_CHANNELS = 3
+#: Blob around a candidate answer: Gaussian of this many cells sigma.
+BLOB_SIGMA_CELLS = 1.0
 #: Offsets from the press are given in units of this many cells.
 OFFSET_SCALE_CELLS = 10.0
 #: Weiszfeld steps refining the geometric median between cell centres.
 WEISZFELD_STEPS = 10
 
 
-def n_channels(twin: bool) -> int:
-    """Input channels of the heat-map network."""
+def n_base_channels(twin: bool) -> int:
+    """Channels from the scan and the twin (``heatmap_inputs``), before the candidate blobs."""
     return SCAN_CHANNELS + (TWIN_CHANNELS if twin else 0)
+
+
+def n_channels(twin: bool) -> int:
+    """Input channels of the heat-map network: base channels + one blob per candidate."""
+    return n_base_channels(twin) + (2 if twin else 1)
+
+
+def candidate_blobs(spec: FeatureSpec, points_rel_m: Sequence[ArrayLike | None]) -> F32:
+    """(k, cells, cells) Gaussian blobs around feature-frame points (zeros for a missing one)."""
+    n = spec.cells
+    idx = np.arange(n) - n // 2
+    out = np.zeros((len(points_rel_m), n, n), dtype=np.float32)
+    for k, p in enumerate(points_rel_m):
+        if p is None or not np.all(np.isfinite(np.asarray(p, dtype=np.float64))):
+            continue
+        c = np.asarray(p, dtype=np.float64) / spec.cell_m
+        d2 = (idx[None, :] - c[0]) ** 2 + (idx[:, None] - c[1]) ** 2
+        out[k] = np.exp(-d2 / (2.0 * BLOB_SIGMA_CELLS**2))
+    return out
 
 
 def prior_channel(twin: bool) -> int:
@@ -104,8 +131,9 @@ def heatmap_inputs(
         twin_params: the twin's dough model parameters.
 
     Returns:
-        The input, and the twin's highest point after the press, board frame (None without
-        twin, or when the twin cannot make the press).
+        The base channels (``candidate_blobs`` adds the rest), and the twin's highest point
+        after the press, board frame (None without twin, or when the twin cannot make the
+        press).
     """
     from pinsa.errors import InputError
     from pinsa.learning.predictor import frame_rotation
@@ -116,7 +144,7 @@ def heatmap_inputs(
     p = np.asarray(press_rel_m, dtype=np.float64) / spec.cell_m / OFFSET_SCALE_CELLS
     dx = np.broadcast_to(offs[None, :] / spec.cell_m / OFFSET_SCALE_CELLS - p[0], (n, n))
     dy = np.broadcast_to(offs[:, None] / spec.cell_m / OFFSET_SCALE_CELLS - p[1], (n, n))
-    out = np.zeros((n_channels(spec.twin), n, n), dtype=np.float32)
+    out = np.zeros((n_base_channels(spec.twin), n, n), dtype=np.float32)
     out[0], out[2], out[3] = H, dx, dy
     mask = H > 0
     twin_peak: tuple[float, float] | None = None
@@ -140,6 +168,36 @@ def heatmap_inputs(
         mask |= after > 0
     out[1] = mask
     return out, twin_peak
+
+
+def add_candidates(
+    spec: FeatureSpec,
+    base: F32,
+    centroid_xy_m: ArrayLike,
+    yaw_rad: float,
+    excluding_xy_m: ArrayLike,
+    twin_peak_xy_m: ArrayLike | None,
+) -> F32:
+    """The whole input: ``heatmap_inputs``'s base channels and the candidates' blobs.
+
+    Args:
+        spec: the feature layout.
+        base: ``heatmap_inputs``'s channels.
+        centroid_xy_m: the matrix's centre, board frame.
+        yaw_rad: the press yaw.
+        excluding_xy_m: board-frame highest point outside the pressed disc.
+        twin_peak_xy_m: board-frame highest point of the twin after the press (or None).
+    """
+    from pinsa.learning.predictor import frame_rotation
+
+    R = frame_rotation(spec, yaw_rad)
+    c = np.asarray(centroid_xy_m, dtype=np.float64)
+
+    def rel(xy: ArrayLike | None) -> F64 | None:
+        return None if xy is None else np.asarray(R.T @ (np.asarray(xy, dtype=np.float64) - c))
+
+    points = [rel(excluding_xy_m)] + ([rel(twin_peak_xy_m)] if spec.twin else [])
+    return np.concatenate([base, candidate_blobs(spec, points)]).astype(np.float32)
 
 
 def soft_target(spec: FeatureSpec, target_rel_m: ArrayLike) -> F32:
@@ -206,13 +264,17 @@ def build_heatmap_network(spec: FeatureSpec) -> Any:
                 c_in = w
             layers.append(torch.nn.Conv2d(w, 1, 1))
             self.body = torch.nn.Sequential(*layers)
-            # logits start as 50 x the prior height (2.5 per mm at 2 cm per unit); the factor 10
-            # lets Adam move the gain as fast as the other weights
+            # logits start as 50 x the prior height (2.5 per mm at 2 cm per unit) and 0 x the
+            # first candidate's blob; the factor 10 lets Adam move the gains as fast as the
+            # other weights
             self.prior_gain = torch.nn.Parameter(torch.tensor(5.0))
+            self.blob_gain = torch.nn.Parameter(torch.tensor(0.0))
             self.prior = prior_channel(spec.twin)
+            self.blob = n_base_channels(spec.twin)
 
         def forward(self, x: torch.Tensor) -> torch.Tensor:
             logits = self.body(x)[:, 0] + 10.0 * self.prior_gain * x[:, self.prior]
+            logits = logits + 10.0 * self.blob_gain * x[:, self.blob]
             return logits.masked_fill(x[:, 1] <= 0, -30.0).flatten(1)
 
     return HeatmapNet()

@@ -283,9 +283,9 @@ class Predictor:
         pts, c = state.cloud.points_m, state.centroid_xy_m
         x = features(self.spec, pts, c, yaw, press_xy_m)
         if self.spec.model == "heatmap":
-            from pinsa.learning.heatmap import heatmap_inputs
+            from pinsa.learning.heatmap import add_candidates, heatmap_inputs
 
-            inp, _ = heatmap_inputs(
+            base, peak = heatmap_inputs(
                 self.spec,
                 self.matrix_m(x),
                 x[-2:] * self.spec.xy_scale_m,
@@ -295,6 +295,8 @@ class Predictor:
                 press_xy_m,
                 self.twin_params,
             )
+            excl = highest_excluding(state.cloud, press_xy_m, self.spec.prior_radius_m)
+            inp = add_candidates(self.spec, base, c, yaw, excl, peak)
             rel = self.predict_heatmap(inp[None])[0]
             xy = np.asarray(c, dtype=np.float64) + frame_rotation(self.spec, yaw) @ rel
         else:

@@ -25,6 +25,7 @@ lowest mean validation error (epoch 0, the untrained network, included), and tra
 from __future__ import annotations
 
 import copy
+import dataclasses
 import sys
 import time
 from collections.abc import Callable
@@ -38,7 +39,7 @@ from numpy.typing import NDArray
 from pinsa.atomic import write_bytes_atomic, write_json_atomic
 from pinsa.errors import InputError, PerceptionError
 from pinsa.learning.dataset import PressDataset, load_dataset
-from pinsa.learning.heatmap import heatmap_inputs, soft_target
+from pinsa.learning.heatmap import add_candidates, heatmap_inputs, soft_target
 from pinsa.learning.predictor import (
     MODEL_FORMAT_VERSION,
     FeatureSpec,
@@ -384,6 +385,8 @@ def run_train(job: TrainJob) -> TrainResult:
             for c, p in zip(data.before_cloud, data.press_xy_m, strict=True)
         ]
     ).reshape(-1, 2)
+    if data.inputs is not None:
+        data = dataclasses.replace(data, inputs=_with_candidates(spec, data, excl_xy))
     use_prior = spec.model == "mlp" and spec.prior == "excluding"
     P = _encode_all(spec, excl_xy, data) if use_prior else np.zeros_like(data.Y)
     twin_params = twin_params_of(dataset) if spec.model == "heatmap" and spec.twin else None
@@ -506,6 +509,25 @@ def _encode_all(spec: FeatureSpec, xy: F64, data: PreparedData) -> NDArray[np.fl
         ],
         dtype=np.float32,
     ).reshape(-1, 2)
+
+
+def _with_candidates(spec: FeatureSpec, data: PreparedData, excl_xy: F64) -> NDArray[np.float32]:
+    """The prepared base channels of every press plus its candidates' blobs."""
+    assert data.inputs is not None
+    peaks = data.twin_xy_m
+    return np.stack(
+        [
+            add_candidates(
+                spec,
+                data.inputs[i],
+                data.centroid_xy_m[i],
+                float(data.yaw_rad[i]),
+                excl_xy[i],
+                None if peaks is None else peaks[i],
+            )
+            for i in range(len(excl_xy))
+        ]
+    )
 
 
 def _predict_xy(

@@ -13,9 +13,8 @@
   the true height field. On the station data the heat map is also trained on two more split
   seeds (other test doughs) and without the twin, to give the spread and what the twin adds.
 - Label noise: how far the highest point ``measure`` reports moves when the camera looks at the
-  same dough again (``RESCANS`` frames at every scan of Greedy episodes), and the error a
-  predictor that knew each dough exactly would still make (the mean distance of each rescan's
-  highest point to the geometric median of the others): the floor under the test error.
+  same dough again (``RESCANS`` frames at every scan of Greedy episodes): the mean distance
+  between two frames, and of each frame's highest point to the geometric median of the others.
 
 One thread for BLAS and OpenMP (set before numpy is imported when run as a script).
 Run: ``python benchmarks/bench_learning.py`` (about 25 minutes on the 2-core machine, plus
@@ -267,9 +266,11 @@ def run() -> str:
         "",
         f"Label noise ({int(noise['scans'])} scans of Greedy episodes on doughs "
         f"{RESCAN_DOUGHS}, {RESCANS} extra frames each): two frames of the same dough put the "
-        f"highest point {_cm(noise['pairwise_m'])} apart on average; a predictor that knew the "
-        f"dough exactly would still be {_cm(noise['floor_m'])} off on average (median "
-        f"{_cm(noise['floor_median_m'])}): the floor under the test error.",
+        f"highest point {_cm(noise['pairwise_m'])} apart on average, and one frame's highest "
+        f"point lies {_cm(noise['floor_m'])} from the geometric median of the other frames "
+        f"(median {_cm(noise['floor_median_m'])}). That is the size of the test error: most of "
+        "what the predictor misses is where the noisy camera will put the highest point, not "
+        "where the press moves it.",
     ]
     lines += [
         "",

@@ -2,7 +2,8 @@
 
 The paper's network regresses the xy of an argmax. That target jumps: after a press the highest
 point is one of a few ridges of almost equal height, and which one the noisy camera reports
-varies from scan to scan (rescanning one dough moves it 1.9 cm on average; ``bench_learning``).
+varies from scan to scan (two frames of one dough put it 2.6 cm apart on average;
+``bench_learning``).
 A regression trained with MSE answers the mean of those places, which is often on none of them.
 Here the network instead gives a probability for each 1 cm cell of the 35 x 35 matrix, and the
 answer is the point with the least expected distance to the highest point (the geometric median

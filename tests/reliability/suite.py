@@ -1209,10 +1209,12 @@ def _report(
     model = dict(inputs).get("model (`pinsa run --strategy nn-greedy --model F`)")
     if model is not None and any(d.startswith("flip") for d in model.accepted_details):
         lines += [
-            "A model file with one byte flipped in its weights loads and runs: the model file "
-            "carries no checksum the loader checks. The press targets it gives still pass the "
-            "workspace clipping and the envelope (section 4), so the damage is a poorer "
-            "strategy, not an unsafe motion.",
+            "A model file with one byte flipped loads and runs only where the flip left every "
+            "weight as it was (the loader checks a SHA-256 of the weights, so a changed weight "
+            "is refused): it hit the file's container or its report metadata. The press "
+            "targets a model gives still pass the workspace clipping and the envelope (section "
+            "4), so even a damaged model could only make a poorer strategy, not an unsafe "
+            "motion.",
             "",
         ]
     lines += [

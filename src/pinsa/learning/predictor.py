@@ -165,6 +165,13 @@ def features(
     return out
 
 
+def unscale_features(spec: FeatureSpec, x: NDArray[np.float32]) -> tuple[F64, F64]:
+    """A ``features`` row back in metres: the (cells, cells) height matrix and the press xy."""
+    n = spec.cells
+    matrix = np.asarray(x[:-2], dtype=np.float64).reshape(n, n) * spec.height_scale_m
+    return matrix, np.asarray(x[-2:], dtype=np.float64) * spec.xy_scale_m
+
+
 def encode_target(
     spec: FeatureSpec, target_xy_m: ArrayLike, centroid_xy_m: ArrayLike, yaw_rad: float
 ) -> NDArray[np.float32]:
@@ -287,8 +294,7 @@ class Predictor:
 
             base, peak = heatmap_inputs(
                 self.spec,
-                self.matrix_m(x),
-                x[-2:] * self.spec.xy_scale_m,
+                *unscale_features(self.spec, x),
                 pts,
                 c,
                 yaw,
@@ -304,11 +310,6 @@ class Predictor:
             out = self.predict_scaled(x[None, :], prior[None, :])[0]
             xy = decode_output(self.spec, out, c, yaw)
         return float(xy[0]), float(xy[1])
-
-    def matrix_m(self, x: NDArray[np.float32]) -> F64:
-        """The (cells, cells) height matrix in metres, out of an MLP input row."""
-        n = self.spec.cells
-        return np.asarray(x[:-2], dtype=np.float64).reshape(n, n) * self.spec.height_scale_m
 
     def predict_scaled(self, X: ArrayLike, prior: ArrayLike) -> NDArray[np.float32]:
         """MLP outputs in scaled feature-frame units: the network on (n, n_inputs) + the prior."""

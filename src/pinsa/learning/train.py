@@ -49,6 +49,7 @@ from pinsa.learning.predictor import (
     encode_target,
     features,
     highest_excluding,
+    unscale_features,
 )
 from pinsa.types import DoughState
 
@@ -206,11 +207,9 @@ def prepare(dataset: PressDataset, spec: FeatureSpec) -> PreparedData:
         X.append(x)
         Y.append(encode_target(spec, a.highest_xy_m, b.centroid_xy_m, y))
         if heat:
-            n = spec.cells
             inp, peak = heatmap_inputs(
                 spec,
-                x[:-2].reshape(n, n).astype(np.float64) * spec.height_scale_m,
-                x[-2:].astype(np.float64) * spec.xy_scale_m,
+                *unscale_features(spec, x),
                 b.cloud.points_m,
                 b.centroid_xy_m,
                 y,

@@ -10,13 +10,8 @@ import time
 
 import numpy as np
 
-from pinsa.sim.dough import (
-    Dough,
-    DoughParams,
-    greedy_flatten,
-    press_yaw_rad,
-    sample_press_effects,
-)
+from pinsa.dough.calibration import greedy_flatten, sample_press_effects
+from pinsa.dough.heightfield import Dough, DoughParams, press_yaw_rad
 
 SPEED_SEEDS = range(5)
 SPEED_REPEATS = 7

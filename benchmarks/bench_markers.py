@@ -19,7 +19,6 @@ from pinsa.config import BoardConfig, StationConfig
 from pinsa.errors import PerceptionError
 from pinsa.geometry import invert, rotation_angle_deg
 from pinsa.perception.markers import (
-    T_world_board_from_config,
     calibrate,
     calibrate_from_corners,
     detect_markers,
@@ -27,6 +26,7 @@ from pinsa.perception.markers import (
     random_camera_pose,
     render_marker_scene,
 )
+from pinsa.station.layout import T_world_board_from_config
 from pinsa.types import Intrinsics
 
 N_POSES = 50

@@ -35,9 +35,8 @@ COLLECTIONS = (("model", 60, 0), ("station", 8, 1))
 
 
 def _episode(strategy: str, seed: int, budget: int, faults: str) -> dict[str, Any]:
-    from pinsa.config import load_station
+    from pinsa.config import load_station, parse_faults
     from pinsa.run import simulate_episode
-    from pinsa.sim.faults import parse_faults
 
     config = load_station(None)
     task = dataclasses.replace(config.task, max_presses=budget)

@@ -51,8 +51,7 @@ def _with_faults(station: str | None, spec: str | None, out_dir: str) -> str | N
     if spec is None:
         return station
     from pinsa.atomic import write_bytes_atomic
-    from pinsa.config import load_station, to_toml
-    from pinsa.sim.faults import parse_faults
+    from pinsa.config import load_station, parse_faults, to_toml
 
     config = load_station(station)
     config = config.replace(faults=parse_faults(spec, base=config.faults))
@@ -129,8 +128,7 @@ def _cmd_bench(args: argparse.Namespace) -> int:
 
     faults = None
     if args.faults is not None:
-        from pinsa.config import load_station
-        from pinsa.sim.faults import parse_faults
+        from pinsa.config import load_station, parse_faults
 
         faults = parse_faults(args.faults, base=load_station(args.station).faults)
 

@@ -1,8 +1,10 @@
 """The station file: one TOML document, loaded into frozen dataclasses and validated on load.
 
-Each section is a dataclass owned by the part that uses it (``DoughParams`` lives beside the dough
-physics); this module only composes them and checks what a user wrote. The shipped defaults
-(``pinsa/data/station.toml``, equal to ``StationConfig()``) reproduce the paper's station.
+Every section is a concrete, frozen, validated type: the layout sections (``[board]``,
+``[markers]``, ``[camera]``) come from ``pinsa.station.layout``, the model sections (``[dough]``,
+``[hand]``) from ``pinsa.dough``, the rest are defined here. Loading or printing a station file
+needs neither the simulator nor OpenCV, so a hardware station loads its own file on a PC without
+them. ``StationConfig()`` is the paper's station; ``pinsa station`` prints it as a complete file.
 
 Example:
     >>> cfg = StationConfig()
@@ -21,99 +23,14 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, TypeVar
 
-from pinsa.errors import ConfigError
+import numpy as np
+
+from pinsa.dough.hand import HandParams
+from pinsa.dough.params import DoughParams
+from pinsa.errors import ConfigError, InputError
+from pinsa.station.layout import BoardConfig, CameraConfig, MarkerConfig, MarkersConfig
 
 T = TypeVar("T")
-
-
-@dataclass(frozen=True)
-class BoardConfig:
-    """The board and where it stands in front of the robot.
-
-    Attributes:
-        size_m: board extent (x, y), centred on the board-frame origin.
-        workspace_m: (xmin, xmax, ymin, ymax) board-frame box where a press may land.
-        origin_world_m: board-frame origin in the world (robot base) frame.
-        yaw_deg: board rotation about world z.
-    """
-
-    size_m: tuple[float, float] = (0.60, 0.50)
-    workspace_m: tuple[float, float, float, float] = (-0.19, 0.19, -0.19, 0.19)
-    origin_world_m: tuple[float, float, float] = (0.45, 0.0, 0.0)
-    yaw_deg: float = 0.0
-
-    def validate(self) -> None:
-        """Check the workspace lies on the board."""
-        x0, x1, y0, y1 = self.workspace_m
-        if not (x0 < x1 and y0 < y1):
-            raise ValueError("workspace_m must be (xmin, xmax, ymin, ymax) with min < max")
-        hx, hy = self.size_m[0] / 2, self.size_m[1] / 2
-        if x0 < -hx or x1 > hx or y0 < -hy or y1 > hy:
-            raise ValueError(
-                f"workspace_m {self.workspace_m} extends beyond the board {self.size_m}"
-            )
-
-
-@dataclass(frozen=True)
-class MarkerConfig:
-    """One square ArUco marker lying flat, pose given by its centre and yaw in its parent frame."""
-
-    id: int
-    size_m: float
-    center_m: tuple[float, float, float]
-    yaw_deg: float = 0.0
-
-    def validate(self) -> None:
-        """Check the marker is physically possible."""
-        if not (0.01 <= self.size_m <= 0.5):
-            raise ValueError(f"size_m {self.size_m} must be between 0.01 and 0.5 m")
-        if self.id < 0:
-            raise ValueError("id must be >= 0")
-
-
-@dataclass(frozen=True)
-class MarkersConfig:
-    """The two fiducials: one on the board (board frame), one by the robot base (world frame)."""
-
-    dictionary: str = "DICT_4X4_50"
-    board: MarkerConfig = MarkerConfig(id=0, size_m=0.08, center_m=(0.25, 0.0, 0.0))
-    base: MarkerConfig = MarkerConfig(id=1, size_m=0.10, center_m=(0.10, -0.32, 0.0))
-
-    def validate(self) -> None:
-        """Check the ids differ."""
-        if self.board.id == self.base.id:
-            raise ValueError("board and base markers need different ids")
-
-
-@dataclass(frozen=True)
-class CameraConfig:
-    """The fixed depth camera (Azure Kinect NFOV unbinned) and where it looks from.
-
-    Attributes:
-        width, height, fx, fy, cx, cy: depth intrinsics, pixels.
-        position_world_m: optical centre in the world frame.
-        target_world_m: a point on the optical axis.
-        fps: frame rate.
-    """
-
-    width: int = 640
-    height: int = 576
-    fx: float = 504.0
-    fy: float = 504.0
-    cx: float = 319.5
-    cy: float = 287.5
-    position_world_m: tuple[float, float, float] = (1.02, 0.0, 0.70)
-    target_world_m: tuple[float, float, float] = (0.42, 0.0, 0.0)
-    fps: float = 30.0
-
-    def validate(self) -> None:
-        """Check the intrinsics are sane."""
-        if self.width <= 0 or self.height <= 0 or self.fx <= 0 or self.fy <= 0:
-            raise ValueError("width, height, fx and fy must be positive")
-        if not (0 <= self.cx < self.width and 0 <= self.cy < self.height):
-            raise ValueError("the principal point (cx, cy) must lie inside the image")
-        if self.position_world_m[2] <= 0.05:
-            raise ValueError("the camera must be above the board (position_world_m z > 0.05 m)")
 
 
 @dataclass(frozen=True)
@@ -201,69 +118,301 @@ class TaskConfig:
             raise ValueError("max_below_board_fraction must be in [0, 1]")
 
 
-def _dough_params() -> Any:
-    from pinsa.sim.dough import DoughParams
-
-    return DoughParams()
-
-
-def _robot_config() -> Any:
-    from pinsa.sim.robot import RobotConfig
-
-    return RobotConfig()
+#: The robot backends a station file may name (``pinsa.station.factory`` opens them).
+ROBOT_BACKENDS = ("sim",)
+#: A0509 datasheet limits the configurable speeds may not exceed.
+A0509_JOINT_SPEED_DEG_S = (180.0, 180.0, 180.0, 360.0, 360.0, 360.0)
+A0509_TCP_SPEED_M_S = 1.0
+#: Joint ranges of the A0509 datasheet, degrees.
+JOINT_LIMITS_DEG = ((-360, 360), (-360, 360), (-150, 150), (-360, 360), (-135, 135), (-360, 360))
 
 
-def _camera_noise() -> Any:
-    from pinsa.sim.camera import DepthNoise
+@dataclass(frozen=True)
+class RobotConfig:
+    """The arm, its Home and its timing (station file section ``[robot]``).
 
-    return DepthNoise()
+    Attributes:
+        home_joints_deg: Home pose; the camera sees the board, the dough and both markers.
+        approach_height_m: TCP height above the board for reach and clear.
+        joint_limits_deg: (min, max) per joint (A0509 datasheet).
+        joint_speed_deg_s: joint speed limits (A0509: 180 J1-J3, 360 J4-J6).
+        joint_accel_deg_s2: joint acceleration limits (not published; full speed in 0.5 s).
+        joint_jerk_deg_s3: joint jerk limits.
+        cartesian_speed_m_s: TCP speed limit (A0509: 1.0 m/s), also enforced on joint moves.
+        cartesian_accel_m_s2: TCP acceleration along a line.
+        cartesian_jerk_m_s3: TCP jerk along a line.
+        measured_motion_overhead_s: fixed time per motion command, ``measured`` profile.
+        paper_speed_fraction: speed override of the ``paper`` profile (joint speed and
+            acceleration limits scaled by it, jerk by its square).
+        paper_cartesian_speed_m_s: press/clear speed of the ``paper`` profile.
+        paper_cartesian_accel_m_s2: press/clear acceleration of the ``paper`` profile.
+        paper_motion_overhead_s: settle/handshake time per motion command (``paper``).
+        paper_scan_latency_s: fixed capture + processing time per scan (``paper``).
+        path_samples: samples per trajectory segment for the pre-motion checks.
+        backend: which robot the station drives (``ROBOT_BACKENDS``).
+    """
+
+    home_joints_deg: tuple[float, ...] = (0.0, -40.0, 132.0, 0.0, 88.0, 0.0)
+    approach_height_m: float = 0.10
+    joint_limits_deg: tuple[tuple[float, float], ...] = JOINT_LIMITS_DEG
+    joint_speed_deg_s: tuple[float, ...] = (180.0, 180.0, 180.0, 360.0, 360.0, 360.0)
+    joint_accel_deg_s2: tuple[float, ...] = (360.0, 360.0, 360.0, 720.0, 720.0, 720.0)
+    joint_jerk_deg_s3: tuple[float, ...] = (3600.0, 3600.0, 3600.0, 7200.0, 7200.0, 7200.0)
+    cartesian_speed_m_s: float = 1.0
+    cartesian_accel_m_s2: float = 2.0
+    cartesian_jerk_m_s3: float = 20.0
+    measured_motion_overhead_s: float = 0.0
+    paper_speed_fraction: float = 0.5
+    paper_cartesian_speed_m_s: float = 0.25
+    paper_cartesian_accel_m_s2: float = 1.0
+    paper_motion_overhead_s: float = 0.2
+    paper_scan_latency_s: float = 2.70
+    path_samples: int = 12
+    backend: str = "sim"
+
+    def validate(self) -> None:
+        """Check shapes, signs and the cobot's hardware limits."""
+        six = (
+            self.home_joints_deg,
+            self.joint_speed_deg_s,
+            self.joint_accel_deg_s2,
+            self.joint_jerk_deg_s3,
+        )
+        if any(len(v) != 6 for v in six) or len(self.joint_limits_deg) != 6:
+            raise ValueError(
+                "home_joints_deg, joint_limits_deg, joint_speed_deg_s, joint_accel_deg_s2 and "
+                "joint_jerk_deg_s3 need 6 values (one per joint)"
+            )
+        for k, (lo, hi) in enumerate(self.joint_limits_deg):
+            if not lo < hi:
+                raise ValueError(f"joint_limits_deg[{k}]: min must be < max")
+            if not lo <= self.home_joints_deg[k] <= hi:
+                raise ValueError(f"home_joints_deg[{k}] = {self.home_joints_deg[k]} is outside")
+        if any(v <= 0 for v in (*self.joint_speed_deg_s, *self.joint_accel_deg_s2)):
+            raise ValueError("joint speed and acceleration limits must be > 0")
+        if any(v <= 0 for v in self.joint_jerk_deg_s3):
+            raise ValueError("joint jerk limits must be > 0")
+        if any(v > h for v, h in zip(self.joint_speed_deg_s, A0509_JOINT_SPEED_DEG_S, strict=True)):
+            raise ValueError(
+                f"joint_speed_deg_s exceeds the A0509's limits {A0509_JOINT_SPEED_DEG_S}"
+            )
+        if not 0 < self.cartesian_speed_m_s <= A0509_TCP_SPEED_M_S:
+            raise ValueError(f"cartesian_speed_m_s must be in (0, {A0509_TCP_SPEED_M_S}] m/s")
+        if self.cartesian_accel_m_s2 <= 0 or self.cartesian_jerk_m_s3 <= 0:
+            raise ValueError("cartesian_accel_m_s2 and cartesian_jerk_m_s3 must be > 0")
+        if not 0.0 < self.paper_speed_fraction <= 1.0:
+            raise ValueError("paper_speed_fraction must be in (0, 1]")
+        if not 0 < self.paper_cartesian_speed_m_s <= self.cartesian_speed_m_s:
+            raise ValueError("paper_cartesian_speed_m_s must be in (0, cartesian_speed_m_s]")
+        if self.paper_cartesian_accel_m_s2 <= 0:
+            raise ValueError("paper_cartesian_accel_m_s2 must be > 0")
+        if min(self.measured_motion_overhead_s, self.paper_motion_overhead_s) < 0:
+            raise ValueError("motion overheads must be >= 0")
+        if self.paper_scan_latency_s < 0:
+            raise ValueError("paper_scan_latency_s must be >= 0")
+        if not 0.02 <= self.approach_height_m <= 0.3:
+            raise ValueError("approach_height_m must be in [0.02, 0.3] m")
+        if self.path_samples < 2:
+            raise ValueError("path_samples must be >= 2")
+        if self.backend not in ROBOT_BACKENDS:
+            raise ValueError(
+                f"backend {self.backend!r} is not a robot backend; known: "
+                f"{', '.join(ROBOT_BACKENDS)}"
+            )
 
 
-def _faults() -> Any:
-    from pinsa.sim.faults import FaultConfig
+@dataclass(frozen=True)
+class DepthNoise:
+    """Noise of the simulated depth camera (station file section ``[noise]``).
 
-    return FaultConfig()
+    Attributes:
+        sigma_m_at_1m: depth noise standard deviation at 1 m.
+        sigma_exponent: how sigma grows with depth, ``sigma ~ z ** sigma_exponent``.
+        quantize_m: depth quantum (Kinect: 1 mm); 0 keeps the rendered float depth.
+        invalid_fraction: fraction of pixels randomly reported invalid (depth 0).
+        flying_pixel_fraction: fraction of depth-edge pixels given a mixed depth.
+        edge_threshold_m: a 3x3 neighbourhood spanning more depth than this is a depth edge.
+        min_range_m: nearer returns are invalid (NFOV unbinned: 0.5 m).
+        max_range_m: farther returns are invalid (NFOV unbinned: 3.86 m).
+        average_frames: noisy frames averaged per capture.
+        ir_sigma: Gaussian noise of the IR image, grey levels.
+    """
+
+    sigma_m_at_1m: float = 0.0015
+    sigma_exponent: float = 2.0
+    quantize_m: float = 0.001
+    invalid_fraction: float = 0.001
+    flying_pixel_fraction: float = 0.5
+    edge_threshold_m: float = 0.03
+    min_range_m: float = 0.5
+    max_range_m: float = 3.86
+    average_frames: int = 1
+    ir_sigma: float = 1.5
+
+    def validate(self) -> None:
+        """Check the values are physically meaningful."""
+        if self.sigma_m_at_1m < 0 or self.quantize_m < 0 or self.ir_sigma < 0:
+            raise ValueError("sigma_m_at_1m, quantize_m and ir_sigma must be >= 0")
+        if not (0.0 <= self.invalid_fraction < 1.0 and 0.0 <= self.flying_pixel_fraction <= 1.0):
+            raise ValueError(
+                "invalid_fraction must be in [0, 1) and flying_pixel_fraction in [0, 1]"
+            )
+        if self.edge_threshold_m <= 0:
+            raise ValueError("edge_threshold_m must be > 0")
+        if not (0.0 <= self.min_range_m < self.max_range_m):
+            raise ValueError("need 0 <= min_range_m < max_range_m")
+        if self.average_frames < 1:
+            raise ValueError("average_frames must be >= 1")
+
+    @staticmethod
+    def none() -> DepthNoise:
+        """An ideal sensor: exact depth, no invalid or flying pixels (tests, references)."""
+        return DepthNoise(
+            sigma_m_at_1m=0.0,
+            quantize_m=0.0,
+            invalid_fraction=0.0,
+            flying_pixel_fraction=0.0,
+            ir_sigma=0.0,
+        )
+
+
+#: The fault rates, in the order the module docstring lists them.
+FAULT_NAMES = (
+    "camera_timeout",
+    "empty_frame",
+    "partial_frame",
+    "noise_burst",
+    "marker_hidden",
+    "press_stop",
+    "motion_timeout",
+    "dough_pushed",
+)
+#: What a fault looks like, besides its rate.
+FAULT_PARAMETERS = ("partial_frame_area", "noise_burst_factor", "dough_pushed_out_m")
+
+
+@dataclass(frozen=True)
+class FaultConfig:
+    """Fault rates and shapes (station file section ``[faults]``; all 0: a healthy station).
+
+    Attributes:
+        camera_timeout: probability that a capture times out.
+        empty_frame: probability that a frame comes back with no valid depth and a black image.
+        partial_frame: probability that a rectangle of the frame comes back invalid.
+        noise_burst: probability of a frame with extra depth noise.
+        marker_hidden: probability, per capture and marker, that a marker is covered.
+        press_stop: probability that a press ends in a protective stop before contact.
+        motion_timeout: probability that a press ends in a motion timeout.
+        dough_pushed: probability that a press pushes the dough partly out of the ROI.
+        partial_frame_area: share of the image a partial frame loses, in (0, 1].
+        noise_burst_factor: depth noise of a burst, in multiples of the sensor's own (>= 1).
+        dough_pushed_out_m: how far a pushed dough reaches past the ROI's edge.
+    """
+
+    camera_timeout: float = 0.0
+    empty_frame: float = 0.0
+    partial_frame: float = 0.0
+    noise_burst: float = 0.0
+    marker_hidden: float = 0.0
+    press_stop: float = 0.0
+    motion_timeout: float = 0.0
+    dough_pushed: float = 0.0
+    partial_frame_area: float = 0.3
+    noise_burst_factor: float = 10.0
+    dough_pushed_out_m: float = 0.01
+
+    def validate(self) -> None:
+        """Check rates are probabilities and the shapes are possible."""
+        for name in FAULT_NAMES:
+            rate = getattr(self, name)
+            if not 0.0 <= rate <= 1.0:
+                raise ValueError(f"{name} = {rate} is a probability and must be in [0, 1]")
+        if not 0.0 < self.partial_frame_area <= 1.0:
+            raise ValueError("partial_frame_area must be in (0, 1]")
+        if not 1.0 <= self.noise_burst_factor <= 1000.0:
+            raise ValueError("noise_burst_factor must be in [1, 1000]")
+        if not 0.0 < self.dough_pushed_out_m <= 0.05:
+            raise ValueError("dough_pushed_out_m must be in (0, 0.05] m")
+
+    @property
+    def active(self) -> tuple[str, ...]:
+        """The faults whose rate is above 0."""
+        return tuple(n for n in FAULT_NAMES if getattr(self, n) > 0.0)
+
+
+def parse_faults(spec: str, base: FaultConfig | None = None) -> FaultConfig:
+    """Read a ``--faults`` spec such as ``camera_timeout=0.1,empty_frame=0.05,marker_hidden=1``.
+
+    Args:
+        spec: comma-separated ``name=value`` pairs; names are fault rates or fault parameters.
+        base: the faults the spec changes (default: none at all).
+
+    Returns:
+        The validated faults.
+
+    Raises:
+        InputError: an unknown name, a value that is not a number, or one out of range; the
+            message lists the known names.
+    """
+    known = f"known faults: {', '.join(FAULT_NAMES)}; parameters: {', '.join(FAULT_PARAMETERS)}"
+    values: dict[str, float] = {}
+    for item in (s.strip() for s in spec.split(",")):
+        if not item:
+            continue
+        name, sep, text = (s.strip() for s in item.partition("="))
+        if not sep:
+            raise InputError(f"--faults {spec!r}: {item!r} is not name=value; {known}")
+        if name not in FAULT_NAMES + FAULT_PARAMETERS:
+            raise InputError(f"--faults {spec!r}: unknown fault {name!r}; {known}")
+        try:
+            value = float(text)
+        except ValueError:
+            raise InputError(f"--faults {spec!r}: {name} = {text!r} is not a number") from None
+        if not math.isfinite(value):
+            raise InputError(f"--faults {spec!r}: {name} = {text!r} is not a finite number")
+        values[name] = value
+    faults = dataclasses.replace(base or FaultConfig(), **values)
+    try:
+        faults.validate()
+    except ValueError as exc:
+        raise InputError(f"--faults {spec!r}: {exc}") from None
+    return faults
 
 
 @dataclass(frozen=True)
 class StationConfig:
-    """The whole station: board, markers, camera, perception, task, robot, simulated dough.
+    """The whole station: layout, perception, task, robot, camera noise, dough model, hand, faults.
 
-    ``faults`` are injected by the simulated station only (all 0 by default: a healthy station).
+    ``noise`` and ``faults`` are read by the simulated station only (``faults`` all 0 by default:
+    a healthy station); ``dough`` and ``hand`` are the model the twin planners and the predictor
+    simulate presses with, and in simulation also the simulated dough itself.
     """
 
-    board: BoardConfig = BoardConfig()
-    markers: MarkersConfig = MarkersConfig()
-    camera: CameraConfig = CameraConfig()
-    perception: PerceptionConfig = PerceptionConfig()
-    task: TaskConfig = TaskConfig()
-    robot: Any = field(default_factory=_robot_config)
-    noise: Any = field(default_factory=_camera_noise)
-    dough: Any = field(default_factory=_dough_params)
-    faults: Any = field(default_factory=_faults)
+    board: BoardConfig = field(default_factory=BoardConfig)
+    markers: MarkersConfig = field(default_factory=MarkersConfig)
+    camera: CameraConfig = field(default_factory=CameraConfig)
+    perception: PerceptionConfig = field(default_factory=PerceptionConfig)
+    task: TaskConfig = field(default_factory=TaskConfig)
+    robot: RobotConfig = field(default_factory=RobotConfig)
+    noise: DepthNoise = field(default_factory=DepthNoise)
+    dough: DoughParams = field(default_factory=DoughParams)
+    hand: HandParams = field(default_factory=HandParams)
+    faults: FaultConfig = field(default_factory=FaultConfig)
 
     def replace(self, **changes: Any) -> StationConfig:
         """A copy with whole sections replaced."""
         return dataclasses.replace(self, **changes)
 
 
-def _section_types() -> dict[str, type]:
-    from pinsa.sim.camera import DepthNoise
-    from pinsa.sim.dough import DoughParams
-    from pinsa.sim.faults import FaultConfig
-    from pinsa.sim.robot import RobotConfig
+#: Each section's type, in the order a station file lists them.
+SECTIONS: dict[str, type] = typing.get_type_hints(StationConfig)
 
-    return {
-        "board": BoardConfig,
-        "markers": MarkersConfig,
-        "camera": CameraConfig,
-        "perception": PerceptionConfig,
-        "task": TaskConfig,
-        "robot": RobotConfig,
-        "noise": DepthNoise,
-        "dough": DoughParams,
-        "faults": FaultConfig,
-    }
+#: Keys that moved from ``[dough]`` to ``[hand]`` when the hand became its own section (files,
+#: datasets and models written before keep them in ``[dough]``).
+MOVED_TO_HAND = {
+    "hand_tilt_deg": "tilt_deg",
+    **{k: k for k in (f.name for f in dataclasses.fields(HandParams)) if k != "tilt_deg"},
+}
 
 
 def _convert(value: Any, hint: Any, where: str, default: Any = None) -> Any:
@@ -328,6 +477,11 @@ def from_table(cls: type[T], table: dict[str, Any], where: str, base: T | None =
     hints = typing.get_type_hints(cls)
     names = [f.name for f in dataclasses.fields(cls)]  # type: ignore[arg-type]
     unknown = sorted(set(table) - set(names))
+    if unknown and cls is DoughParams and unknown[0] in MOVED_TO_HAND:
+        raise ConfigError(
+            f"{where}: {unknown[0]!r} is a key of the hand now; write it as "
+            f"[hand] {MOVED_TO_HAND[unknown[0]]}"
+        )
     if unknown:
         raise ConfigError(f"{where}: unknown key {unknown[0]!r}; known keys: {', '.join(names)}")
     try:
@@ -346,6 +500,19 @@ def from_table(cls: type[T], table: dict[str, Any], where: str, base: T | None =
         except ValueError as exc:
             raise ConfigError(f"{where}: {exc}") from None
     return obj
+
+
+def split_legacy_dough(table: dict[str, Any]) -> tuple[dict[str, Any], dict[str, Any]]:
+    """A ``[dough]`` table as written before the hand had its own section, as (dough, hand).
+
+    A table without hand keys comes back whole, with an empty hand table.
+
+    Raises:
+        AttributeError: ``table`` is not a table (a dict).
+    """
+    dough = {k: v for k, v in table.items() if k not in MOVED_TO_HAND}
+    hand = {MOVED_TO_HAND[k]: v for k, v in table.items() if k in MOVED_TO_HAND}
+    return dough, hand
 
 
 def load_station(path: str | Path | None = None) -> StationConfig:
@@ -367,7 +534,7 @@ def load_station(path: str | Path | None = None) -> StationConfig:
         raise ConfigError(f"{path}: cannot read station file ({exc})") from None
     except tomllib.TOMLDecodeError as exc:
         raise ConfigError(f"{path}: not valid TOML ({exc})") from None
-    sections = _section_types()
+    sections = SECTIONS
     unknown = sorted(set(doc) - set(sections))
     if unknown:
         raise ConfigError(
@@ -394,8 +561,6 @@ def _validate_all(cfg: StationConfig, where: str) -> None:
 
 def _check_camera_view(cfg: StationConfig, where: str) -> None:
     """The camera must stand above the board and see its centre (both only wrong together)."""
-    import numpy as np
-
     cam = cfg.camera
     eye = np.asarray(cam.position_world_m, dtype=float)
     axis = np.asarray(cam.target_world_m, dtype=float) - eye
@@ -472,3 +637,26 @@ def to_toml(cfg: StationConfig) -> str:
     for f in dataclasses.fields(cfg):
         _toml_table(getattr(cfg, f.name), f.name, out)
     return "\n".join(out)
+
+
+__all__ = [
+    "FAULT_NAMES",
+    "FAULT_PARAMETERS",
+    "SECTIONS",
+    "BoardConfig",
+    "CameraConfig",
+    "DepthNoise",
+    "DoughParams",
+    "FaultConfig",
+    "HandParams",
+    "MarkerConfig",
+    "MarkersConfig",
+    "PerceptionConfig",
+    "RobotConfig",
+    "StationConfig",
+    "TaskConfig",
+    "from_table",
+    "load_station",
+    "parse_faults",
+    "to_toml",
+]

@@ -13,8 +13,10 @@ import numpy as np
 
 from pinsa.atomic import write_bytes_atomic, write_json_atomic
 from pinsa.config import StationConfig, load_station
-from pinsa.errors import InputError
+from pinsa.dough import DoughParams
+from pinsa.errors import ConfigError, InputError
 from pinsa.loop import Episode, ScanRecord, run_episode
+from pinsa.station.factory import open_station
 from pinsa.strategies import StrategyContext, make_strategy
 
 EPISODE_FORMAT_VERSION = 1
@@ -109,9 +111,9 @@ def simulate_episode(
     timing: str = "paper",
     model_path: str | Path | None = None,
     on_scan: Callable[[ScanRecord, int], None] | None = None,
-    dough_model: Any = None,
+    dough_model: DoughParams | None = None,
 ) -> SimEpisode:
-    """Build the simulated station for ``seed`` and flatten its dough with a strategy.
+    """Open the station for ``seed`` (``open_station``) and flatten its dough with a strategy.
 
     The seed alone fixes the dough, every sensor noise sample and every strategy draw, so the same
     arguments give the same episode bit for bit (with ``timing="measured"`` the charged processing
@@ -122,19 +124,24 @@ def simulate_episode(
 
     Raises:
         InputError: unknown strategy or timing profile, or a missing model for nn-greedy.
+        ConfigError: the station has no ground truth to report (it is not simulated).
     """
-    from pinsa.sim.station import build_sim_station
-
     context = StrategyContext(
         workspace_m=config.board.workspace_m,
         height_threshold_m=config.task.height_threshold_m,
         model_path=Path(model_path) if model_path is not None else None,
-        dough_model=dough_model,
+        dough=dough_model if dough_model is not None else config.dough,
+        hand=config.hand,
     )
     strategy = make_strategy(strategy_name, context)
     rng = np.random.default_rng(seed)
-    station = build_sim_station(config, rng, timing=timing)
+    station = open_station(config, rng, timing=timing)
     dough = station.truth
+    if dough is None:
+        raise ConfigError(
+            "a simulated episode reports the simulator's ground truth, which this station "
+            f"(camera {config.camera.backend!r}, robot {config.robot.backend!r}) has not"
+        )
     volume_start = float(dough.volume_m3())
     with station:
         episode = run_episode(station, strategy, config, rng, on_scan=on_scan)

@@ -6,7 +6,9 @@ import numpy as np
 import pytest
 import torch
 
+from pinsa.dough.heightfield import Dough, DoughParams
 from pinsa.learning.dataset import load_dataset
+from pinsa.learning.features import FeatureSpec, features, frame_rotation
 from pinsa.learning.heatmap import (
     add_candidates,
     cell_centres,
@@ -16,15 +18,8 @@ from pinsa.learning.heatmap import (
     n_channels,
     soft_target,
 )
-from pinsa.learning.predictor import (
-    FeatureSpec,
-    Predictor,
-    build_network,
-    features,
-    frame_rotation,
-)
+from pinsa.learning.predictor import Predictor, build_network
 from pinsa.perception.measure import measure
-from pinsa.sim.dough import Dough, DoughParams
 
 SPEC = FeatureSpec()
 

@@ -10,15 +10,14 @@ import torch
 
 from pinsa.errors import InputError
 from pinsa.learning.dataset import load_dataset
-from pinsa.learning.predictor import (
+from pinsa.learning.features import (
     FeatureSpec,
-    Predictor,
-    build_network,
     decode_output,
     encode_target,
     features,
     highest_excluding,
 )
+from pinsa.learning.predictor import Predictor, build_network
 from pinsa.perception.measure import measure
 from pinsa.types import DoughCloud, Plane
 

@@ -12,18 +12,15 @@ from pinsa.config import BoardConfig, MarkerConfig, MarkersConfig, StationConfig
 from pinsa.errors import ConfigError, InputError, PerceptionError
 from pinsa.geometry import apply, invert, look_at, rotation_angle_deg
 from pinsa.perception.markers import (
-    T_world_board_from_config,
-    aruco_dictionary,
     calibrate,
     check_layout,
     detect_markers,
-    dictionary_names,
-    marker_corners_m,
-    marker_image,
     random_camera_pose,
     render_marker_scene,
     solve_pose,
 )
+from pinsa.station.aruco import aruco_dictionary, dictionary_names, marker_image
+from pinsa.station.layout import T_world_board_from_config, marker_corners_m
 from pinsa.types import Intrinsics
 
 CFG = StationConfig()

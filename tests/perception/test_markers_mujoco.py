@@ -13,12 +13,9 @@ cv2 = pytest.importorskip("cv2")
 
 from pinsa.config import BoardConfig, MarkerConfig, MarkersConfig, StationConfig  # noqa: E402
 from pinsa.geometry import look_at, rotation_angle_deg  # noqa: E402
-from pinsa.perception.markers import (  # noqa: E402
-    T_world_board_from_config,
-    calibrate,
-    marker_image,
-    marker_transform,
-)
+from pinsa.perception.markers import calibrate  # noqa: E402
+from pinsa.station.aruco import marker_image  # noqa: E402
+from pinsa.station.layout import T_world_board_from_config, marker_transform  # noqa: E402
 from pinsa.types import Intrinsics  # noqa: E402
 
 W, H, FOVY_DEG = 640, 576, 59.5

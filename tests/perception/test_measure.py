@@ -128,7 +128,7 @@ def test_footprint_hidden_by_an_oblique_view_is_completed(seed):
 
 @pytest.mark.parametrize("seed", [0, 1])
 def test_physics_doughs_before_and_after_pressing(seed):
-    dough_mod = pytest.importorskip("pinsa.sim.dough")
+    dough_mod = pytest.importorskip("pinsa.dough.heightfield")
     rng = np.random.default_rng(seed)
     dough = dough_mod.Dough.random(dough_mod.DoughParams(), rng)
     T, K = default_view()

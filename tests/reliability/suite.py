@@ -171,9 +171,8 @@ class Audit:
 
 def run_sweep_episode(spec: SweepSpec) -> SweepResult:
     """One episode on the simulated station with the spec's faults, audited."""
-    from pinsa.config import StationConfig
+    from pinsa.config import FaultConfig, StationConfig
     from pinsa.loop import run_episode
-    from pinsa.sim.faults import FaultConfig
     from pinsa.sim.station import build_sim_station
     from pinsa.strategies import StrategyContext, make_strategy
 

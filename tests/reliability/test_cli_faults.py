@@ -6,7 +6,7 @@ import json
 import tomllib
 
 from pinsa.cli import main
-from pinsa.sim.faults import FAULT_NAMES
+from pinsa.config import FAULT_NAMES
 
 
 def test_run_with_faults_logs_them_and_keeps_the_station_it_ran(tmp_path, need_gl, capsys):

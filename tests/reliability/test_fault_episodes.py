@@ -8,10 +8,9 @@ import dataclasses
 import numpy as np
 import pytest
 
-from pinsa.config import StationConfig, TaskConfig
+from pinsa.config import FaultConfig, StationConfig, TaskConfig
 from pinsa.loop import OUTCOMES, CameraPerception, FrameRejectedError, run_episode
 from pinsa.run import episode_to_dict, simulate_episode
-from pinsa.sim.faults import FaultConfig
 from pinsa.sim.station import build_sim_station
 from pinsa.strategies import StrategyContext, make_strategy
 

@@ -4,12 +4,13 @@ import cv2
 import numpy as np
 import pytest
 
-from pinsa.config import StationConfig
+from pinsa.config import DepthNoise, StationConfig
 from pinsa.errors import HardwareError
 from pinsa.geometry import apply, invert, rotation_angle_deg
 from pinsa.perception.markers import calibrate
-from pinsa.sim.camera import DepthNoise, backproject, intrinsics_of
+from pinsa.sim.camera import apply_noise, backproject, noise_sigma_m
 from pinsa.sim.station import build_sim_station
+from pinsa.station.layout import intrinsics_of
 
 
 def clean(**changes):
@@ -22,16 +23,18 @@ def clean(**changes):
 def test_depth_noise_grows_with_distance():
     noise = clean(sigma_m_at_1m=0.0015, sigma_exponent=2.0)
     rng = np.random.default_rng(0)
-    at_1m = noise.apply(np.full((200, 200), 1.0), rng)
-    at_2m = noise.apply(np.full((200, 200), 2.0), rng)
+    at_1m = apply_noise(noise, np.full((200, 200), 1.0), rng)
+    at_2m = apply_noise(noise, np.full((200, 200), 2.0), rng)
     assert float(np.std(at_1m)) == pytest.approx(0.0015, rel=0.05)
     assert float(np.std(at_2m)) == pytest.approx(0.0060, rel=0.05)
     assert abs(float(np.mean(at_1m)) - 1.0) < 1e-4
 
 
 def test_depth_is_quantised_to_millimetres():
-    out = clean(sigma_m_at_1m=0.002, quantize_m=0.001).apply(
-        np.full((50, 50), 0.9), np.random.default_rng(1)
+    out = apply_noise(
+        clean(sigma_m_at_1m=0.002, quantize_m=0.001),
+        np.full((50, 50), 0.9),
+        np.random.default_rng(1),
     )
     mm = out.astype(np.float64) * 1000.0
     np.testing.assert_allclose(mm, np.round(mm), atol=1e-3)
@@ -41,7 +44,7 @@ def test_invalid_pixels_are_zero_and_out_of_range_is_invalid():
     z = np.full((300, 300), 1.0)
     z[:10] = 0.3  # nearer than the Kinect's range
     z[-10:] = 5.0  # farther
-    out = clean(invalid_fraction=0.01).apply(z, np.random.default_rng(2))
+    out = apply_noise(clean(invalid_fraction=0.01), z, np.random.default_rng(2))
     assert np.all(out[:10] == 0) and np.all(out[-10:] == 0)
     mid = out[10:-10]
     frac = float(np.mean(mid == 0))
@@ -53,7 +56,9 @@ def test_invalid_pixels_are_zero_and_out_of_range_is_invalid():
 def test_flying_pixels_only_at_depth_edges():
     z = np.full((60, 60), 1.0)
     z[:, 30:] = 1.4
-    out = clean(flying_pixel_fraction=1.0, edge_threshold_m=0.05).apply(z, np.random.default_rng(3))
+    out = apply_noise(
+        clean(flying_pixel_fraction=1.0, edge_threshold_m=0.05), z, np.random.default_rng(3)
+    )
     mixed = (out > 1.0 + 1e-6) & (out < 1.4 - 1e-6)
     assert mixed[:, 29:31].mean() > 0.9  # the two columns that see both sides
     assert not mixed[:, :29].any() and not mixed[:, 31:].any()
@@ -62,17 +67,17 @@ def test_flying_pixels_only_at_depth_edges():
 
 def test_average_frames_reduces_noise():
     z = np.full((200, 200), 1.0)
-    one = clean(sigma_m_at_1m=0.002).apply(z, np.random.default_rng(4))
-    four = clean(sigma_m_at_1m=0.002, average_frames=4).apply(z, np.random.default_rng(4))
+    one = apply_noise(clean(sigma_m_at_1m=0.002), z, np.random.default_rng(4))
+    four = apply_noise(clean(sigma_m_at_1m=0.002, average_frames=4), z, np.random.default_rng(4))
     assert float(np.std(four)) == pytest.approx(float(np.std(one)) / 2.0, rel=0.08)
 
 
 def test_noise_is_seeded():
     z = np.linspace(0.8, 1.2, 400 * 300).reshape(300, 400)
     z[100:150, 100:150] = 0.7  # an object with edges
-    a = DepthNoise().apply(z, np.random.default_rng(7))
-    b = DepthNoise().apply(z, np.random.default_rng(7))
-    c = DepthNoise().apply(z, np.random.default_rng(8))
+    a = apply_noise(DepthNoise(), z, np.random.default_rng(7))
+    b = apply_noise(DepthNoise(), z, np.random.default_rng(7))
+    c = apply_noise(DepthNoise(), z, np.random.default_rng(8))
     np.testing.assert_array_equal(a, b)
     assert not np.array_equal(a, c)
 
@@ -151,7 +156,7 @@ def test_bare_board_depth_matches_the_plane(need_gl):
         frame = cam.capture()
     valid = mask & (frame.depth_m > 0)
     err = frame.depth_m[valid] - plane[valid]
-    expected = np.sqrt(np.mean(DepthNoise().sigma_m(plane[valid]) ** 2) + 0.001**2 / 12)
+    expected = np.sqrt(np.mean(noise_sigma_m(DepthNoise(), plane[valid]) ** 2) + 0.001**2 / 12)
     assert abs(float(np.mean(err))) < 1e-4
     assert float(np.std(err)) == pytest.approx(expected, rel=0.15)
     assert 1e-3 < expected < 2.5e-3  # ~1-2 mm at the board's ~0.9 m

@@ -4,11 +4,11 @@ import math
 import numpy as np
 import pytest
 
-from pinsa.config import StationConfig, from_table
+from pinsa.config import RobotConfig, StationConfig, from_table
 from pinsa.errors import ConfigError
 from pinsa.geometry import apply, make_transform, rot_z
 from pinsa.sim.kinematics import hand_rotation
-from pinsa.sim.robot import PROFILES, RobotConfig, table1_fit, timing_profile
+from pinsa.sim.robot import PROFILES, table1_fit, timing_profile
 from pinsa.sim.station import build_sim_station
 from pinsa.types import PressPoint
 

@@ -6,10 +6,10 @@ import numpy as np
 import pytest
 
 from pinsa.config import MarkerConfig, StationConfig
+from pinsa.dough import hand_profile
 from pinsa.errors import ConfigError, InputError
 from pinsa.geometry import apply, invert
-from pinsa.perception.markers import detect_markers, marker_corners_m
-from pinsa.sim.camera import intrinsics_of
+from pinsa.perception.markers import detect_markers
 from pinsa.sim.scene import (
     ARM_GROUP,
     HFIELD_MIN_SHOWN_M,
@@ -18,6 +18,7 @@ from pinsa.sim.scene import (
     scene_xml,
 )
 from pinsa.sim.station import SimStation, build_sim_station
+from pinsa.station.layout import intrinsics_of, marker_corners_m
 from pinsa.types import PressPoint
 
 
@@ -126,7 +127,7 @@ def test_marker_overlapping_the_dough_field_is_refused(station):
     )
     bad = cfg.replace(markers=markers)
     with pytest.raises(ConfigError, match="overlaps the dough"):
-        scene_xml(bad, cfg.dough.hand(), station.truth.x_m, station.truth.y_m)
+        scene_xml(bad, hand_profile(cfg.hand), station.truth.x_m, station.truth.y_m)
 
 
 def test_markers_render_where_their_corners_project(station, need_gl):

@@ -7,16 +7,17 @@ import dataclasses
 import numpy as np
 import pytest
 
-from pinsa.config import StationConfig, load_station, to_toml
-from pinsa.errors import ConfigError, HardwareError, InputError, PerceptionError
-from pinsa.perception.markers import calibrate, detect_markers
-from pinsa.sim.faults import (
+from pinsa.config import (
     FAULT_NAMES,
     FaultConfig,
-    FaultInjector,
+    StationConfig,
+    load_station,
     parse_faults,
-    widen_for_faults,
+    to_toml,
 )
+from pinsa.errors import ConfigError, HardwareError, InputError, PerceptionError
+from pinsa.perception.markers import calibrate, detect_markers
+from pinsa.sim.faults import FaultInjector, widen_for_faults
 from pinsa.sim.station import build_sim_station
 from pinsa.station.base import SimClock
 from pinsa.types import PressPoint

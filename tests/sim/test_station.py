@@ -4,13 +4,13 @@ import numpy as np
 import pytest
 
 from pinsa.config import StationConfig
+from pinsa.dough.heightfield import Dough
 from pinsa.geometry import invert, look_at
-from pinsa.perception.markers import T_world_board_from_config
 from pinsa.sim.camera import SimCamera
-from pinsa.sim.dough import Dough
 from pinsa.sim.robot import SimRobot
 from pinsa.sim.station import build_sim_station, safety_envelope
 from pinsa.station.base import SimClock, Station
+from pinsa.station.layout import T_world_board_from_config
 
 
 def test_build_wires_the_station_parts():

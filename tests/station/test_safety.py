@@ -4,10 +4,10 @@ import math
 import numpy as np
 import pytest
 
-from pinsa.config import StationConfig
+from pinsa.config import RobotConfig, StationConfig
 from pinsa.errors import SafetyError
 from pinsa.geometry import make_transform, rot_z
-from pinsa.sim.robot import RobotConfig, SimRobot
+from pinsa.sim.robot import SimRobot
 from pinsa.sim.station import SimStation, build_sim_station
 from pinsa.station.safety import SafetyEnvelope
 from pinsa.types import PressPoint

@@ -5,8 +5,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from pinsa.dough.heightfield import Dough, DoughParams
 from pinsa.perception import measure
-from pinsa.sim.dough import Dough, DoughParams
 from pinsa.strategies import StrategyContext, make_strategy
 from pinsa.types import DoughCloud, Plane
 

@@ -1,9 +1,9 @@
-"""``pinsa collect``: press many random doughs on the simulated station and record each press.
+"""``pinsa collect``: press many doughs on the station and record each press.
 
 ::
 
     for dough_id = 0, 1, 2, ...                  rng = default_rng([seed, dough_id])
-        station = build_sim_station(cfg, rng)     a new random dough, the same scene
+        station = open_station(cfg, rng)          simulated: a new random dough, the same scene
         calibrate from the markers, then until flat / cap / stalled:
             scan -> segment -> state              (the cloud as the camera saw it)
             press highest point (70 %) or a random footprint point (30 %), yaw along the spine
@@ -16,9 +16,11 @@ one deterministic stream: a collection killed at any moment and resumed with ``-
 with exactly the samples of an uninterrupted run, and a finished one can be extended. A kill loses
 at most the dough being pressed, never a committed one.
 
-Backends: ``station`` (the default: the MuJoCo station, its noisy depth camera, marker
-calibration and segmentation, exactly what the loop sees) and ``model`` (the dough physics alone,
-the cloud taken from the true height field's cells; no camera, for fast ablations and tests).
+Backends: ``station`` (the default: the station the station file names, opened by
+``pinsa.station.factory``, through the loop: its camera, marker calibration and segmentation,
+exactly what the loop sees; the simulated station by default) and ``model`` (the dough model of
+``pinsa.dough`` alone, the cloud taken from the true height field's cells; no camera, for fast
+ablations and tests). Both end a dough by the same rules (``pinsa.task.Task``).
 """
 
 from __future__ import annotations
@@ -38,6 +40,7 @@ import numpy as np
 
 from pinsa import __version__
 from pinsa.config import StationConfig, load_station
+from pinsa.dough import Dough
 from pinsa.errors import InputError, PerceptionError
 from pinsa.learning.dataset import (
     FORMAT_VERSION,
@@ -48,7 +51,12 @@ from pinsa.learning.dataset import (
     load_dataset,
     write_dataset,
 )
+from pinsa.loop import ScanRecord, run_episode
+from pinsa.perception.measure import measure
+from pinsa.station.factory import open_station
 from pinsa.strategies.base import Strategy, StrategyContext
+from pinsa.strategies.greedy import random_footprint_point
+from pinsa.task import Task
 from pinsa.types import DoughCloud, DoughState, Plane, PressPoint
 
 BACKENDS = ("station", "model")
@@ -159,8 +167,6 @@ class MixStrategy(Strategy):
 
     def plan(self, state: DoughState, rng: np.random.Generator) -> list[PressPoint]:
         """One press per scan, along the spine."""
-        from pinsa.strategies.greedy import random_footprint_point
-
         if rng.uniform() < self.highest_fraction:
             return [PressPoint(state.highest_xy_m, state.yaw_rad, "highest")]
         return [PressPoint(random_footprint_point(state, rng), state.yaw_rad, "random")]
@@ -195,6 +201,10 @@ class _Pressed:
         )
 
 
+#: A dough's end reason in the dataset, where it differs from the episode's outcome.
+_END_REASON = {"max_presses": "cap"}
+
+
 def dough_rng(seed: int, dough_id: int) -> np.random.Generator:
     """The generator of one dough: a function of (seed, dough_id) only."""
     return np.random.default_rng([seed, dough_id])
@@ -218,7 +228,7 @@ def _strategy(config: StationConfig, job: CollectJob) -> MixStrategy:
 def press_dough_on_station(
     config: StationConfig, job: CollectJob, dough_id: int, on_press: Callable[[], None]
 ) -> DoughRecord:
-    """Press one dough on the simulated station, through the loop, as the camera sees it.
+    """Press one dough on the station, through the loop, as the camera sees it.
 
     Args:
         config: the station.
@@ -229,19 +239,17 @@ def press_dough_on_station(
     Returns:
         The dough's record, pressed to its natural end.
     """
-    from pinsa.loop import ScanRecord, run_episode
-    from pinsa.sim.station import build_sim_station
-
     cfg = config.replace(
         task=dataclasses.replace(config.task, max_presses=job.max_presses_per_dough)
     )
     rng = dough_rng(job.seed, dough_id)
-    station = build_sim_station(cfg, rng, timing=job.timing)
-    truth: Any = station.truth
+    station = open_station(cfg, rng, timing=job.timing)
+    truth = station.truth
     true_h: list[float] = []
 
     def on_scan(record: ScanRecord, presses: int) -> None:
-        true_h.append(float(truth.height_m()))
+        # the simulator's true H, for the dataset's checks only; unknown (NaN) on hardware
+        true_h.append(float(truth.height_m()) if truth is not None else float("nan"))
         if presses:
             on_press()
 
@@ -250,7 +258,7 @@ def press_dough_on_station(
     pressed = _Pressed(
         clouds=[s.state.cloud for s in episode.scans],
         true_height_m=true_h[: len(episode.scans)],
-        end_reason="cap" if episode.outcome == "max_presses" else episode.outcome,
+        end_reason=_END_REASON.get(episode.outcome, episode.outcome),
     )
     if episode.calibration is not None:
         pressed.T_board_camera = episode.calibration.T_board_camera
@@ -266,16 +274,13 @@ def press_dough_on_station(
 def press_dough_on_model(
     config: StationConfig, job: CollectJob, dough_id: int, on_press: Callable[[], None]
 ) -> DoughRecord:
-    """Press one dough of the physics model directly; the cloud is the true height field.
+    """Press one dough of the model directly; the cloud is the true height field.
 
-    The same press choice, thresholds and stall rule as on the station, without a camera.
+    The same press choice and end rules as on the station, without a camera.
     """
-    from pinsa.perception.measure import measure
-    from pinsa.sim.dough import Dough
-
-    task = config.task
+    task = Task(dataclasses.replace(config.task, max_presses=job.max_presses_per_dough))
     rng = dough_rng(job.seed, dough_id)
-    dough = Dough.random(config.dough, rng)
+    dough = Dough.random(config.dough, rng, config.hand)
     strategy = _strategy(config, job)
     pressed = _Pressed()
     heights: list[float] = []
@@ -293,15 +298,9 @@ def press_dough_on_model(
         heights.append(state.height_m)
         if pressed.pairs:
             on_press()
-        if state.height_m <= task.height_threshold_m:
-            pressed.end_reason = "flat"
-            break
-        if len(pressed.pairs) >= job.max_presses_per_dough:
-            pressed.end_reason = "cap"
-            break
-        n = task.stall_scans
-        if len(heights) >= n and heights[-n] - heights[-1] < task.stall_min_drop_m:
-            pressed.end_reason = "stalled"
+        ended = task.outcome(heights, len(pressed.pairs))
+        if ended is not None:
+            pressed.end_reason = _END_REASON.get(ended[0], ended[0])
             break
         point = strategy.safe_plan(state, rng)[0]
         try:

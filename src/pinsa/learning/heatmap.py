@@ -36,14 +36,14 @@ the camera); on hardware it must be fitted to press data, as for the twin planne
 from __future__ import annotations
 
 from collections.abc import Sequence
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-if TYPE_CHECKING:
-    from pinsa.learning.predictor import FeatureSpec
-    from pinsa.sim.dough import DoughParams
+from pinsa.dough import Dough, DoughParams, HandParams
+from pinsa.errors import InputError
+from pinsa.learning.features import FeatureSpec, frame_rotation
 
 F32 = NDArray[np.float32]
 F64 = NDArray[np.float64]
@@ -118,6 +118,7 @@ def heatmap_inputs(
     yaw_rad: float = 0.0,
     press_xy_m: ArrayLike | None = None,
     twin_params: DoughParams | None = None,
+    twin_hand: HandParams | None = None,
 ) -> tuple[F32, tuple[float, float] | None]:
     """The network's (channels, cells, cells) input for one press.
 
@@ -130,15 +131,13 @@ def heatmap_inputs(
         yaw_rad: the press yaw (the twin's press; and the frame when ``spec.frame == "hand"``).
         press_xy_m: the board-frame press point (for the twin).
         twin_params: the twin's dough model parameters.
+        twin_hand: the twin's hand.
 
     Returns:
         The base channels (``candidate_blobs`` adds the rest), and the twin's highest point
         after the press, board frame (None without twin, or when the twin cannot make the
         press).
     """
-    from pinsa.errors import InputError
-    from pinsa.learning.predictor import frame_rotation
-
     H = np.asarray(height_matrix_m, dtype=np.float64) / spec.height_scale_m
     n = spec.cells
     offs = (np.arange(n) - n // 2) * spec.cell_m
@@ -150,13 +149,11 @@ def heatmap_inputs(
     mask = H > 0
     twin_peak: tuple[float, float] | None = None
     if spec.twin:
-        from pinsa.sim.dough import Dough
-
         if points_m is None or centroid_xy_m is None or press_xy_m is None:
             raise ValueError("heatmap_inputs: the twin channels need the points and the press")
         c = np.asarray(centroid_xy_m, dtype=np.float64)
         R = frame_rotation(spec, yaw_rad)
-        dough = Dough.from_cloud(points_m, twin_params)
+        dough = Dough.from_cloud(points_m, twin_params, twin_hand)
         before = max_map(spec, dough.h_m, dough.x_m, dough.y_m, c, R) / spec.height_scale_m
         try:
             xy = np.asarray(press_xy_m, dtype=np.float64).reshape(2)
@@ -189,8 +186,6 @@ def add_candidates(
         excluding_xy_m: board-frame highest point outside the pressed disc.
         twin_peak_xy_m: board-frame highest point of the twin after the press (or None).
     """
-    from pinsa.learning.predictor import frame_rotation
-
     R = frame_rotation(spec, yaw_rad)
     c = np.asarray(centroid_xy_m, dtype=np.float64)
 
@@ -223,7 +218,7 @@ def geometric_median(spec: FeatureSpec, probs: ArrayLike) -> F64:
     The best cell centre (exact, over all cells), then Weiszfeld steps between centres.
 
     Example:
-        >>> from pinsa.learning.predictor import FeatureSpec
+        >>> from pinsa.learning.features import FeatureSpec
         >>> spec = FeatureSpec(cells=5, cell_m=0.01)
         >>> p = np.zeros(25); p[[12, 13]] = [0.7, 0.3]  # centre cell and its +x neighbour
         >>> np.round(geometric_median(spec, p[None]), 4).tolist()

@@ -26,35 +26,34 @@ from __future__ import annotations
 
 import copy
 import dataclasses
+import json
 import sys
 import time
 from collections.abc import Callable
 from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
 
 from pinsa.atomic import write_bytes_atomic, write_json_atomic
+from pinsa.config import from_table, split_legacy_dough
+from pinsa.dough import DoughParams, HandParams
 from pinsa.errors import InputError, PerceptionError
 from pinsa.learning.dataset import PressDataset, load_dataset
-from pinsa.learning.heatmap import add_candidates, heatmap_inputs, soft_target
-from pinsa.learning.predictor import (
-    MODEL_FORMAT_VERSION,
+from pinsa.learning.features import (
     FeatureSpec,
-    Predictor,
-    build_network,
     decode_output,
     encode_target,
     features,
     highest_excluding,
     unscale_features,
 )
+from pinsa.learning.heatmap import add_candidates, heatmap_inputs, soft_target
+from pinsa.learning.predictor import MODEL_FORMAT_VERSION, Predictor, build_network
+from pinsa.perception.measure import measure
 from pinsa.types import DoughState
-
-if TYPE_CHECKING:
-    from pinsa.sim.dough import DoughParams
 
 PAPER_TEST_ERROR_M = 0.023
 #: (epochs, learning rate) of each model when the job leaves them out.
@@ -149,24 +148,26 @@ class PreparedData:
     twin_xy_m: F64 | None = None
 
 
-def twin_params_of(dataset: PressDataset) -> DoughParams:
-    """The dough model of the station the dataset was collected on (the twin's parameters).
+def twin_model_of(dataset: PressDataset) -> tuple[DoughParams, HandParams]:
+    """The dough model and hand of the station the dataset was collected on (the twin's).
+
+    A dataset collected before the hand had its own section keeps the hand in ``[dough]``.
 
     Raises:
         InputError: the dataset's station config has no readable ``dough`` section.
     """
-    import json
-
-    from pinsa.config import from_table
-    from pinsa.sim.dough import DoughParams
-
     try:
-        table = json.loads(dataset.meta.station_json)["dough"]
-    except (ValueError, KeyError, TypeError):
+        doc = json.loads(dataset.meta.station_json)
+        table, hand_table = split_legacy_dough(doc["dough"])
+        hand_table = doc.get("hand", hand_table)
+    except (ValueError, KeyError, TypeError, AttributeError):
         raise InputError(
             "the dataset's station_json has no dough section; recollect it with pinsa collect"
         ) from None
-    return from_table(DoughParams, table, "dataset station_json [dough]")
+    return (
+        from_table(DoughParams, table, "dataset station_json [dough]"),
+        from_table(HandParams, hand_table, "dataset station_json [hand]"),
+    )
 
 
 def prepare(dataset: PressDataset, spec: FeatureSpec) -> PreparedData:
@@ -180,8 +181,6 @@ def prepare(dataset: PressDataset, spec: FeatureSpec) -> PreparedData:
     Returns:
         The prepared arrays (presses whose scans cannot be measured are dropped and counted).
     """
-    from pinsa.perception.measure import measure
-
     states: dict[int, DoughState | None] = {}
 
     def state(i: int) -> DoughState | None:
@@ -193,7 +192,7 @@ def prepare(dataset: PressDataset, spec: FeatureSpec) -> PreparedData:
         return states[i]
 
     heat = spec.model == "heatmap"
-    twin_params = twin_params_of(dataset) if heat and spec.twin else None
+    twin_params, twin_hand = twin_model_of(dataset) if heat and spec.twin else (None, None)
     rows: list[int] = []
     X, Y, tgt, cen, yaw, hb = [], [], [], [], [], []
     inputs, twin_xy = [], []
@@ -215,6 +214,7 @@ def prepare(dataset: PressDataset, spec: FeatureSpec) -> PreparedData:
                 y,
                 press,
                 twin_params,
+                twin_hand,
             )
             inputs.append(inp)
             twin_xy.append(peak if peak is not None else (np.nan, np.nan))
@@ -388,7 +388,8 @@ def run_train(job: TrainJob) -> TrainResult:
         data = dataclasses.replace(data, inputs=_with_candidates(spec, data, excl_xy))
     use_prior = spec.model == "mlp" and spec.prior == "excluding"
     P = _encode_all(spec, excl_xy, data) if use_prior else np.zeros_like(data.Y)
-    twin_params = twin_params_of(dataset) if spec.model == "heatmap" and spec.twin else None
+    twin = spec.model == "heatmap" and spec.twin
+    twin_params, twin_hand = twin_model_of(dataset) if twin else (None, None)
     t_prepared = time.perf_counter()
 
     threads = torch.get_num_threads()
@@ -421,7 +422,7 @@ def run_train(job: TrainJob) -> TrainResult:
     finally:
         torch.set_num_threads(threads)
     t_trained = time.perf_counter()
-    predictor = Predictor(network, spec, twin_params=twin_params)
+    predictor = Predictor(network, spec, twin_params=twin_params, twin_hand=twin_hand)
 
     test_err = _errors(_predict_xy(spec, predictor, data, P, test), data.target_xy_m[test])
     train_err = _errors(_predict_xy(spec, predictor, data, P, train), data.target_xy_m[train])

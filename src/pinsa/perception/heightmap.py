@@ -32,10 +32,10 @@ from typing import Literal
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
-from scipy import ndimage
 from scipy.interpolate import LinearNDInterpolator
 from scipy.spatial import Delaunay, QhullError
 
+from pinsa.dough.grid import bin_heights
 from pinsa.errors import InputError, PerceptionError
 
 F64 = NDArray[np.float64]
@@ -89,28 +89,6 @@ def _check(
     if c.shape != (2,) or not np.all(np.isfinite(c)):
         raise InputError(f"height_map: center_xy_m must be two finite numbers, got {c.tolist()}")
     return pts.astype(np.float64, copy=False), (float(c[0]), float(c[1]))
-
-
-def _bin(pts: F64, lo: tuple[float, float], n: int, cell_m: float) -> F64:
-    col = np.floor((pts[:, 0] - lo[0]) / cell_m)
-    row = np.floor((pts[:, 1] - lo[1]) / cell_m)
-    inside = (col >= 0) & (col < n) & (row >= 0) & (row < n)
-    flat = (row[inside] * n + col[inside]).astype(np.intp)
-    counts = np.bincount(flat, minlength=n * n).reshape(n, n)
-    sums = np.bincount(flat, weights=pts[inside, 2], minlength=n * n).reshape(n, n)
-    occupied = counts > 0
-    out = np.zeros((n, n))
-    out[occupied] = sums[occupied] / counts[occupied]
-    if not occupied.any():
-        return out
-    padded = np.pad(occupied, 1)
-    closed = ndimage.binary_closing(padded, structure=np.ones((3, 3), dtype=bool))
-    to_fill = ndimage.binary_fill_holes(closed)[1:-1, 1:-1] & ~occupied
-    if to_fill.any():
-        # Indices of the nearest occupied cell for every cell (EDT of the empty mask).
-        _, (ri, ci) = ndimage.distance_transform_edt(~occupied, return_indices=True)
-        out[to_fill] = out[ri[to_fill], ci[to_fill]]
-    return out
 
 
 def _delaunay(pts: F64, lo: tuple[float, float], n: int, cell_m: float, fine_m: float) -> F64:
@@ -180,7 +158,7 @@ def height_map(
         return np.zeros((n, n))
     if method == "delaunay":
         return _delaunay(pts, lo, n, cell_m, fine_m)
-    return _bin(pts, lo, n, cell_m)
+    return bin_heights(pts, (cx, cy), n, cell_m)
 
 
 def press_height_map(points_m: ArrayLike, press_xy_m: ArrayLike, method: Method = "bin") -> F64:

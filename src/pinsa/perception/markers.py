@@ -7,18 +7,8 @@ expressed in the world frame and the camera pose comes from a single ``cv2.solve
 them. The two markers are far apart (~0.7 m), which constrains the camera pose better than the
 8-10 cm of a single marker: about 2x smaller median error in ``benchmarks/bench_markers.py``.
 
-Marker geometry and texture convention (the scene must texture the markers this way):
-
-- A marker's local frame has its origin at the marker centre, ``+x`` along its yaw direction in
-  the parent frame, ``+z`` up (the board's / world's ``+z``), ``+y = z × x``.
-- The marker image from ``marker_image`` is laid on that plane with image columns (``+u``, to the
-  right) along the marker's ``+x`` and image "up" (``-v``, towards row 0) along ``+y``. Seen from
-  above (looking down ``-z``) with ``+x`` to the right the marker therefore reads exactly as the
-  printed image, not mirrored.
-- ``marker_corners_m`` returns the black square's corners in OpenCV's ArucoDetector order: image
-  top-left ``(-s/2, +s/2)``, top-right ``(+s/2, +s/2)``, bottom-right ``(+s/2, -s/2)``, bottom-left
-  ``(-s/2, -s/2)`` in marker-local xy, then rotated and offset into the parent frame. This is also
-  the order ``cv2.SOLVEPNP_IPPE_SQUARE`` wants.
+The marker geometry and texture convention is the station layout's (``pinsa.station.layout``);
+the markers' images come from ``pinsa.station.aruco``.
 
 Example:
     >>> from pinsa.config import StationConfig
@@ -46,9 +36,18 @@ import cv2
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from pinsa.config import BoardConfig, MarkerConfig, MarkersConfig
-from pinsa.errors import ConfigError, InputError, PerceptionError
+from pinsa.errors import InputError, PerceptionError
 from pinsa.geometry import apply, check_transform, invert, look_at, make_transform, rot_z
+from pinsa.station.aruco import aruco_dictionary, marker_image
+from pinsa.station.layout import (
+    BoardConfig,
+    MarkersConfig,
+    T_world_board_from_config,
+    marker_corners_m,
+    marker_local_corners,
+    marker_transform,
+    marker_world_corners,
+)
 from pinsa.types import Calibration, Intrinsics
 
 log = logging.getLogger(__name__)
@@ -64,136 +63,6 @@ _MISSING_MSG = (
     "no ArUco marker {ids} found in the calibration image; check lighting and that markers "
     "{a} and {b} are in view"
 )
-
-
-# --------------------------------------------------------------------------------------------
-# Dictionaries and marker geometry
-# --------------------------------------------------------------------------------------------
-
-
-def dictionary_names() -> list[str]:
-    """The predefined ArUco dictionary names this OpenCV build knows, e.g. ``DICT_4X4_50``."""
-    return sorted(n for n in dir(cv2.aruco) if n.startswith("DICT_"))
-
-
-def aruco_dictionary(name: str) -> cv2.aruco.Dictionary:
-    """Look up a predefined ArUco dictionary by its OpenCV name.
-
-    Args:
-        name: e.g. ``"DICT_4X4_50"`` (the ``[markers] dictionary`` of the station file).
-
-    Raises:
-        ConfigError: the name is not a predefined dictionary; the message lists the known ones.
-    """
-    names = dictionary_names()
-    if not isinstance(name, str) or name not in names:
-        raise ConfigError(
-            f"[markers] dictionary {name!r} is not an OpenCV ArUco dictionary; "
-            f"known names: {', '.join(names)}"
-        )
-    return cv2.aruco.getPredefinedDictionary(getattr(cv2.aruco, name))
-
-
-def _check_id(dic: cv2.aruco.Dictionary, dictionary: str, marker_id: int) -> None:
-    n = int(dic.bytesList.shape[0])
-    if not (0 <= int(marker_id) < n):
-        raise ConfigError(
-            f"[markers] marker id {marker_id} is not in {dictionary} (ids 0..{n - 1}); "
-            "choose a smaller id or a larger dictionary"
-        )
-
-
-def marker_image(
-    dictionary: str,
-    marker_id: int,
-    pixels: int,
-    border_bits: int = 1,
-    quiet_zone_px: int | None = None,
-) -> NDArray[np.uint8]:
-    """The marker's printable image: black square with its code, inside a white quiet zone.
-
-    The black square (outer edge of the black border) is ``pixels`` wide and corresponds to the
-    marker's physical ``size_m``; around it is a white margin of ``quiet_zone_px`` on every side,
-    which the detector needs to find the square against a darker board or table. The returned
-    image is therefore ``pixels + 2 * quiet_zone_px`` square, and a texture made from it must span
-    ``size_m * image.shape[0] / pixels`` metres, centred on the marker centre, oriented as the
-    module docstring says (image ``+u`` along marker ``+x``, image up along ``+y``): row 0 is the
-    top of the image and lies towards the marker's ``+y``. In MuJoCo 4.0.1 this is what a
-    ``type="2d"`` texture (file or ``MjSpec`` array, rows as returned) on a ``plane`` geom of
-    half-size ``size_m * image.shape[0] / pixels / 2`` does with no flip, the geom's frame being
-    the marker frame (``tests/perception/test_markers_mujoco.py`` checks it).
-
-    Args:
-        dictionary: predefined dictionary name, e.g. ``"DICT_4X4_50"``.
-        marker_id: id within the dictionary.
-        pixels: side of the black square in pixels; a multiple of ``bits + 2 * border_bits``
-            (6 for 4x4 with a 1-bit border) gives equal cells.
-        border_bits: width of the black border in cells (the detector expects 1).
-        quiet_zone_px: width of the white margin; ``None`` gives one cell, ``pixels`` divided by
-            the number of cells, rounded up. Keep it at least half a cell: the edge refinement
-            of ``detect_markers`` reads half a cell outside the black square.
-
-    Returns:
-        (N, N) uint8 image, 0 = black, 255 = white.
-
-    Raises:
-        ConfigError: unknown dictionary or an id outside it.
-        InputError: ``pixels``, ``border_bits`` or ``quiet_zone_px`` out of range.
-
-    Example:
-        >>> img = marker_image("DICT_4X4_50", 0, 60)
-        >>> img.shape, int(img[0, 0]), int(img[10, 10])
-        ((80, 80), 255, 0)
-    """
-    dic = aruco_dictionary(dictionary)
-    _check_id(dic, dictionary, marker_id)
-    if border_bits < 1:
-        raise InputError(f"marker_image: border_bits must be >= 1, got {border_bits}")
-    cells = int(dic.markerSize) + 2 * border_bits
-    if pixels < cells:
-        raise InputError(f"marker_image: pixels must be >= {cells} (one per cell), got {pixels}")
-    q = -(-pixels // cells) if quiet_zone_px is None else int(quiet_zone_px)
-    if q < 0:
-        raise InputError(f"marker_image: quiet_zone_px must be >= 0, got {quiet_zone_px}")
-    square = cv2.aruco.generateImageMarker(dic, int(marker_id), int(pixels), borderBits=border_bits)
-    out = np.full((pixels + 2 * q, pixels + 2 * q), 255, dtype=np.uint8)
-    out[q : q + pixels, q : q + pixels] = square
-    return out
-
-
-def marker_transform(marker: MarkerConfig) -> F64:
-    """``T_parent_marker``: the marker's local frame (see module docstring) in its parent frame."""
-    return make_transform(rot_z(np.radians(marker.yaw_deg)), marker.center_m)
-
-
-def marker_corners_m(marker: MarkerConfig) -> F64:
-    """The black square's 3D corners in the marker's parent frame, in ArucoDetector order.
-
-    Order: top-left, top-right, bottom-right, bottom-left of the marker image, i.e. marker-local
-    ``(-s/2, +s/2)``, ``(+s/2, +s/2)``, ``(+s/2, -s/2)``, ``(-s/2, -s/2)`` at z = 0.
-
-    Args:
-        marker: the marker's id, size and pose in its parent frame (board or world).
-
-    Returns:
-        (4, 3) corners in metres.
-
-    Example:
-        >>> m = MarkerConfig(id=0, size_m=0.1, center_m=(0.0, 0.0, 0.0))
-        >>> marker_corners_m(m)[0].tolist()
-        [-0.05, 0.05, 0.0]
-    """
-    return apply(marker_transform(marker), _local_corners(marker.size_m))
-
-
-def _local_corners(size_m: float) -> F64:
-    h = size_m / 2.0
-    return np.array([[-h, h, 0.0], [h, h, 0.0], [h, -h, 0.0], [-h, -h, 0.0]])
-
-
-def T_world_board_from_config(board: BoardConfig) -> F64:
-    """The station layout ``T_world_board``: the board origin and yaw in the robot base frame."""
-    return make_transform(rot_z(np.radians(board.yaw_deg)), board.origin_world_m)
 
 
 # --------------------------------------------------------------------------------------------
@@ -448,14 +317,6 @@ def _check_image(image: NDArray[np.uint8], intrinsics: Intrinsics, where: str) -
         )
 
 
-def _world_corners(markers: MarkersConfig, T_world_board: F64) -> dict[int, F64]:
-    """Each marker's corners in the world frame (board marker through the station layout)."""
-    return {
-        markers.board.id: apply(T_world_board, marker_corners_m(markers.board)),
-        markers.base.id: marker_corners_m(markers.base),
-    }
-
-
 @dataclass(frozen=True, eq=False)
 class LayoutCheck:
     """Whether the board still lies where the station file says, from per-marker solves.
@@ -528,7 +389,7 @@ def layout_from_corners(
     if missing:
         raise _missing_error(markers, missing, " (the layout check needs both)")
     T_cam_boardmarker, _ = solve_pose(
-        _local_corners(markers.board.size_m), corners[markers.board.id], intrinsics
+        marker_local_corners(markers.board.size_m), corners[markers.board.id], intrinsics
     )
     T_cam_world, _ = solve_pose(
         marker_corners_m(markers.base), corners[markers.base.id], intrinsics
@@ -542,7 +403,7 @@ def layout_from_corners(
     yaw = (yaw + 180.0) % 360.0 - 180.0
     tilt = float(np.degrees(np.arccos(np.clip(T_world_board[2, 2], -1.0, 1.0))))
 
-    world = _world_corners(markers, T_cfg)
+    world = marker_world_corners(markers, T_cfg)
     ids = (markers.board.id, markers.base.id)
     T_cam_world_joint, _ = solve_pose(
         np.vstack([world[i] for i in ids]), np.vstack([corners[i] for i in ids]), intrinsics
@@ -605,7 +466,7 @@ def calibrate_from_corners(
     """
     T_world_board = T_world_board_from_config(board)
     T_board_world = invert(T_world_board)
-    world = _world_corners(markers, T_world_board)
+    world = marker_world_corners(markers, T_world_board)
     ids = sorted(i for i in world if i in corners)
     if not ids:
         raise _missing_error(markers, [markers.board.id, markers.base.id])
@@ -899,7 +760,7 @@ def random_camera_pose(
     parents = ((markers.board, T_world_board), (markers.base, np.eye(4)))
     # The quiet zone (one cell) widens each marker by 2/6 for 4x4 markers; 1.5x covers any.
     outline = np.vstack(
-        [apply(T @ marker_transform(m), _local_corners(1.5 * m.size_m)) for m, T in parents]
+        [apply(T @ marker_transform(m), marker_local_corners(1.5 * m.size_m)) for m, T in parents]
     )
     mid = np.mean([apply(T, np.asarray(m.center_m)) for m, T in parents], axis=0)
     for _ in range(max_tries):

@@ -22,111 +22,64 @@ back-projected with the intrinsics, 0 where invalid.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+import functools
+import os
 
+import mujoco
 import numpy as np
 from numpy.typing import NDArray
 from scipy.ndimage import maximum_filter, minimum_filter
 
-from pinsa.config import CameraConfig
+from pinsa.config import DepthNoise
 from pinsa.errors import HardwareError
+from pinsa.geometry import apply, invert
 from pinsa.sim.faults import FaultInjector
+from pinsa.sim.scene import SimScene
 from pinsa.station.base import Camera, SimClock
+from pinsa.station.layout import CameraConfig, intrinsics_of, marker_corners_m
 from pinsa.types import Frame, Intrinsics
 
 F32 = NDArray[np.float32]
 
 
-@dataclass(frozen=True)
-class DepthNoise:
-    """Noise of the simulated depth camera (station file section ``[noise]``).
+def noise_sigma_m(noise: DepthNoise, depth_m: NDArray[np.floating]) -> NDArray[np.float64]:
+    """Depth noise standard deviation at each depth."""
+    return noise.sigma_m_at_1m * np.power(np.asarray(depth_m, dtype=float), noise.sigma_exponent)
 
-    Attributes:
-        sigma_m_at_1m: depth noise standard deviation at 1 m.
-        sigma_exponent: how sigma grows with depth, ``sigma ~ z ** sigma_exponent``.
-        quantize_m: depth quantum (Kinect: 1 mm); 0 keeps the rendered float depth.
-        invalid_fraction: fraction of pixels randomly reported invalid (depth 0).
-        flying_pixel_fraction: fraction of depth-edge pixels given a mixed depth.
-        edge_threshold_m: a 3x3 neighbourhood spanning more depth than this is a depth edge.
-        min_range_m: nearer returns are invalid (NFOV unbinned: 0.5 m).
-        max_range_m: farther returns are invalid (NFOV unbinned: 3.86 m).
-        average_frames: noisy frames averaged per capture.
-        ir_sigma: Gaussian noise of the IR image, grey levels.
+
+def apply_noise(noise: DepthNoise, depth_m: NDArray[np.floating], rng: np.random.Generator) -> F32:
+    """Turn one exact depth image into what the sensor reports (see module docstring).
+
+    Args:
+        noise: the ``[noise]`` section.
+        depth_m: (H, W) exact z-depth, metres (any value outside the range is invalid).
+        rng: the camera's generator.
+
+    Returns:
+        (H, W) float32 depth, 0 where invalid.
     """
-
-    sigma_m_at_1m: float = 0.0015
-    sigma_exponent: float = 2.0
-    quantize_m: float = 0.001
-    invalid_fraction: float = 0.001
-    flying_pixel_fraction: float = 0.5
-    edge_threshold_m: float = 0.03
-    min_range_m: float = 0.5
-    max_range_m: float = 3.86
-    average_frames: int = 1
-    ir_sigma: float = 1.5
-
-    def validate(self) -> None:
-        """Check the values are physically meaningful."""
-        if self.sigma_m_at_1m < 0 or self.quantize_m < 0 or self.ir_sigma < 0:
-            raise ValueError("sigma_m_at_1m, quantize_m and ir_sigma must be >= 0")
-        if not (0.0 <= self.invalid_fraction < 1.0 and 0.0 <= self.flying_pixel_fraction <= 1.0):
-            raise ValueError(
-                "invalid_fraction must be in [0, 1) and flying_pixel_fraction in [0, 1]"
-            )
-        if self.edge_threshold_m <= 0:
-            raise ValueError("edge_threshold_m must be > 0")
-        if not (0.0 <= self.min_range_m < self.max_range_m):
-            raise ValueError("need 0 <= min_range_m < max_range_m")
-        if self.average_frames < 1:
-            raise ValueError("average_frames must be >= 1")
-
-    @staticmethod
-    def none() -> DepthNoise:
-        """An ideal sensor: exact depth, no invalid or flying pixels (tests, references)."""
-        return DepthNoise(
-            sigma_m_at_1m=0.0,
-            quantize_m=0.0,
-            invalid_fraction=0.0,
-            flying_pixel_fraction=0.0,
-            ir_sigma=0.0,
-        )
-
-    def sigma_m(self, depth_m: NDArray[np.floating]) -> NDArray[np.float64]:
-        """Depth noise standard deviation at each depth."""
-        return self.sigma_m_at_1m * np.power(np.asarray(depth_m, dtype=float), self.sigma_exponent)
-
-    def apply(self, depth_m: NDArray[np.floating], rng: np.random.Generator) -> F32:
-        """Turn one exact depth image into what the sensor reports (see module docstring).
-
-        Args:
-            depth_m: (H, W) exact z-depth, metres (any value outside the range is invalid).
-            rng: the camera's generator.
-
-        Returns:
-            (H, W) float32 depth, 0 where invalid.
-        """
-        z = np.asarray(depth_m, dtype=float)
-        in_range = (z >= self.min_range_m) & (z <= self.max_range_m)
-        near, far, edge = _edges(z, in_range, self.edge_threshold_m)
-        edge_idx = np.flatnonzero(edge)
-        total = np.zeros_like(z)
-        count = np.zeros(z.shape, dtype=np.int32)
-        for _ in range(self.average_frames):
-            zk = z + self.sigma_m(z) * rng.standard_normal(z.shape)
-            if self.flying_pixel_fraction > 0 and len(edge_idx):
-                fly = edge_idx[rng.random(len(edge_idx)) < self.flying_pixel_fraction]
-                mix = rng.random(len(fly))
-                flat = zk.reshape(-1)
-                flat[fly] = near.flat[fly] + mix * (far.flat[fly] - near.flat[fly])
-            if self.quantize_m > 0:
-                zk = np.round(zk / self.quantize_m) * self.quantize_m
-            ok = (zk >= self.min_range_m) & (zk <= self.max_range_m) & in_range
-            if self.invalid_fraction > 0:
-                ok &= rng.random(z.shape) >= self.invalid_fraction
-            total += np.where(ok, zk, 0.0)
-            count += ok
-        out = np.where(count > 0, total / np.maximum(count, 1), 0.0)
-        return out.astype(np.float32)
+    z = np.asarray(depth_m, dtype=float)
+    in_range = (z >= noise.min_range_m) & (z <= noise.max_range_m)
+    near, far, edge = _edges(z, in_range, noise.edge_threshold_m)
+    edge_idx = np.flatnonzero(edge)
+    total = np.zeros_like(z)
+    count = np.zeros(z.shape, dtype=np.int32)
+    for _ in range(noise.average_frames):
+        zk = z + noise_sigma_m(noise, z) * rng.standard_normal(z.shape)
+        if noise.flying_pixel_fraction > 0 and len(edge_idx):
+            fly = edge_idx[rng.random(len(edge_idx)) < noise.flying_pixel_fraction]
+            mix = rng.random(len(fly))
+            flat = zk.reshape(-1)
+            flat[fly] = near.flat[fly] + mix * (far.flat[fly] - near.flat[fly])
+        if noise.quantize_m > 0:
+            zk = np.round(zk / noise.quantize_m) * noise.quantize_m
+        ok = (zk >= noise.min_range_m) & (zk <= noise.max_range_m) & in_range
+        if noise.invalid_fraction > 0:
+            ok &= rng.random(z.shape) >= noise.invalid_fraction
+        total += np.where(ok, zk, 0.0)
+        count += ok
+    out = np.where(count > 0, total / np.maximum(count, 1), 0.0)
+    return out.astype(np.float32)
 
 
 def _edges(
@@ -154,11 +107,6 @@ def backproject(depth_m: NDArray[np.floating], intrinsics: Intrinsics) -> F32:
     return pts
 
 
-def intrinsics_of(cam: CameraConfig) -> Intrinsics:
-    """The ``Intrinsics`` of a ``[camera]`` section."""
-    return Intrinsics(cam.width, cam.height, cam.fx, cam.fy, cam.cx, cam.cy)
-
-
 class SimCamera(Camera):
     """The depth camera of the simulated station, rendering a ``SimScene``.
 
@@ -174,7 +122,7 @@ class SimCamera(Camera):
 
     def __init__(
         self,
-        scene: object,
+        scene: SimScene,
         camera: CameraConfig,
         noise: DepthNoise,
         clock: SimClock,
@@ -182,10 +130,6 @@ class SimCamera(Camera):
         faults: FaultInjector | None = None,
     ) -> None:
         super().__init__()
-        from pinsa.sim.scene import SimScene
-
-        if not isinstance(scene, SimScene):
-            raise TypeError("SimCamera needs a pinsa.sim.scene.SimScene")
         self.scene = scene
         self.camera_cfg = camera
         self.noise = noise
@@ -193,14 +137,10 @@ class SimCamera(Camera):
         self.rng = rng
         self.faults = faults
         self.intrinsics = intrinsics_of(camera)
-        self._renderer: object | None = None
+        self._renderer: mujoco.Renderer | None = None
         self._uploaded_version = -1
 
     def _connect(self) -> None:
-        import os
-
-        import mujoco
-
         try:
             self._renderer = mujoco.Renderer(
                 self.scene.model, height=self.camera_cfg.height, width=self.camera_cfg.width
@@ -219,12 +159,10 @@ class SimCamera(Camera):
         r = self._renderer
         self._renderer = None
         if r is not None:
-            r.close()  # type: ignore[attr-defined]
+            r.close()
 
     def _sync_hfield(self) -> None:
         """Upload the dough hfield to the GL context when the scene rewrote it."""
-        import mujoco
-
         if self._uploaded_version == self.scene.hfield_version:
             return
         r = self._renderer
@@ -248,11 +186,11 @@ class SimCamera(Camera):
         if r is None:
             raise HardwareError("SimCamera: render before connect()")
         self._sync_hfield()
-        r.update_scene(self.scene.data, camera=self.scene.camera_id)  # type: ignore[attr-defined]
-        r.enable_depth_rendering()  # type: ignore[attr-defined]
-        depth = np.array(r.render(), dtype=np.float32)  # type: ignore[attr-defined]
-        r.disable_depth_rendering()  # type: ignore[attr-defined]
-        rgb = np.array(r.render(), dtype=np.uint8)  # type: ignore[attr-defined]
+        r.update_scene(self.scene.data, camera=self.scene.camera_id)
+        r.enable_depth_rendering()
+        depth = np.array(r.render(), dtype=np.float32)
+        r.disable_depth_rendering()
+        rgb = np.array(r.render(), dtype=np.uint8)
         return depth, rgb
 
     def _capture(self, timeout_s: float) -> Frame:
@@ -261,7 +199,7 @@ class SimCamera(Camera):
         if self.faults is not None:
             self.faults.capture_timeout(timeout_s)
         depth_true, rgb = self.render_exact()
-        depth = self.noise.apply(depth_true, self.rng)
+        depth = apply_noise(self.noise, depth_true, self.rng)
         grey = cv2.cvtColor(rgb, cv2.COLOR_RGB2GRAY).astype(np.float64)
         if self.noise.ir_sigma > 0:
             grey += self.noise.ir_sigma * self.rng.standard_normal(grey.shape)
@@ -269,7 +207,9 @@ class SimCamera(Camera):
         if self.faults is not None:
             # after the sensor's own noise, from the injector's generator: the camera's stream
             # is the same with or without faults
-            depth, empty = self.faults.corrupt_depth(depth, self.noise.sigma_m)
+            depth, empty = self.faults.corrupt_depth(
+                depth, functools.partial(noise_sigma_m, self.noise)
+            )
             image = self.faults.corrupt_image(image, empty, self.markers_px)
         self.clock.advance(self.noise.average_frames / self.camera_cfg.fps)
         return Frame(
@@ -282,9 +222,6 @@ class SimCamera(Camera):
 
     def markers_px(self) -> list[tuple[str, NDArray[np.float64]]]:
         """The board and base markers' black squares in the image, true poses, (4, 2) pixels."""
-        from pinsa.geometry import apply, invert
-        from pinsa.perception.markers import marker_corners_m
-
         mk = self.scene.cfg.markers
         T_camera_world = invert(self.scene.T_world_camera)
         out = []

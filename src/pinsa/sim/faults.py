@@ -43,28 +43,16 @@ import dataclasses
 import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
-from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
 
+from pinsa.config import FaultConfig
+from pinsa.dough import Dough, DoughParams
 from pinsa.errors import HardwareError, InputError
+from pinsa.station.base import SimClock
 
 F64 = NDArray[np.float64]
-
-#: The fault rates, in the order the module docstring lists them.
-FAULT_NAMES = (
-    "camera_timeout",
-    "empty_frame",
-    "partial_frame",
-    "noise_burst",
-    "marker_hidden",
-    "press_stop",
-    "motion_timeout",
-    "dough_pushed",
-)
-#: What a fault looks like, besides its rate.
-FAULT_PARAMETERS = ("partial_frame_area", "noise_burst_factor", "dough_pushed_out_m")
 
 #: Uniforms drawn per capture (timeout, empty, partial, burst, two markers) and per press
 #: (stop, timeout, push).
@@ -74,94 +62,6 @@ _PRESS_DRAWS = 3
 FLOUR_GREY = 235
 #: A hidden marker's cover is this much larger than the black square (it hides the quiet zone).
 COVER_SCALE = 1.5
-
-
-@dataclass(frozen=True)
-class FaultConfig:
-    """Fault rates and shapes (station file section ``[faults]``; all 0: a healthy station).
-
-    Attributes:
-        camera_timeout: probability that a capture times out.
-        empty_frame: probability that a frame comes back with no valid depth and a black image.
-        partial_frame: probability that a rectangle of the frame comes back invalid.
-        noise_burst: probability of a frame with extra depth noise.
-        marker_hidden: probability, per capture and marker, that a marker is covered.
-        press_stop: probability that a press ends in a protective stop before contact.
-        motion_timeout: probability that a press ends in a motion timeout.
-        dough_pushed: probability that a press pushes the dough partly out of the ROI.
-        partial_frame_area: share of the image a partial frame loses, in (0, 1].
-        noise_burst_factor: depth noise of a burst, in multiples of the sensor's own (>= 1).
-        dough_pushed_out_m: how far a pushed dough reaches past the ROI's edge.
-    """
-
-    camera_timeout: float = 0.0
-    empty_frame: float = 0.0
-    partial_frame: float = 0.0
-    noise_burst: float = 0.0
-    marker_hidden: float = 0.0
-    press_stop: float = 0.0
-    motion_timeout: float = 0.0
-    dough_pushed: float = 0.0
-    partial_frame_area: float = 0.3
-    noise_burst_factor: float = 10.0
-    dough_pushed_out_m: float = 0.01
-
-    def validate(self) -> None:
-        """Check rates are probabilities and the shapes are possible."""
-        for name in FAULT_NAMES:
-            rate = getattr(self, name)
-            if not 0.0 <= rate <= 1.0:
-                raise ValueError(f"{name} = {rate} is a probability and must be in [0, 1]")
-        if not 0.0 < self.partial_frame_area <= 1.0:
-            raise ValueError("partial_frame_area must be in (0, 1]")
-        if not 1.0 <= self.noise_burst_factor <= 1000.0:
-            raise ValueError("noise_burst_factor must be in [1, 1000]")
-        if not 0.0 < self.dough_pushed_out_m <= 0.05:
-            raise ValueError("dough_pushed_out_m must be in (0, 0.05] m")
-
-    @property
-    def active(self) -> tuple[str, ...]:
-        """The faults whose rate is above 0."""
-        return tuple(n for n in FAULT_NAMES if getattr(self, n) > 0.0)
-
-
-def parse_faults(spec: str, base: FaultConfig | None = None) -> FaultConfig:
-    """Read a ``--faults`` spec such as ``camera_timeout=0.1,empty_frame=0.05,marker_hidden=1``.
-
-    Args:
-        spec: comma-separated ``name=value`` pairs; names are fault rates or fault parameters.
-        base: the faults the spec changes (default: none at all).
-
-    Returns:
-        The validated faults.
-
-    Raises:
-        InputError: an unknown name, a value that is not a number, or one out of range; the
-            message lists the known names.
-    """
-    known = f"known faults: {', '.join(FAULT_NAMES)}; parameters: {', '.join(FAULT_PARAMETERS)}"
-    values: dict[str, float] = {}
-    for item in (s.strip() for s in spec.split(",")):
-        if not item:
-            continue
-        name, sep, text = (s.strip() for s in item.partition("="))
-        if not sep:
-            raise InputError(f"--faults {spec!r}: {item!r} is not name=value; {known}")
-        if name not in FAULT_NAMES + FAULT_PARAMETERS:
-            raise InputError(f"--faults {spec!r}: unknown fault {name!r}; {known}")
-        try:
-            value = float(text)
-        except ValueError:
-            raise InputError(f"--faults {spec!r}: {name} = {text!r} is not a number") from None
-        if not math.isfinite(value):
-            raise InputError(f"--faults {spec!r}: {name} = {text!r} is not a finite number")
-        values[name] = value
-    faults = dataclasses.replace(base or FaultConfig(), **values)
-    try:
-        faults.validate()
-    except ValueError as exc:
-        raise InputError(f"--faults {spec!r}: {exc}") from None
-    return faults
 
 
 @dataclass(frozen=True)
@@ -199,7 +99,7 @@ class FaultInjector:
         clock: the station clock (``now_s`` for the record; a timeout advances it).
     """
 
-    def __init__(self, config: FaultConfig, rng: np.random.Generator, clock: object) -> None:
+    def __init__(self, config: FaultConfig, rng: np.random.Generator, clock: SimClock) -> None:
         self.config = config
         self._whether, self._how = rng.spawn(2)
         self.clock = clock
@@ -211,7 +111,7 @@ class FaultInjector:
         self._press_u = np.ones(_PRESS_DRAWS)
 
     def _now(self) -> float:
-        return float(self.clock.now_s())  # type: ignore[attr-defined]
+        return float(self.clock.now_s())
 
     def _record(self, name: str, detail: str) -> None:
         self.events.append(InjectedFault(self._now(), name, detail))
@@ -230,7 +130,7 @@ class FaultInjector:
         self._capture_u = self._whether.random(_CAPTURE_DRAWS)
         (fire,) = self._fire(("camera_timeout",), self._capture_u[:1])
         if fire:
-            self.clock.advance(timeout_s)  # type: ignore[attr-defined]
+            self.clock.advance(timeout_s)
             self._record("camera_timeout", f"no frame within {timeout_s:.1f} s")
             raise HardwareError(f"camera: no frame within {timeout_s:.1f} s (timeout)")
 
@@ -340,7 +240,7 @@ class FaultInjector:
         """Log a press stop the robot applied."""
         self._record(stop.name, where)
 
-    def push_dough(self, dough: Any, roi_m: tuple[float, ...]) -> tuple[F64, str] | None:
+    def push_dough(self, dough: Dough, roi_m: tuple[float, ...]) -> tuple[F64, str] | None:
         """Maybe slide the dough along y until it reaches ``dough_pushed_out_m`` past the ROI.
 
         Only y: the simulated grid is widened past the ROI in y alone (``widen_for_faults``),
@@ -382,8 +282,8 @@ class FaultInjector:
 
 
 def widen_for_faults(
-    dough: object, faults: FaultConfig, roi_m: tuple[float, ...], board_half_y_m: float
-) -> object:
+    dough: DoughParams, faults: FaultConfig, roi_m: tuple[float, ...], board_half_y_m: float
+) -> DoughParams:
     """The ``[dough]`` parameters with a grid wide enough in y for a push past the ROI.
 
     The default grid ends 2 cm inside the ROI, so a dough could never leave the camera's crop;
@@ -395,8 +295,8 @@ def widen_for_faults(
     """
     if faults.dough_pushed <= 0.0:
         return dough
-    x0, x1, y0, y1 = dough.grid_extent_m  # type: ignore[attr-defined]
-    cell = dough.cell_m  # type: ignore[attr-defined]
+    x0, x1, y0, y1 = dough.grid_extent_m
+    cell = dough.cell_m
     need = max(-roi_m[2], roi_m[3]) + faults.dough_pushed_out_m + 0.01
     if max(-y0, y1) >= need:
         return dough
@@ -407,6 +307,6 @@ def widen_for_faults(
             f"dough grid reaching {need:.3f} m; lower dough_pushed_out_m or narrow [perception] "
             "roi_m"
         )
-    wide: Any = dataclasses.replace(dough, grid_extent_m=(x0, x1, -half, half))  # type: ignore[type-var]
+    wide = dataclasses.replace(dough, grid_extent_m=(x0, x1, -half, half))
     wide.validate()
     return wide

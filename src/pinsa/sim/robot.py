@@ -36,19 +36,20 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
-from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
 from ruckig import InputParameter, Result, Ruckig, Trajectory
 
+from pinsa.config import RobotConfig
+from pinsa.dough import Dough
 from pinsa.errors import ConfigError, InputError, SafetyError
 from pinsa.geometry import apply, invert
-from pinsa.perception.markers import T_world_board_from_config
 from pinsa.sim.faults import FaultInjector, PressStop
 from pinsa.sim.kinematics import Kinematics, hand_rotation
-from pinsa.sim.scene import JOINT_LIMITS_DEG
+from pinsa.sim.scene import SimScene
 from pinsa.station.base import Robot, SimClock
+from pinsa.station.layout import T_world_board_from_config
 from pinsa.station.safety import SafetyEnvelope
 from pinsa.types import MotionResult, PressPoint, PressResult
 
@@ -71,98 +72,6 @@ def table1_fit() -> tuple[float, float]:
     rows = np.array(TABLE1_ROWS, dtype=float)
     sol = np.linalg.lstsq(rows[:, :2], rows[:, 2], rcond=None)[0]
     return float(sol[0]), float(sol[1])
-
-
-@dataclass(frozen=True)
-class RobotConfig:
-    """The arm, its Home and its timing (station file section ``[robot]``).
-
-    Attributes:
-        home_joints_deg: Home pose; the camera sees the board, the dough and both markers.
-        approach_height_m: TCP height above the board for reach and clear.
-        joint_limits_deg: (min, max) per joint (A0509 datasheet).
-        joint_speed_deg_s: joint speed limits (A0509: 180 J1-J3, 360 J4-J6).
-        joint_accel_deg_s2: joint acceleration limits (not published; full speed in 0.5 s).
-        joint_jerk_deg_s3: joint jerk limits.
-        cartesian_speed_m_s: TCP speed limit (A0509: 1.0 m/s), also enforced on joint moves.
-        cartesian_accel_m_s2: TCP acceleration along a line.
-        cartesian_jerk_m_s3: TCP jerk along a line.
-        measured_motion_overhead_s: fixed time per motion command, ``measured`` profile.
-        paper_speed_fraction: speed override of the ``paper`` profile (joint speed and
-            acceleration limits scaled by it, jerk by its square).
-        paper_cartesian_speed_m_s: press/clear speed of the ``paper`` profile.
-        paper_cartesian_accel_m_s2: press/clear acceleration of the ``paper`` profile.
-        paper_motion_overhead_s: settle/handshake time per motion command (``paper``).
-        paper_scan_latency_s: fixed capture + processing time per scan (``paper``).
-        path_samples: samples per trajectory segment for the pre-motion checks.
-    """
-
-    home_joints_deg: tuple[float, ...] = (0.0, -40.0, 132.0, 0.0, 88.0, 0.0)
-    approach_height_m: float = 0.10
-    joint_limits_deg: tuple[tuple[float, float], ...] = JOINT_LIMITS_DEG
-    joint_speed_deg_s: tuple[float, ...] = (180.0, 180.0, 180.0, 360.0, 360.0, 360.0)
-    joint_accel_deg_s2: tuple[float, ...] = (360.0, 360.0, 360.0, 720.0, 720.0, 720.0)
-    joint_jerk_deg_s3: tuple[float, ...] = (3600.0, 3600.0, 3600.0, 7200.0, 7200.0, 7200.0)
-    cartesian_speed_m_s: float = 1.0
-    cartesian_accel_m_s2: float = 2.0
-    cartesian_jerk_m_s3: float = 20.0
-    measured_motion_overhead_s: float = 0.0
-    paper_speed_fraction: float = 0.5
-    paper_cartesian_speed_m_s: float = 0.25
-    paper_cartesian_accel_m_s2: float = 1.0
-    paper_motion_overhead_s: float = 0.2
-    paper_scan_latency_s: float = 2.70
-    path_samples: int = 12
-
-    def validate(self) -> None:
-        """Check shapes, signs and the cobot's hardware limits."""
-        six = (
-            self.home_joints_deg,
-            self.joint_speed_deg_s,
-            self.joint_accel_deg_s2,
-            self.joint_jerk_deg_s3,
-        )
-        if any(len(v) != 6 for v in six) or len(self.joint_limits_deg) != 6:
-            raise ValueError(
-                "home_joints_deg, joint_limits_deg, joint_speed_deg_s, joint_accel_deg_s2 and "
-                "joint_jerk_deg_s3 need 6 values (one per joint)"
-            )
-        for k, (lo, hi) in enumerate(self.joint_limits_deg):
-            if not lo < hi:
-                raise ValueError(f"joint_limits_deg[{k}]: min must be < max")
-            if not lo <= self.home_joints_deg[k] <= hi:
-                raise ValueError(f"home_joints_deg[{k}] = {self.home_joints_deg[k]} is outside")
-        if any(v <= 0 for v in (*self.joint_speed_deg_s, *self.joint_accel_deg_s2)):
-            raise ValueError("joint speed and acceleration limits must be > 0")
-        if any(v <= 0 for v in self.joint_jerk_deg_s3):
-            raise ValueError("joint jerk limits must be > 0")
-        if any(v > h for v, h in zip(self.joint_speed_deg_s, A0509_JOINT_SPEED_DEG_S, strict=True)):
-            raise ValueError(
-                f"joint_speed_deg_s exceeds the A0509's limits {A0509_JOINT_SPEED_DEG_S}"
-            )
-        if not 0 < self.cartesian_speed_m_s <= A0509_TCP_SPEED_M_S:
-            raise ValueError(f"cartesian_speed_m_s must be in (0, {A0509_TCP_SPEED_M_S}] m/s")
-        if self.cartesian_accel_m_s2 <= 0 or self.cartesian_jerk_m_s3 <= 0:
-            raise ValueError("cartesian_accel_m_s2 and cartesian_jerk_m_s3 must be > 0")
-        if not 0.0 < self.paper_speed_fraction <= 1.0:
-            raise ValueError("paper_speed_fraction must be in (0, 1]")
-        if not 0 < self.paper_cartesian_speed_m_s <= self.cartesian_speed_m_s:
-            raise ValueError("paper_cartesian_speed_m_s must be in (0, cartesian_speed_m_s]")
-        if self.paper_cartesian_accel_m_s2 <= 0:
-            raise ValueError("paper_cartesian_accel_m_s2 must be > 0")
-        if min(self.measured_motion_overhead_s, self.paper_motion_overhead_s) < 0:
-            raise ValueError("motion overheads must be >= 0")
-        if self.paper_scan_latency_s < 0:
-            raise ValueError("paper_scan_latency_s must be >= 0")
-        if not 0.02 <= self.approach_height_m <= 0.3:
-            raise ValueError("approach_height_m must be in [0.02, 0.3] m")
-        if self.path_samples < 2:
-            raise ValueError("path_samples must be >= 2")
-
-
-#: A0509 datasheet limits the configurable speeds may not exceed.
-A0509_JOINT_SPEED_DEG_S = (180.0, 180.0, 180.0, 360.0, 360.0, 360.0)
-A0509_TCP_SPEED_M_S = 1.0
 
 
 @dataclass(frozen=True)
@@ -288,26 +197,22 @@ class SimRobot(Robot):
         profile: the timing profile.
         envelope: the safety envelope (workspace, approach height, reach).
         clock: the station clock, advanced by every motion.
-        dough: the dough model (``pinsa.sim.dough.Dough``), pressed at the TCP's true xy.
+        dough: the dough model (``pinsa.dough.Dough``), pressed at the TCP's true xy.
         faults: injected press faults (``pinsa.sim.faults.FaultInjector``); None: a healthy
             arm.
     """
 
     def __init__(
         self,
-        scene: object,
+        scene: SimScene,
         config: RobotConfig,
         profile: TimingProfile,
         envelope: SafetyEnvelope,
         clock: SimClock,
-        dough: object,
+        dough: Dough,
         faults: FaultInjector | None = None,
     ) -> None:
         super().__init__(envelope)
-        from pinsa.sim.scene import SimScene
-
-        if not isinstance(scene, SimScene):
-            raise TypeError("SimRobot needs a pinsa.sim.scene.SimScene")
         if abs(envelope.approach_height_m - config.approach_height_m) > 1e-12:
             raise ConfigError(
                 "[robot] approach_height_m differs from the safety envelope's approach height"
@@ -491,7 +396,7 @@ class SimRobot(Robot):
             if stop is not None and not stop.pressed:
                 return self._stop(point, segments, stop)
         try:
-            self.dough.press((float(xy[0]), float(xy[1])), yaw_board)  # type: ignore[attr-defined]
+            self.dough.press((float(xy[0]), float(xy[1])), yaw_board)
         except InputError as exc:
             # The simulated grid cannot hold where this press would push the dough: a limit of
             # the simulation, reported as a failed press with nothing moved.
@@ -500,16 +405,15 @@ class SimRobot(Robot):
         self.last_contact_yaw_rad = yaw_board
         self.presses_done += 1
         if stop is not None:  # stopped on the way up: the dough was pressed
-            self.scene.write_heights(self.dough.h_m)  # type: ignore[attr-defined]
+            self.scene.write_heights(self.dough.h_m)
             return self._stop(point, segments, stop)
         if self.faults is not None:
             pushed = self.faults.push_dough(self.dough, self.scene.cfg.perception.roi_m)
             if pushed is not None:
-                d: Any = self.dough
-                d.h_m[...] = pushed[0]
+                self.dough.h_m[...] = pushed[0]
         # Everything checked and the dough pressed: move the arm through its key poses.
         self.scene.set_joints(press.q_rad[-1])
-        self.scene.write_heights(self.dough.h_m)  # type: ignore[attr-defined]
+        self.scene.write_heights(self.dough.h_m)
         self.scene.set_joints(clear.q_rad[-1])
         self.clock.advance(duration)
         self.last_plan = segments
@@ -522,7 +426,7 @@ class SimRobot(Robot):
         of the hand touches it.
         """
         z = apply(invert(self.scene.T_world_board), press.tcp_world_m)[:, 2]
-        top = float(self.dough.height_m()) + 0.002  # type: ignore[attr-defined]
+        top = float(self.dough.height_m()) + 0.002
         below = np.flatnonzero(z <= top)
         return int(below[0]) if below.size else len(z)
 

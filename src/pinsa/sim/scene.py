@@ -2,7 +2,7 @@
 
 The scene is an MJCF document written here from public facts and the station file; nothing is
 downloaded. It is only ever posed (``mj_kinematics``) and rendered, never stepped: the arm is an
-ideal positioner (paper 3.2) and the dough has its own physics (``pinsa.sim.dough``).
+ideal positioner (paper 3.2) and the dough has its own physics (``pinsa.dough``).
 
 Frames (DESIGN.md 2): world = robot base, z up; the board body sits at ``BoardConfig``'s pose
 with its top face at board z = 0; the depth camera is placed at ``CameraConfig``'s OpenCV
@@ -30,35 +30,29 @@ Example:
 from __future__ import annotations
 
 import math
-import os
-import sys
 from dataclasses import dataclass
-from typing import TYPE_CHECKING, Protocol
+from typing import Protocol
 
+import mujoco
 import numpy as np
 from numpy.typing import NDArray
 
-# Headless Linux renders through EGL. Applied only when the user chose no backend and before
-# MuJoCo reads the variable at import; a backend that fails raises HardwareError at connect.
-if sys.platform.startswith("linux") and "mujoco" not in sys.modules:
-    os.environ.setdefault("MUJOCO_GL", "egl")
-
-import mujoco
-
-from pinsa.config import CameraConfig, MarkerConfig, StationConfig
+from pinsa.config import JOINT_LIMITS_DEG, StationConfig
+from pinsa.dough.hand import HandParams, HandProfile, hand_profile
 from pinsa.errors import ConfigError, InputError
-from pinsa.geometry import apply, invert, look_at
-from pinsa.perception.markers import T_world_board_from_config, marker_image
-
-if TYPE_CHECKING:
-    from pinsa.sim.hand import HandProfile
+from pinsa.geometry import apply, invert
+from pinsa.station.aruco import marker_image
+from pinsa.station.layout import (
+    CameraConfig,
+    MarkerConfig,
+    T_world_board_from_config,
+    nominal_T_world_camera,
+)
 
 F64 = NDArray[np.float64]
 
 #: Link offsets of the A0509 (base to shoulder, upper arm, forearm, wrist to flange), metres.
 LINK_OFFSETS_M = (0.156, 0.409, 0.367, 0.124)
-#: Joint ranges of the A0509 datasheet, degrees.
-JOINT_LIMITS_DEG = ((-360, 360), (-360, 360), (-150, 150), (-360, 360), (-135, 135), (-360, 360))
 ARM_JOINTS = ("j1", "j2", "j3", "j4", "j5", "j6")
 TCP_SITE = "tcp"
 CAMERA_NAME = "depth_camera"
@@ -237,7 +231,7 @@ def scene_xml(
         raise ConfigError("[dough] grid: cell centres must be ascending with at least 2 per axis")
     board, markers, cam = cfg.board, cfg.markers, cfg.camera
     T_world_board = T_world_board_from_config(board)
-    T_world_camera = look_at(cam.position_world_m, cam.target_world_m)
+    T_world_camera = nominal_T_world_camera(cam)
     rx, ry = float(x_m[-1] - x_m[0]) / 2.0, float(y_m[-1] - y_m[0]) / 2.0
     hx, hy = float(x_m[-1] + x_m[0]) / 2.0, float(y_m[-1] + y_m[0]) / 2.0
     half_board = _marker_half_m(markers.board, markers.dictionary)
@@ -373,7 +367,7 @@ class SimScene:
     Args:
         cfg: the station file.
         hand: the end-effector's profile.
-        dough: the dough grid (cell centres and heights), e.g. a ``pinsa.sim.dough.Dough``.
+        dough: the dough grid (cell centres and heights), e.g. a ``pinsa.dough.Dough``.
         joint_limits_deg: (min, max) per arm joint.
 
     Attributes:
@@ -399,7 +393,7 @@ class SimScene:
         self.model = mujoco.MjModel.from_xml_string(self.xml)
         self.data = mujoco.MjData(self.model)
         self.T_world_board = T_world_board_from_config(cfg.board)
-        self.T_world_camera = look_at(cfg.camera.position_world_m, cfg.camera.target_world_m)
+        self.T_world_camera = nominal_T_world_camera(cfg.camera)
         m = self.model
         self.joint_ids = np.array(
             [mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_JOINT, j) for j in ARM_JOINTS]
@@ -492,17 +486,10 @@ class SimScene:
 
 def _demo_hand() -> HandProfile:
     """A small hand for the module example (the station uses the dough parameters' hand)."""
-    from pinsa.sim.hand import HandGeometry, hand_profile
-
     return hand_profile(
-        HandGeometry(
-            finger_base_m=(
-                (-0.03, 0.045),
-                (0.0, 0.025),
-                (0.0, 0.0),
-                (0.0, -0.022),
-                (-0.01, -0.042),
-            ),
+        HandParams(
+            finger_base_u_m=(-0.03, 0.0, 0.0, 0.0, -0.01),
+            finger_base_v_m=(0.045, 0.025, 0.0, -0.022, -0.042),
             finger_length_m=(0.06, 0.08, 0.09, 0.085, 0.065),
             finger_angle_deg=(40.0, 5.0, 0.0, -5.0, -10.0),
             finger_radius_m=(0.01, 0.009, 0.009, 0.009, 0.008),

@@ -23,15 +23,13 @@ Example:
 
 from __future__ import annotations
 
-from typing import Any
-
 import numpy as np
 from numpy.typing import NDArray
 
-from pinsa.config import StationConfig
+from pinsa.config import FaultConfig, StationConfig
+from pinsa.dough import Dough, DoughParams, hand_profile
 from pinsa.sim.camera import SimCamera
-from pinsa.sim.dough import Dough
-from pinsa.sim.faults import FaultConfig, FaultInjector, widen_for_faults
+from pinsa.sim.faults import FaultInjector, widen_for_faults
 from pinsa.sim.robot import PROFILES, SimRobot, timing_profile
 from pinsa.sim.scene import SimScene
 from pinsa.station.base import SimClock, Station
@@ -123,16 +121,16 @@ def build_sim_station(
     """
     profile = timing_profile(cfg.robot, timing)  # fails first, before any work
     faults: FaultConfig = cfg.faults
-    dough_params: Any = widen_for_faults(
+    dough_params: DoughParams = widen_for_faults(
         cfg.dough, faults, cfg.perception.roi_m, cfg.board.size_m[1] / 2
     )
     if dough_params is not cfg.dough:
         cfg = cfg.replace(dough=dough_params)
-    dough = Dough.random(cfg.dough, rng)
+    dough = Dough.random(cfg.dough, rng, cfg.hand)
     camera_rng = rng.spawn(1)[0]
     # spawned after the camera's, so the camera's noise is the same with or without faults
     fault_rng = rng.spawn(1)[0]
-    scene = SimScene(cfg, cfg.dough.hand(), dough, cfg.robot.joint_limits_deg)
+    scene = SimScene(cfg, hand_profile(cfg.hand), dough, cfg.robot.joint_limits_deg)
     clock = SimClock(processing_s=profile.scan_latency_s)
     injector = FaultInjector(faults, fault_rng, clock) if inject_faults else None
     camera = SimCamera(scene, cfg.camera, cfg.noise, clock, camera_rng, injector)

@@ -13,6 +13,7 @@ from typing import Self
 
 import numpy as np
 
+from pinsa.dough import Dough
 from pinsa.errors import HardwareError
 from pinsa.geometry import apply
 from pinsa.station.safety import SafetyEnvelope
@@ -205,11 +206,11 @@ class SimClock(Clock):
 class Station:
     """What the loop runs on: a camera, a robot and a clock, sim or real alike.
 
-    ``truth`` is the simulator's ground truth (the dough model) for reports and checks only; the
-    loop never decides anything from it. It is ``None`` on hardware.
+    ``truth`` is the simulator's ground truth (the dough it presses) for reports and checks only;
+    the loop never decides anything from it. It is ``None`` on hardware.
     """
 
-    def __init__(self, camera: Camera, robot: Robot, clock: Clock, truth: object | None = None):
+    def __init__(self, camera: Camera, robot: Robot, clock: Clock, truth: Dough | None = None):
         self.camera = camera
         self.robot = robot
         self.clock = clock

@@ -6,10 +6,10 @@ import abc
 import importlib
 from dataclasses import dataclass, replace
 from pathlib import Path
-from typing import Any
 
 import numpy as np
 
+from pinsa.dough import DoughParams, HandParams
 from pinsa.errors import InputError
 from pinsa.types import DoughState, PressPoint
 
@@ -22,14 +22,16 @@ class StrategyContext:
         workspace_m: board-frame (xmin, xmax, ymin, ymax) where a press may land.
         height_threshold_m: H_th; the dough is flat below it.
         model_path: a predictor file, for the strategies that need one.
-        dough_model: parameters of the dough model the twin planners simulate presses with
-            (``pinsa.sim.dough.DoughParams``; None: the shipped defaults).
+        dough: the dough model the twin planners simulate presses with (the station's
+            ``[dough]``; None: the shipped defaults).
+        hand: the hand of that model (the station's ``[hand]``; None: the shipped hand).
     """
 
     workspace_m: tuple[float, float, float, float]
     height_threshold_m: float = 0.025
     model_path: Path | None = None
-    dough_model: Any = None
+    dough: DoughParams | None = None
+    hand: HandParams | None = None
 
 
 class Strategy(abc.ABC):

@@ -15,17 +15,19 @@ Two ways to choose each press on the twin:
   leaves the least dough volume above H_th (ties: the lower resulting peak). It looks one press
   ahead, where Greedy only looks at where the dough is tallest.
 
-Assumption, stated: the twin uses the dough model of ``pinsa.sim.dough`` with parameters
-``StrategyContext.dough_model`` (default: the shipped ``DoughParams``). In simulation that is the
-physics the simulator runs, seen only through the camera's noisy, partly occluded height map; on
-hardware the parameters must be fitted to press data (``pinsa collect``). The benchmark also runs
-the twin with deliberately wrong parameters to show what model error costs.
+Assumption, stated: the twin is the dough model of ``pinsa.dough`` with the station's ``[dough]``
+and ``[hand]`` (``StrategyContext.dough`` and ``.hand``; the shipped ones when None). In
+simulation that is the physics the simulator runs, seen only through the camera's noisy, partly
+occluded height map; on hardware the parameters must be fitted to press data (``pinsa
+collect``). The benchmark also runs the twin with deliberately wrong parameters to show what
+model error costs.
 """
 
 from __future__ import annotations
 
 import numpy as np
 
+from pinsa.dough import Dough, DoughParams, HandParams
 from pinsa.errors import InputError
 from pinsa.strategies.base import Strategy, StrategyContext
 from pinsa.types import DoughState, PressPoint
@@ -41,23 +43,20 @@ class TwinGreedy(Strategy):
 
     def __init__(self, context: StrategyContext) -> None:
         super().__init__(context)
-        from pinsa.sim.dough import DoughParams
+        self.params = context.dough or DoughParams()
+        self.hand = context.hand or HandParams()
 
-        self.params = context.dough_model or DoughParams()
-
-    def twin(self, state: DoughState) -> object:
+    def twin(self, state: DoughState) -> Dough:
         """A dough model built from the scan's height map on the model's own grid."""
-        from pinsa.sim.dough import Dough
+        return Dough.from_cloud(state.cloud.points_m, self.params, self.hand)
 
-        return Dough.from_cloud(state.cloud.points_m, self.params)
-
-    def first(self, state: DoughState, twin: object) -> tuple[float, float] | None:
+    def first(self, state: DoughState, twin: Dough) -> tuple[float, float] | None:
         """The scan's first press: the measured highest point, as Greedy would."""
         return state.highest_xy_m
 
-    def choose(self, twin: object, yaw_rad: float) -> tuple[float, float] | None:
+    def choose(self, twin: Dough, yaw_rad: float) -> tuple[float, float] | None:
         """The next press on the twin (None: nothing worth pressing)."""
-        return twin.highest_xy_m()  # type: ignore[attr-defined]
+        return twin.highest_xy_m()
 
     def plan(self, state: DoughState, rng: np.random.Generator) -> list[PressPoint]:
         """The highest point measured, then presses chosen on the twin after each simulated one."""
@@ -69,10 +68,10 @@ class TwinGreedy(Strategy):
         plan = [PressPoint((float(first[0]), float(first[1])), yaw, source)]
         for k in range(self.max_per_scan):
             try:
-                twin.press(plan[-1].xy_m, yaw)  # type: ignore[attr-defined]
+                twin.press(plan[-1].xy_m, yaw)
             except InputError:
                 break  # the model's grid cannot hold this press: let the camera look
-            if k == self.max_per_scan - 1 or twin.height_m() <= th:  # type: ignore[attr-defined]
+            if k == self.max_per_scan - 1 or twin.height_m() <= th:
                 break
             xy = self.choose(twin, yaw)
             if xy is None:
@@ -89,16 +88,16 @@ class TwinSearch(TwinGreedy):
     #: candidates closer than this to a better one are skipped (they would press the same dough)
     spacing_m = 0.01
 
-    def first(self, state: DoughState, twin: object) -> tuple[float, float] | None:
+    def first(self, state: DoughState, twin: Dough) -> tuple[float, float] | None:
         """The scan's first press is chosen on the twin too."""
         return self.choose(twin, state.yaw_rad)
 
-    def choose(self, twin: object, yaw_rad: float) -> tuple[float, float] | None:
+    def choose(self, twin: Dough, yaw_rad: float) -> tuple[float, float] | None:
         """The candidate press that leaves the least volume above the threshold."""
         th = self.context.height_threshold_m
         best: tuple[float, float, tuple[float, float]] | None = None
         for xy in self.candidate_points(twin):
-            trial = twin.copy()  # type: ignore[attr-defined]
+            trial = twin.copy()
             try:
                 trial.press(xy, yaw_rad)
             except InputError:
@@ -109,10 +108,10 @@ class TwinSearch(TwinGreedy):
                 best = score
         return None if best is None else best[2]
 
-    def candidate_points(self, twin: object) -> list[tuple[float, float]]:
+    def candidate_points(self, twin: Dough) -> list[tuple[float, float]]:
         """The twin's highest cells above H_th, at least ``spacing_m`` apart, tallest first."""
-        h = twin.h_m  # type: ignore[attr-defined]
-        xs, ys = twin.x_m, twin.y_m  # type: ignore[attr-defined]
+        h = twin.h_m
+        xs, ys = twin.x_m, twin.y_m
         order = np.argsort(h, axis=None)[::-1]
         picked: list[tuple[float, float]] = []
         th = self.context.height_threshold_m

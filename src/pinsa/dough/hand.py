@@ -1,6 +1,7 @@
 """The hand end-effector: capsule geometry and the height profile of its lower surface.
 
-The press model (``pinsa.sim.dough``) only needs the lower surface ``S(u, v)`` of the hand: the
+The press model (``pinsa.dough.heightfield``) only needs the lower surface ``S(u, v)`` of the
+hand: the
 height above the board of the hand's underside when the TCP (the middle fingertip, its lowest
 point) touches the board. Hand coordinates: ``u`` along the fingers (forward, the press yaw
 direction), ``v`` lateral towards the thumb (a right hand, palm down, has its thumb on the left),
@@ -13,8 +14,7 @@ and shifted so that its lowest point is the origin. Capsule envelopes are exact 
 of each axis (spheres every ``res_m / 2``); the palm's bottom face is a plane.
 
 Example:
-    >>> from pinsa.sim.dough import DoughParams
-    >>> prof = hand_profile(HandGeometry.from_params(DoughParams()))
+    >>> prof = hand_profile(HandParams())
     >>> round(prof.height_m(0.0, 0.0), 6)
     0.0
 """
@@ -24,15 +24,11 @@ from __future__ import annotations
 import functools
 import math
 from dataclasses import dataclass
-from typing import TYPE_CHECKING
 
 import numpy as np
 from numpy.typing import NDArray
 
 from pinsa.geometry import rot_y
-
-if TYPE_CHECKING:
-    from pinsa.sim.dough import DoughParams
 
 Array = NDArray[np.float64]
 
@@ -49,53 +45,73 @@ class Capsule:
 
 
 @dataclass(frozen=True)
-class HandGeometry:
-    """The hand as built, before the TCP shift (see module docstring for the frame).
+class HandParams:
+    """The ``[hand]`` section of the station file: the hand as built, lying flat, and its tilt.
+
+    Flat-hand frame (see the module docstring): origin at the middle knuckle, ``u`` along the
+    fingers, ``v`` towards the thumb. Fingers are listed thumb, index, middle, ring, little.
 
     Attributes:
-        finger_base_m: (u, v) of each finger's knuckle (thumb: its base joint), flat hand frame.
-        finger_length_m: knuckle to fingertip, per finger.
-        finger_angle_deg: direction of each finger from +u, towards +v positive.
+        tilt_deg: pitch of the hand, fingertips down and palm up.
+        finger_base_u_m: u of each knuckle (thumb: its base joint).
+        finger_base_v_m: v of each knuckle.
+        finger_length_m: knuckle to fingertip.
+        finger_angle_deg: direction of each finger from +u, towards +v positive (spread fingers
+            fan out).
         finger_radius_m: half the thickness of each finger.
-        palm_u_m: (back, front) u of the palm.
-        palm_v_m: (right, left) v of the palm.
+        palm_u_m: (back, front) of the palm in u.
+        palm_v_m: (right, left) of the palm in v.
         palm_edge_radius_m: rounding of the palm's rim.
-        tilt_deg: pitch of the hand, fingertips down.
-        res_m: sampling step of the profile grid.
     """
 
-    finger_base_m: tuple[tuple[float, float], ...]
-    finger_length_m: tuple[float, ...]
-    finger_angle_deg: tuple[float, ...]
-    finger_radius_m: tuple[float, ...]
-    palm_u_m: tuple[float, float]
-    palm_v_m: tuple[float, float]
-    palm_edge_radius_m: float
-    tilt_deg: float
-    res_m: float = 0.001
+    tilt_deg: float = 25.0
+    finger_base_u_m: tuple[float, ...] = (-0.075, -0.002, 0.0, -0.004, -0.012)
+    finger_base_v_m: tuple[float, ...] = (0.030, 0.022, 0.0, -0.020, -0.038)
+    finger_length_m: tuple[float, ...] = (0.060, 0.072, 0.080, 0.075, 0.060)
+    finger_angle_deg: tuple[float, ...] = (55.0, 8.0, 0.0, -8.0, -18.0)
+    finger_radius_m: tuple[float, ...] = (0.0105, 0.009, 0.009, 0.0085, 0.0075)
+    palm_u_m: tuple[float, float] = (-0.100, 0.0)
+    palm_v_m: tuple[float, float] = (-0.045, 0.035)
+    palm_edge_radius_m: float = 0.008
 
-    @staticmethod
-    def from_params(p: DoughParams) -> HandGeometry:
-        """Collect the hand fields of ``DoughParams`` (one TOML section holds dough and hand)."""
-        return HandGeometry(
-            finger_base_m=tuple(
-                (float(u), float(v))
-                for u, v in zip(p.finger_base_u_m, p.finger_base_v_m, strict=True)
-            ),
-            finger_length_m=tuple(p.finger_length_m),
-            finger_angle_deg=tuple(p.finger_angle_deg),
-            finger_radius_m=tuple(p.finger_radius_m),
-            palm_u_m=p.palm_u_m,
-            palm_v_m=p.palm_v_m,
-            palm_edge_radius_m=float(p.palm_edge_radius_m),
-            tilt_deg=float(p.hand_tilt_deg),
-        )
+    def validate(self) -> None:
+        """Check the hand can be built and presses with its middle fingertip.
+
+        Raises:
+            ValueError: naming the offending field and what is allowed.
+        """
+        if not (5.0 <= self.tilt_deg <= 45.0):
+            raise ValueError("tilt_deg must be between 5 and 45 degrees")
+        for name in (
+            "finger_base_u_m",
+            "finger_base_v_m",
+            "finger_length_m",
+            "finger_angle_deg",
+            "finger_radius_m",
+        ):
+            if len(getattr(self, name)) != len(FINGER_NAMES):
+                raise ValueError(
+                    f"{name} needs {len(FINGER_NAMES)} values ({', '.join(FINGER_NAMES)})"
+                )
+        if min(self.finger_radius_m) <= 0 or any(
+            ln <= 2 * r for ln, r in zip(self.finger_length_m, self.finger_radius_m, strict=True)
+        ):
+            raise ValueError("fingers need radius > 0 and length > 2 * radius")
+        if not (self.palm_u_m[0] < self.palm_u_m[1] and self.palm_v_m[0] < self.palm_v_m[1]):
+            raise ValueError("palm_u_m and palm_v_m must be (low, high) with low < high")
+        pe = self.palm_edge_radius_m
+        if pe <= 0 or 2 * pe >= min(
+            self.palm_u_m[1] - self.palm_u_m[0], self.palm_v_m[1] - self.palm_v_m[0]
+        ):
+            raise ValueError("palm_edge_radius_m must be > 0 and under half the palm's size")
+        hand_profile(self)  # raises if the TCP is not the lowest point
 
     def flat_capsules(self) -> list[Capsule]:
         """Finger capsules and the palm's four rim capsules, hand lying flat (before tilt/shift)."""
         caps = []
-        for (u0, v0), length, ang, r in zip(
-            self.finger_base_m,
+        for u0, v0, length, ang, r in zip(
+            self.finger_base_u_m,
+            self.finger_base_v_m,
             self.finger_length_m,
             self.finger_angle_deg,
             self.finger_radius_m,
@@ -198,12 +214,17 @@ def _capsule_envelope(
     return iu, iv, z.min(axis=-1)
 
 
+#: Sampling step of the profile grid.
+PROFILE_RES_M = 0.001
+
+
 @functools.lru_cache(maxsize=16)
-def hand_profile(geom: HandGeometry) -> HandProfile:
+def hand_profile(geom: HandParams, res_m: float = PROFILE_RES_M) -> HandProfile:
     """Build the lower-surface profile of the tilted hand (cached per geometry).
 
     Args:
         geom: the hand as built.
+        res_m: sampling step of the profile grid.
 
     Returns:
         The profile with the TCP (lowest point, on the middle fingertip) at the origin.
@@ -223,7 +244,7 @@ def hand_profile(geom: HandGeometry) -> HandProfile:
 
     pts = np.concatenate([np.array([c.a_m, c.b_m]) for c in caps])
     rmax = max(c.radius_m for c in caps)
-    res = geom.res_m
+    res = res_m
     umin, umax = pts[:, 0].min() - rmax - 2 * res, pts[:, 0].max() + rmax + 2 * res
     vmin, vmax = pts[:, 1].min() - rmax - 2 * res, pts[:, 1].max() + rmax + 2 * res
     u = np.arange(math.floor(umin / res), math.ceil(umax / res) + 1) * res
@@ -257,7 +278,7 @@ def hand_profile(geom: HandGeometry) -> HandProfile:
         raise ValueError(
             f"hand geometry: the lowest point of the tilted hand ({tcp[0]:.3f}, {tcp[1]:.3f}) m is "
             "not on the middle fingertip (the TCP); lengthen the middle finger or increase "
-            "hand_tilt_deg"
+            "tilt_deg"
         )
     s = s - s_min
     s[0, :] = s[-1, :] = s[:, 0] = s[:, -1] = np.inf

@@ -4,7 +4,7 @@ The dough is a height field ``h[i, j] >= 0`` on the board: row ``i`` is the y in
 the x index, cell centres at ``x_m[j] = xmin + (j + 0.5) * cell_m`` and ``y_m[i]`` likewise (board
 frame, metres; board surface z = 0). One press (``Dough.press``):
 
-1. The hand's lower surface ``S(u, v)`` (``pinsa.sim.hand``; u along the fingers = the press yaw,
+1. The hand's lower surface ``S(u, v)`` (``pinsa.dough.hand``; u along the fingers = the press yaw,
    TCP at the middle fingertip, the hand tilted so the palm is higher) comes down vertically until
    the TCP touches the board at the press point, so a taller dough meets more of the hand.
 2. Cells with ``h > S`` (the contact patch) are compressed to ``S + e (h - S)``; ``e`` is the
@@ -33,14 +33,15 @@ for squeeze flow of a yield-stress material, not a continuum solve. The bias alo
 (``axial_flow``) is a modelling choice that keeps the dough oblong as the paper observes; with
 ``axial_flow = 0`` Greedy rounds it off (footprint aspect ~1.05 instead of ~1.3).
 
-Calibration (``python benchmarks/bench_dough.py``; 30 seeds): ground-truth Greedy (pressing the
+Calibration (``pinsa.dough.calibration``, ``python benchmarks/bench_dough.py``; 30 seeds):
+ground-truth Greedy (pressing the
 highest cell, yaw along the principal axis) needs 27 +- 4 presses, 20 to 39 (paper: 30), to bring
 the height to 2.5 cm; the final dough covers ~340 cm^2 with a footprint aspect ~1.3. Over 800
 presses on random doughs, the affected area and the mean drop correlate with the initial height at
 the press point with r ~0.45 and ~0.77 (paper Fig. 3: 0.73 and 0.58).
 
-MuJoCo: ``h_m`` already has the layout of an ``hfield``'s data (row-major, row 0 at -y, column 0 at
--x); see ``Dough.mujoco_hfield`` and ``Dough.mujoco_hfield_geometry``.
+``h_m`` has the layout of a MuJoCo ``hfield``'s data (row-major, row 0 at -y, column 0 at -x),
+which the simulated scene (``pinsa.sim.scene``) relies on; the model itself knows nothing of it.
 
 Example:
     >>> import numpy as np
@@ -60,171 +61,12 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 from scipy import ndimage
 
+from pinsa.dough.grid import bin_heights
+from pinsa.dough.hand import HandParams, HandProfile, hand_profile
+from pinsa.dough.params import DoughParams
 from pinsa.errors import InputError
-from pinsa.sim.hand import FINGER_NAMES, HandGeometry, HandProfile, hand_profile
 
 Array = NDArray[np.float64]
-
-
-@dataclass(frozen=True)
-class DoughParams:
-    """The ``[dough]`` section of the station file: grid, initial dough, material and hand.
-
-    Attributes:
-        cell_m: grid cell size.
-        grid_extent_m: (xmin, xmax, ymin, ymax) of the grid, board frame; a whole number of cells.
-        semi_major_m: range of the initial dome's long semi-axis.
-        semi_minor_m: range of its short semi-axis.
-        peak_m: range of its peak height.
-        dome_exponent: profile ``(1 - r^2)^p`` of the dome (1 is a paraboloid, 0.5 an ellipsoid).
-        lump_count: smooth random lumps added to the dome.
-        lump_amplitude_m: lumps' heights are uniform in +-this.
-        lump_sigma_m: range of the lumps' Gaussian widths.
-        offset_radius_m: the dough's centre is uniform in a disc of this radius about the origin.
-        spring_back: elastic recovery ``e``: a compressed cell ends at ``S + e (h - S)``.
-        ring_width_m: width of each ring the displaced dough fills, nearest first.
-        flow_width_m: how far from the contact patch dough moves and flows in one press.
-        bulge_m: most a cell rises in one press (along the hand; less across it).
-        axial_flow: in [0, 1): how much the displaced dough prefers to flow along the hand (u)
-            rather than across it (0: the same in every direction).
-        source_slope: a bulge stays below its nearest contact cell's height before the press by
-            this much per unit of distance (so bulges do not form flat plateaus at the old peak).
-        max_slope: yield slope of the dough (rise over run between neighbour cells); the fresh
-            ball is settled to it, and worked dough flows until it holds.
-        relax_iterations: relaxation sweeps after each press.
-        relax_rate: share of a slope excess that flows per sweep, in (0, 0.5].
-        initial_relax_iterations: most sweeps to settle a new dough to ``max_slope``.
-        hand_tilt_deg: pitch of the hand, fingertips down and palm up.
-        finger_base_u_m: u of each knuckle (thumb, index, middle, ring, little), hand lying flat,
-            origin at the middle knuckle.
-        finger_base_v_m: v of each knuckle (towards the thumb).
-        finger_length_m: knuckle to fingertip.
-        finger_angle_deg: direction of each finger from +u (spread fingers fan out).
-        finger_radius_m: half thickness of each finger.
-        palm_u_m: (back, front) of the palm in u.
-        palm_v_m: (right, left) of the palm in v.
-        palm_edge_radius_m: rounding of the palm's rim.
-    """
-
-    cell_m: float = 0.002
-    grid_extent_m: tuple[float, float, float, float] = (-0.2, 0.2, -0.2, 0.2)
-    semi_major_m: tuple[float, float] = (0.070, 0.095)
-    semi_minor_m: tuple[float, float] = (0.045, 0.065)
-    peak_m: tuple[float, float] = (0.045, 0.060)
-    dome_exponent: float = 0.9
-    lump_count: int = 6
-    lump_amplitude_m: float = 0.004
-    lump_sigma_m: tuple[float, float] = (0.010, 0.025)
-    offset_radius_m: float = 0.03
-    spring_back: float = 0.15
-    ring_width_m: float = 0.012
-    flow_width_m: float = 0.04
-    bulge_m: float = 0.008
-    axial_flow: float = 0.95
-    source_slope: float = 0.1
-    max_slope: float = 2.0
-    relax_iterations: int = 8
-    relax_rate: float = 0.4
-    initial_relax_iterations: int = 400
-    hand_tilt_deg: float = 25.0
-    finger_base_u_m: tuple[float, ...] = (-0.075, -0.002, 0.0, -0.004, -0.012)
-    finger_base_v_m: tuple[float, ...] = (0.030, 0.022, 0.0, -0.020, -0.038)
-    finger_length_m: tuple[float, ...] = (0.060, 0.072, 0.080, 0.075, 0.060)
-    finger_angle_deg: tuple[float, ...] = (55.0, 8.0, 0.0, -8.0, -18.0)
-    finger_radius_m: tuple[float, ...] = (0.0105, 0.009, 0.009, 0.0085, 0.0075)
-    palm_u_m: tuple[float, float] = (-0.100, 0.0)
-    palm_v_m: tuple[float, float] = (-0.045, 0.035)
-    palm_edge_radius_m: float = 0.008
-
-    def grid_shape(self) -> tuple[int, int]:
-        """(ny, nx) of the grid."""
-        x0, x1, y0, y1 = self.grid_extent_m
-        return round((y1 - y0) / self.cell_m), round((x1 - x0) / self.cell_m)
-
-    def validate(self) -> None:
-        """Check every value is physically possible.
-
-        Raises:
-            ValueError: naming the offending field and what is allowed.
-        """
-        if not (0.0005 <= self.cell_m <= 0.01):
-            raise ValueError(f"cell_m {self.cell_m} must be between 0.0005 and 0.01 m")
-        x0, x1, y0, y1 = self.grid_extent_m
-        if not (x0 < x1 and y0 < y1):
-            raise ValueError("grid_extent_m must be (xmin, xmax, ymin, ymax) with min < max")
-        for span, name in ((x1 - x0, "x"), (y1 - y0, "y")):
-            n = span / self.cell_m
-            if abs(n - round(n)) > 1e-6:
-                raise ValueError(
-                    f"grid_extent_m's {name} span {span} m is not a whole number of cells"
-                )
-        for name in ("semi_major_m", "semi_minor_m", "peak_m", "lump_sigma_m"):
-            lo, hi = getattr(self, name)
-            if not (0.0 < lo <= hi):
-                raise ValueError(f"{name} must be a range (low, high) with 0 < low <= high")
-        if self.semi_minor_m[1] > self.semi_major_m[1]:
-            raise ValueError("semi_minor_m may not exceed semi_major_m")
-        if self.peak_m[1] > 0.2:
-            raise ValueError(f"peak_m {self.peak_m} is taller than 0.2 m")
-        if not (0.1 <= self.dome_exponent <= 4.0):
-            raise ValueError("dome_exponent must be between 0.1 and 4")
-        if self.lump_count < 0 or self.lump_amplitude_m < 0:
-            raise ValueError("lump_count and lump_amplitude_m must be >= 0")
-        if self.lump_amplitude_m >= self.peak_m[0]:
-            raise ValueError("lump_amplitude_m must be below the lowest peak_m")
-        if self.offset_radius_m < 0:
-            raise ValueError("offset_radius_m must be >= 0")
-        reach = self.offset_radius_m + self.semi_major_m[1] + 0.02
-        if reach > min(-x0, x1, -y0, y1):
-            raise ValueError(
-                f"grid_extent_m {self.grid_extent_m} cannot hold a dough {reach:.3f} m from the "
-                "origin (offset_radius_m + semi_major_m + 0.02 m margin); enlarge the grid"
-            )
-        if not (0.0 <= self.spring_back < 1.0):
-            raise ValueError(f"spring_back {self.spring_back} must be in [0, 1)")
-        if not (self.cell_m <= self.ring_width_m <= self.flow_width_m <= 0.1):
-            raise ValueError("need cell_m <= ring_width_m <= flow_width_m <= 0.1 m")
-        if not (0.0 <= self.bulge_m <= 0.1):
-            raise ValueError("bulge_m must be in [0, 0.1] m")
-        if not (0.0 <= self.source_slope <= 10.0):
-            raise ValueError("source_slope must be in [0, 10]")
-        if not (0.0 <= self.axial_flow < 1.0):
-            raise ValueError(f"axial_flow {self.axial_flow} must be in [0, 1)")
-        if not (0.05 <= self.max_slope <= 10.0):
-            raise ValueError("max_slope must be between 0.05 and 10")
-        if self.relax_iterations < 0 or self.initial_relax_iterations < 0:
-            raise ValueError("relax_iterations and initial_relax_iterations must be >= 0")
-        if not (0.0 < self.relax_rate <= 0.5):
-            raise ValueError("relax_rate must be in (0, 0.5] (above 0.5 the flow can go negative)")
-        if not (5.0 <= self.hand_tilt_deg <= 45.0):
-            raise ValueError("hand_tilt_deg must be between 5 and 45 degrees")
-        for name in (
-            "finger_base_u_m",
-            "finger_base_v_m",
-            "finger_length_m",
-            "finger_angle_deg",
-            "finger_radius_m",
-        ):
-            if len(getattr(self, name)) != len(FINGER_NAMES):
-                raise ValueError(
-                    f"{name} needs {len(FINGER_NAMES)} values ({', '.join(FINGER_NAMES)})"
-                )
-        if min(self.finger_radius_m) <= 0 or any(
-            ln <= 2 * r for ln, r in zip(self.finger_length_m, self.finger_radius_m, strict=True)
-        ):
-            raise ValueError("fingers need radius > 0 and length > 2 * radius")
-        if not (self.palm_u_m[0] < self.palm_u_m[1] and self.palm_v_m[0] < self.palm_v_m[1]):
-            raise ValueError("palm_u_m and palm_v_m must be (low, high) with low < high")
-        pe = self.palm_edge_radius_m
-        if pe <= 0 or 2 * pe >= min(
-            self.palm_u_m[1] - self.palm_u_m[0], self.palm_v_m[1] - self.palm_v_m[0]
-        ):
-            raise ValueError("palm_edge_radius_m must be > 0 and under half the palm's size")
-        hand_profile(HandGeometry.from_params(self))  # raises if the TCP is not the lowest point
-
-    def hand(self) -> HandProfile:
-        """The hand's lower-surface profile (built once per geometry, cached)."""
-        return hand_profile(HandGeometry.from_params(self))
 
 
 @dataclass(frozen=True)
@@ -320,20 +162,25 @@ class Dough:
 
     Attributes:
         h_m: (ny, nx) float64 heights; row = y index, column = x index.
-        params: the parameters it was made with.
+        params: the grid and material it was made with.
+        hand: the hand that presses it.
     """
 
-    def __init__(self, h_m: ArrayLike, params: DoughParams | None = None) -> None:
+    def __init__(
+        self, h_m: ArrayLike, params: DoughParams | None = None, hand: HandParams | None = None
+    ) -> None:
         """Wrap a height field.
 
         Args:
             h_m: (ny, nx) heights matching ``params.grid_shape()``, finite and >= 0.
-            params: grid, material and hand; the defaults when None.
+            params: grid and material; the defaults when None.
+            hand: the hand that presses it; the default hand when None.
 
         Raises:
             InputError: wrong shape, NaN or negative heights.
         """
         self.params = params if params is not None else DoughParams()
+        self.hand = hand if hand is not None else HandParams()
         h = np.array(h_m, dtype=np.float64)
         shape = self.params.grid_shape()
         if h.shape != shape:
@@ -345,7 +192,7 @@ class Dough:
         c = self.params.cell_m
         self.x_m: Array = x0 + (np.arange(shape[1], dtype=np.float64) + 0.5) * c
         self.y_m: Array = y0 + (np.arange(shape[0], dtype=np.float64) + 0.5) * c
-        self._hand = self.params.hand()
+        self._hand: HandProfile = hand_profile(self.hand)
 
     @property
     def cell_m(self) -> float:
@@ -353,30 +200,42 @@ class Dough:
         return self.params.cell_m
 
     @classmethod
-    def from_cloud(cls, points_m: ArrayLike, params: DoughParams | None = None) -> Dough:
+    def from_cloud(
+        cls, points_m: ArrayLike, params: DoughParams | None = None, hand: HandParams | None = None
+    ) -> Dough:
         """A dough model of a measured cloud: its height map on the model's own grid.
 
-        The cloud's mean-height map is median-filtered (3x3) so that single-cell depth noise is
-        not taken for real peaks, and the grid's border is cleared, as ``Dough`` needs room.
+        The cloud's mean-height map (``bin_heights``) is median-filtered (3x3) so that single-cell
+        depth noise is not taken for real peaks, and the grid's border is cleared, as ``Dough``
+        needs room.
+
+        Args:
+            points_m: (N, 3) board-frame dough points, z above the board (a segmented cloud).
+            params: the model's grid and material (defaults when None).
+            hand: the hand (the default hand when None).
 
         Raises:
-            InputError: the grid of ``params`` is not square and centred on the board origin.
+            InputError: the grid of ``params`` is not square and centred on the board origin, or
+                the points are not an (N, 3) array.
         """
-        from pinsa.perception.heightmap import height_map
-
         p = params if params is not None else DoughParams()
         x0, x1, y0, y1 = p.grid_extent_m
         ny, nx = p.grid_shape()
         if nx != ny or abs((x0 + x1) / 2) > 1e-12 or abs((y0 + y1) / 2) > 1e-12:
             raise InputError("a dough model of a cloud needs a square grid centred on the board")
-        hm = height_map(points_m, (0.0, 0.0), nx, p.cell_m)
+        pts = np.asarray(points_m)
+        if pts.ndim != 2 or pts.shape[1] != 3 or not np.issubdtype(pts.dtype, np.number):
+            raise InputError(f"Dough.from_cloud: points must be (N, 3), got shape {pts.shape}")
+        hm = bin_heights(pts.astype(np.float64, copy=False), (0.0, 0.0), nx, p.cell_m)
         hm = ndimage.median_filter(hm, size=3, mode="constant")
         hm[[0, -1], :] = 0.0
         hm[:, [0, -1]] = 0.0
-        return cls(hm, p)
+        return cls(hm, p, hand)
 
     @classmethod
-    def random(cls, params: DoughParams, rng: np.random.Generator) -> Dough:
+    def random(
+        cls, params: DoughParams, rng: np.random.Generator, hand: HandParams | None = None
+    ) -> Dough:
         """A fresh dough: an oblong dome with smooth lumps at a random position and yaw.
 
         The dome is ``peak * (1 - r^2)^p`` over an ellipse, plus Gaussian lumps that fade towards
@@ -385,6 +244,7 @@ class Dough:
         Args:
             params: ranges for the dome and the material.
             rng: the episode's generator (the only source of randomness).
+            hand: the hand that will press it (the default hand when None).
 
         Returns:
             The new dough.
@@ -427,11 +287,11 @@ class Dough:
         j0, j1 = max(cols[0] - m, 1), min(cols[-1] + 1 + m, nx - 1)
         sub = h[i0:i1, j0:j1]
         relax(sub, p.max_slope * p.cell_m, p.relax_rate, p.initial_relax_iterations)
-        return cls(h, p)
+        return cls(h, p, hand)
 
     def copy(self) -> Dough:
         """An independent copy."""
-        return Dough(self.h_m, self.params)
+        return Dough(self.h_m, self.params, self.hand)
 
     def volume_m3(self) -> float:
         """Total dough volume."""
@@ -614,40 +474,6 @@ class Dough:
             window=(int(r0), int(r1), int(c0), int(c1)),
         )
 
-    def mujoco_hfield(self, elevation_m: float = 0.1) -> NDArray[np.float32]:
-        """The heights as MuJoCo ``hfield_data``: ``h_m / elevation_m``, float32, flattened.
-
-        MuJoCo stores an hfield row-major with row 0 at -y and column 0 at -x, and draws vertex
-        ``(row, col)`` at height ``pos_z + data * elevation_z``: exactly ``h_m``'s layout, so
-        ``model.hfield_data[adr : adr + ny * nx] = dough.mujoco_hfield(size[2])`` after each press
-        (then ``mujoco.mjr_uploadHField`` for the renderer). Values are clipped to [0, 1].
-
-        Args:
-            elevation_m: the hfield's ``size[2]`` (elevation_z); keep it above the tallest dough.
-        """
-        if elevation_m <= 0:
-            raise InputError("mujoco_hfield: elevation_m must be > 0")
-        return np.clip(self.h_m.ravel() / elevation_m, 0.0, 1.0).astype(np.float32)
-
-    def mujoco_hfield_geometry(
-        self, elevation_m: float = 0.1, base_m: float = 0.005
-    ) -> tuple[int, int, tuple[float, float, float, float], tuple[float, float, float]]:
-        """``nrow, ncol, size, pos`` of the MJCF hfield and geom that match the grid.
-
-        MuJoCo spreads ``ncol`` vertices over ``2 * size[0]``, so ``size[0] = (nx - 1) * cell / 2``
-        puts vertex ``j`` on cell centre ``x_m[j]`` when the geom sits at the grid's centre
-        (board frame, z = 0 on the board surface).
-
-        Returns:
-            (nrow = ny, ncol = nx, size = (radius_x, radius_y, elevation_z, base_z),
-            pos = geom position in the board frame).
-        """
-        ny, nx = self.h_m.shape
-        c = self.cell_m
-        x0, x1, y0, y1 = self.params.grid_extent_m
-        size = ((nx - 1) * c / 2.0, (ny - 1) * c / 2.0, float(elevation_m), float(base_m))
-        return ny, nx, size, ((x0 + x1) / 2.0, (y0 + y1) / 2.0, 0.0)
-
 
 def _fill(total: float, weight: Array, room: Array) -> Array:
     """Share up to ``total`` over cells in proportion to ``weight``, no cell above its ``room``.
@@ -676,36 +502,6 @@ def _fill(total: float, weight: Array, room: Array) -> Array:
     lam = (total - full_before[k]) / w_rest[k]
     add[ok] = np.minimum(lam * w, r)
     return add
-
-
-def press_effect_metrics(
-    before_m: Array,
-    after_m: Array,
-    cell_m: float,
-    min_drop_m: float = 0.0015,
-    min_height_m: float = 0.0005,
-) -> tuple[float, float]:
-    """The paper's press-effect measures (sec. 4): affected area and mean height drop.
-
-    A cell is affected when its height dropped by at least ``min_drop_m`` and it holds dough
-    (``>= min_height_m``) both before and after (so a rim that merely slid is not counted).
-
-    Args:
-        before_m: heights before the press.
-        after_m: heights after, same grid.
-        cell_m: cell size.
-        min_drop_m: the smallest visible drop (paper: 1.5 mm).
-        min_height_m: dough presence threshold (paper: 0.5 mm).
-
-    Returns:
-        (A_press in m^2, |dz_avg| in m; 0 when no cell is affected).
-    """
-    d = after_m - before_m
-    hit = (d <= -min_drop_m) & (after_m >= min_height_m) & (before_m >= min_height_m)
-    n = int(hit.sum())
-    if n == 0:
-        return 0.0, 0.0
-    return n * cell_m * cell_m, float(-d[hit].mean())
 
 
 def principal_axis(
@@ -751,75 +547,3 @@ def press_yaw_rad(dough: Dough, xy_m: tuple[float, float], min_height_m: float =
     if ax * (xy_m[0] - cx) + ay * (xy_m[1] - cy) < 0:
         ax, ay = -ax, -ay
     return math.atan2(ay, ax)
-
-
-def greedy_flatten(
-    dough: Dough, threshold_m: float = 0.025, max_presses: int = 200
-) -> list[PressEffect]:
-    """Ground-truth Greedy (paper Alg. 2) on the true height field, in place.
-
-    Press the highest cell, yaw along the principal axis (``press_yaw_rad``), until the height is at
-    most ``threshold_m`` or ``max_presses`` presses were made.
-
-    Returns:
-        The presses made, in order.
-    """
-    effects: list[PressEffect] = []
-    while dough.height_m() > threshold_m and len(effects) < max_presses:
-        xy = dough.highest_xy_m()
-        effects.append(dough.press(xy, press_yaw_rad(dough, xy)))
-    return effects
-
-
-def greedy_presses_to_flat(dough: Dough, threshold_m: float = 0.025, max_presses: int = 200) -> int:
-    """Presses ground-truth Greedy needs to bring a copy of ``dough`` to ``threshold_m``.
-
-    Returns:
-        The number of presses, or -1 when it was not flat after ``max_presses``.
-    """
-    d = dough.copy()
-    n = len(greedy_flatten(d, threshold_m, max_presses))
-    return n if d.height_m() <= threshold_m else -1
-
-
-def sample_press_effects(
-    params: DoughParams,
-    rng: np.random.Generator,
-    n_doughs: int = 20,
-    presses_per_dough: int = 20,
-    p_highest: float = 0.5,
-) -> tuple[Array, Array, Array]:
-    """Press random doughs and measure each press as the paper's Fig. 3 does.
-
-    Each dough is pressed until flat or ``presses_per_dough`` times; each press goes to the highest
-    point with probability ``p_highest``, else to a uniformly drawn dough cell, yaw along the spine.
-
-    Args:
-        params: dough parameters.
-        rng: the only source of randomness.
-        n_doughs: doughs to make.
-        presses_per_dough: most presses per dough.
-        p_highest: share of presses at the highest point.
-
-    Returns:
-        (initial height at the press point, affected area, mean height drop), one entry per press.
-    """
-    z, area, drop = [], [], []
-    for _ in range(n_doughs):
-        dough = Dough.random(params, rng)
-        for _ in range(presses_per_dough):
-            if dough.height_m() <= 0.025:
-                break
-            if rng.uniform() < p_highest:
-                xy = dough.highest_xy_m()
-            else:
-                i, j = np.nonzero(dough.h_m > 0.0005)
-                k = int(rng.integers(i.size))
-                xy = (float(dough.x_m[j[k]]), float(dough.y_m[i[k]]))
-            before = dough.h_m.copy()
-            effect = dough.press(xy, press_yaw_rad(dough, xy))
-            a, d = press_effect_metrics(before, dough.h_m, params.cell_m)
-            z.append(effect.initial_height_m)
-            area.append(a)
-            drop.append(d)
-    return np.array(z), np.array(area), np.array(drop)

@@ -1,8 +1,7 @@
-"""Dough physics: invariants of a press, the initial dough, calibration and the MuJoCo mapping."""
+"""The dough model: parameters, the hand, invariants of a press, the first dough, calibration."""
 
 from __future__ import annotations
 
-import dataclasses
 import math
 
 import numpy as np
@@ -11,20 +10,15 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from pinsa.config import from_table
-from pinsa.errors import ConfigError, InputError
-from pinsa.sim.dough import (
-    Dough,
-    DoughParams,
-    _fill,
+from pinsa.dough.calibration import (
     greedy_flatten,
     greedy_presses_to_flat,
     press_effect_metrics,
-    press_yaw_rad,
-    principal_axis,
-    relax,
     sample_press_effects,
 )
-from pinsa.sim.hand import FINGER_NAMES
+from pinsa.dough.hand import FINGER_NAMES, HandParams, hand_profile
+from pinsa.dough.heightfield import Dough, DoughParams, _fill, press_yaw_rad, principal_axis, relax
+from pinsa.errors import ConfigError, InputError
 
 P = DoughParams()
 
@@ -59,11 +53,8 @@ def test_defaults_validate_and_load_from_toml_table() -> None:
         ({"grid_extent_m": [-0.2, 0.2001, -0.2, 0.2]}, "whole number"),
         ({"grid_extent_m": [-0.1, 0.1, -0.1, 0.1]}, "enlarge the grid"),
         ({"peak_m": [0.06, 0.05]}, "peak_m"),
-        ({"finger_length_m": [0.06, 0.07, 0.08]}, "finger_length_m"),
         ({"relax_rate": 0.9}, "relax_rate"),
         ({"ring_width_m": 0.05, "flow_width_m": 0.03}, "ring_width_m"),
-        ({"hand_tilt_deg": 1.0}, "hand_tilt_deg"),
-        ({"finger_length_m": [0.06, 0.072, 0.05, 0.075, 0.06]}, "middle fingertip"),
     ],
 )
 def test_impossible_values_give_a_config_error_naming_them(table: dict, needle: str) -> None:
@@ -71,15 +62,33 @@ def test_impossible_values_give_a_config_error_naming_them(table: dict, needle: 
         from_table(DoughParams, table, "station.toml [dough]")
 
 
+@pytest.mark.parametrize(
+    ("table", "needle"),
+    [
+        ({"finger_length_m": [0.06, 0.07, 0.08]}, "finger_length_m"),
+        ({"tilt_deg": 1.0}, "tilt_deg"),
+        ({"finger_length_m": [0.06, 0.072, 0.05, 0.075, 0.06]}, "middle fingertip"),
+    ],
+)
+def test_impossible_hands_give_a_config_error_naming_them(table: dict, needle: str) -> None:
+    with pytest.raises(ConfigError, match=needle):
+        from_table(HandParams, table, "station.toml [hand]")
+
+
+def test_a_hand_key_left_in_the_dough_section_says_where_it_went() -> None:
+    with pytest.raises(ConfigError, match=r"write it as \[hand\] tilt_deg"):
+        from_table(DoughParams, {"hand_tilt_deg": 20.0}, "station.toml [dough]")
+
+
 # --- the hand ---------------------------------------------------------------------------------
 
 
 def test_hand_profile_tcp_is_lowest_and_palm_is_higher() -> None:
-    hand = P.hand()
+    hand = hand_profile(HandParams())
     s = hand.s_m[np.isfinite(hand.s_m)]
     assert s.min() == 0.0 and hand.height_m(0.0, 0.0) == 0.0
     # Along the middle finger the underside rises towards the palm at about the tilt.
-    tilt = math.tan(math.radians(P.hand_tilt_deg))
+    tilt = math.tan(math.radians(HandParams().tilt_deg))
     for u in (-0.02, -0.05):
         assert hand.height_m(u, 0.0) == pytest.approx(-u * tilt, rel=0.15)
     assert hand.height_m(-0.12, 0.0) > hand.height_m(-0.03, 0.0) > 0.0
@@ -91,7 +100,7 @@ def test_hand_profile_tcp_is_lowest_and_palm_is_higher() -> None:
 
 
 def test_hand_is_a_right_hand_with_the_thumb_on_the_left() -> None:
-    hand = P.hand()
+    hand = hand_profile(HandParams())
     thumb = hand.capsules[FINGER_NAMES.index("thumb")]
     little = hand.capsules[FINGER_NAMES.index("little")]
     assert thumb.b_m[1] > 0.03 and little.b_m[1] < -0.02  # +v is left of the fingers
@@ -334,33 +343,6 @@ def test_press_effect_metrics_follow_the_paper_conditions() -> None:
     # the fourth none after.
     assert area == pytest.approx(25e-6) and drop == pytest.approx(0.005)
     assert press_effect_metrics(before, before, 0.005) == (0.0, 0.0)
-
-
-# --- MuJoCo ----------------------------------------------------------------------------------
-
-
-def test_mujoco_hfield_layout_matches_h_m() -> None:
-    mujoco = pytest.importorskip("mujoco")
-    params = dataclasses.replace(P, grid_extent_m=(-0.02, 0.03, -0.01, 0.03), cell_m=0.005)
-    ny, nx = params.grid_shape()
-    rng = np.random.default_rng(0)
-    h = rng.uniform(0.0, 0.05, (ny, nx))
-    d = Dough(h, params)
-    nrow, ncol, size, pos = d.mujoco_hfield_geometry(elevation_m=0.1)
-    assert (nrow, ncol) == (ny, nx)
-    xml = f"""<mujoco><asset><hfield name="h" nrow="{nrow}" ncol="{ncol}"
-      size="{size[0]} {size[1]} {size[2]} {size[3]}"/></asset>
-      <worldbody><geom type="hfield" hfield="h" pos="{pos[0]} {pos[1]} {pos[2]}"/></worldbody>
-      </mujoco>"""
-    model = mujoco.MjModel.from_xml_string(xml)
-    model.hfield_data[:] = d.mujoco_hfield(0.1)
-    data = mujoco.MjData(model)
-    mujoco.mj_forward(model, data)
-    geom = np.zeros(1, np.int32)
-    for i, j in [(0, 0), (0, nx - 1), (ny - 1, 0), (3, 5), (ny - 1, nx - 1)]:
-        start = np.array([d.x_m[j], d.y_m[i], 1.0])
-        dist = mujoco.mj_ray(model, data, start, np.array([0.0, 0.0, -1.0]), None, 1, -1, geom)
-        assert 1.0 - dist == pytest.approx(h[i, j], abs=1e-6)
 
 
 # --- calibration (paper) ----------------------------------------------------------------------

@@ -538,17 +538,3 @@ def fig3_png(paper: PathResult, fast: PathResult | None, kinds: tuple[str, ...])
         row[1].set_title(f"{res.method} height maps: height decrease")
     fig.suptitle(f"Press effect vs initial height ({len(paper.effects)} presses; paper Fig. 3)")
     return figure_png(fig, dpi=100)
-
-
-def load_analysis(path: str | Path) -> dict[str, Any]:
-    """Read a press_effect.json back (for reports), checking its version.
-
-    Raises:
-        InputError: missing, not JSON, or an unknown format_version.
-    """
-    from pinsa.atomic import read_json_versioned
-
-    doc: dict[str, Any] = read_json_versioned(
-        path, ANALYSIS_FORMAT_VERSION, "press_effect.json", "pinsa analyze DATASET --out DIR"
-    )
-    return doc

@@ -30,7 +30,6 @@ from __future__ import annotations
 import dataclasses
 import hashlib
 import json
-import os
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -39,6 +38,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from pinsa.atomic import replaced_atomically
 from pinsa.errors import InputError
 from pinsa.types import DoughCloud, Plane
 
@@ -338,19 +338,6 @@ class PressDataset:
         return h.hexdigest()
 
 
-def _fsync_dir(path: Path) -> None:
-    try:
-        fd = os.open(path, os.O_RDONLY)
-    except OSError:
-        return
-    try:
-        os.fsync(fd)
-    except OSError:
-        pass  # some filesystems cannot fsync a folder; the rename is still atomic
-    finally:
-        os.close(fd)
-
-
 def write_dataset(path: str | Path, dataset: PressDataset) -> None:
     """Write ``dataset`` to ``path`` atomically: a temp file beside it, fsync, rename.
 
@@ -362,10 +349,8 @@ def write_dataset(path: str | Path, dataset: PressDataset) -> None:
     import h5py
 
     path = Path(path)
-    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
     try:
-        path.parent.mkdir(parents=True, exist_ok=True)
-        with h5py.File(tmp, "w") as f:
+        with replaced_atomically(path) as tmp, h5py.File(tmp, "w") as f:
             f.attrs["format_version"] = FORMAT_VERSION
             f.attrs["schema"] = json.dumps(SCHEMA, indent=1)
             for key in _ATTRS:
@@ -390,16 +375,8 @@ def write_dataset(path: str | Path, dataset: PressDataset) -> None:
                 dtype=h5py.string_dtype(),
             )
             f.attrs["checksum_sha256"] = dataset.checksum()
-        with open(tmp, "rb+") as fh:
-            os.fsync(fh.fileno())
-        os.replace(tmp, path)
-        _fsync_dir(path.parent)
     except OSError as exc:
-        tmp.unlink(missing_ok=True)
         raise InputError(f"{path}: cannot write the dataset ({exc})") from None
-    except BaseException:
-        tmp.unlink(missing_ok=True)
-        raise
 
 
 def load_dataset(path: str | Path) -> PressDataset:

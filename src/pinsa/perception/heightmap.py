@@ -74,7 +74,7 @@ def cell_centers(center_xy_m: ArrayLike, n_cells: int, cell_m: float) -> tuple[F
 
 
 def _check(
-    points_m: object, center_xy_m: ArrayLike, n_cells: int, cell_m: float, method: str
+    points_m: ArrayLike, center_xy_m: ArrayLike, n_cells: int, cell_m: float, method: str
 ) -> tuple[F64, tuple[float, float]]:
     if method not in METHODS:
         raise InputError(f"height_map: unknown method {method!r}; known: {', '.join(METHODS)}")

@@ -15,15 +15,14 @@ Example:
 from __future__ import annotations
 
 import json
-import os
 import re
-import tempfile
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from pinsa.atomic import write_bytes_atomic
 from pinsa.errors import InputError
 from pinsa.geometry import check_transform
 
@@ -47,18 +46,6 @@ _PLY_TYPES = {
 }
 _FORMATS = {"ascii": "", "binary_little_endian": "<", "binary_big_endian": ">"}
 _MAX_HEADER_BYTES = 1 << 16
-
-
-def _atomic_write(path: Path, data: bytes) -> None:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "wb") as f:
-            f.write(data)
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
 
 
 def _read_bytes(path: Path, what: str) -> bytes:
@@ -241,7 +228,7 @@ def write_ply(path: str | Path, points_m: ArrayLike, *, binary: bool = True) -> 
         body = pts.astype("<f4").tobytes()
     else:
         body = "".join(f"{x!r} {y!r} {z!r}\n" for x, y, z in pts.tolist()).encode("ascii")
-    _atomic_write(Path(path), header + body)
+    write_bytes_atomic(path, header + body)
 
 
 def read_extrinsics(path: str | Path) -> NDArray[np.float64]:
@@ -270,4 +257,4 @@ def write_extrinsics(path: str | Path, T_board_camera: ArrayLike) -> None:
     """
     T = check_transform(T_board_camera, "write_extrinsics: T_board_camera")
     text = json.dumps({"T_board_camera": T.tolist()}, indent=2) + "\n"
-    _atomic_write(Path(path), text.encode("utf-8"))
+    write_bytes_atomic(path, text.encode("utf-8"))

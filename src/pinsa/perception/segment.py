@@ -15,7 +15,7 @@ band, and would be lost (the design notes measured ~19 % of the dough points the
 from __future__ import annotations
 
 import numpy as np
-from numpy.typing import NDArray
+from numpy.typing import ArrayLike, NDArray
 from scipy import ndimage
 
 from pinsa.config import PerceptionConfig
@@ -42,7 +42,7 @@ SPECK_CELL_M = 0.005
 MIN_BLOB_M2 = 4e-4
 
 
-def _as_points(points_m: object) -> NDArray[np.floating]:
+def _as_points(points_m: ArrayLike) -> NDArray[np.floating]:
     """Check the cloud's type and shape and return it as an (N, 3) view (no copy when possible)."""
     if not isinstance(points_m, np.ndarray):
         raise InputError(f"segment_dough: points_m must be a numpy array, got {type(points_m)}")

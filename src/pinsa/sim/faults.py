@@ -32,7 +32,10 @@ Whether a fault fires is drawn from one stream (a fixed set of uniforms per capt
 the same at every rate, so a higher rate fires a superset of a lower rate's faults), where and how
 from a second one.
 
+The rates are the station file's ``[faults]`` section (``pinsa.config.FaultConfig``).
+
 Example:
+    >>> from pinsa.config import parse_faults
     >>> parse_faults("camera_timeout=0.1,marker_hidden=1").marker_hidden
     1.0
 """

@@ -35,7 +35,7 @@ from typing import Protocol
 
 import mujoco
 import numpy as np
-from numpy.typing import NDArray
+from numpy.typing import ArrayLike, NDArray
 
 from pinsa.config import JOINT_LIMITS_DEG, StationConfig
 from pinsa.dough.hand import HandParams, HandProfile, hand_profile
@@ -133,7 +133,7 @@ def _f(v: float) -> str:
     return f"{float(v):.9g}"
 
 
-def _vec(v: object) -> str:
+def _vec(v: ArrayLike) -> str:
     return " ".join(_f(x) for x in np.ravel(np.asarray(v, dtype=float)))
 
 

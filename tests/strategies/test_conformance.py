@@ -1,0 +1,113 @@
+"""Every registered strategy through the same checks, as Gymnasium's ``check_env`` does for envs.
+
+A strategy added to the registry is checked here without a line of its own: it plans at least one
+press while the dough is not flat; every point is finite and inside the workspace; the same seed
+gives the same plan; it copes with a dough at the ROI's edge, a dough of one cell and a dough
+already flat; and it flattens the scripted station's dough through the real loop.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from fakes import WORKSPACE, ScriptedPerception, fake_station
+from pinsa.config import StationConfig
+from pinsa.dough import Dough, DoughParams
+from pinsa.learning.collect import model_cloud
+from pinsa.loop import run_episode
+from pinsa.perception.measure import measure
+from pinsa.strategies import StrategyContext, known_strategies, make_strategy
+from pinsa.types import DoughCloud, DoughState, Plane
+
+TH = 0.025
+
+
+@pytest.fixture(scope="module")
+def model_path(tmp_path_factory) -> str:
+    """An untrained heat-map predictor: nn-greedy's seam, not its skill, is checked here."""
+    pytest.importorskip("torch")
+    import torch
+
+    from pinsa.learning.features import FeatureSpec
+    from pinsa.learning.predictor import Predictor, build_network
+
+    torch.manual_seed(0)
+    spec = FeatureSpec()
+    path = tmp_path_factory.mktemp("model") / "model.pt"
+    Predictor(build_network(spec), spec, twin_params=DoughParams()).save(path)
+    return str(path)
+
+
+def _strategy(name: str, model_path: str):
+    context = StrategyContext(workspace_m=WORKSPACE, height_threshold_m=TH, model_path=model_path)
+    return make_strategy(name, context)
+
+
+def _state_of(dough: Dough, shift_x_m: float = 0.0) -> DoughState:
+    cloud = model_cloud(dough.h_m, dough.x_m, dough.y_m, 0.003)
+    pts = cloud.points_m.copy()
+    pts[:, 0] += shift_x_m
+    return measure(DoughCloud(pts, cloud.plane, len(pts)))
+
+
+def _one_cell(height_m: float) -> DoughState:
+    pts = np.array([[0.01, -0.02, height_m]])
+    cloud = DoughCloud(pts, Plane((0.0, 0.0, 1.0), 0.0), 1)
+    return DoughState(height_m, (0.01, -0.02), (0.01, -0.02), (1.0, 0.0), 1, cloud)
+
+
+def _states() -> dict[str, DoughState]:
+    dough = Dough.random(DoughParams(), np.random.default_rng(11))
+    flat = dough.copy()
+    flat.h_m *= 0.02 / flat.height_m()
+    return {
+        "fresh": _state_of(dough),
+        "at the ROI's edge": _state_of(dough, shift_x_m=0.19 - float(dough.x_m.max())),
+        "one cell": _one_cell(0.04),
+        "already flat": _state_of(flat),
+    }
+
+
+STATES = _states()
+
+
+def _check_points(plan, where: str) -> None:
+    x0, x1, y0, y1 = WORKSPACE
+    for p in plan:
+        x, y = p.xy_m
+        assert all(math.isfinite(v) for v in (x, y, p.yaw_rad)), where
+        assert x0 <= x <= x1 and y0 <= y <= y1, where
+
+
+@pytest.mark.parametrize("name", known_strategies())
+@pytest.mark.parametrize("which", list(STATES))
+def test_a_plan_is_finite_inside_the_workspace_and_seeded(name, which, model_path):
+    state = STATES[which]
+    strategy = _strategy(name, model_path)
+    plan = strategy.safe_plan(state, np.random.default_rng(7))
+    _check_points(plan, f"{name} on {which}")
+    if state.height_m > TH:
+        assert len(plan) >= 1, f"{name} planned nothing on a dough that is not flat ({which})"
+    again = _strategy(name, model_path).safe_plan(state, np.random.default_rng(7))
+    assert [(p.xy_m, p.yaw_rad, p.source) for p in again] == [
+        (p.xy_m, p.yaw_rad, p.source) for p in plan
+    ]
+
+
+@pytest.mark.parametrize("name", known_strategies())
+def test_the_loop_flattens_the_scripted_dough_with_it(name, model_path):
+    station, _, robot = fake_station()
+    perception = ScriptedPerception(robot, h0_m=0.05, drop_m=0.004)
+    with station:
+        episode = run_episode(
+            station,
+            _strategy(name, model_path),
+            StationConfig(),
+            np.random.default_rng(3),
+            perception=perception,
+        )
+    assert episode.outcome == "flat", episode.reason
+    assert robot.at_home and 1 <= episode.presses <= 100

@@ -1,0 +1,180 @@
+"""The house rules of src/pinsa: imports point down, no cycles, typed seams, a station file alone.
+
+The import graph is read from the source (every ``import`` and ``from ... import``, inside
+functions too), so a lazy import cannot hide an upward arrow.
+"""
+
+from __future__ import annotations
+
+import ast
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+SRC = Path(__file__).resolve().parents[1] / "src" / "pinsa"
+
+
+def _module_name(path: Path) -> str:
+    rel = path.relative_to(SRC.parent).with_suffix("")
+    parts = list(rel.parts)
+    if parts[-1] == "__init__":
+        parts.pop()
+    return ".".join(parts)
+
+
+def _modules() -> dict[str, Path]:
+    return {_module_name(p): p for p in sorted(SRC.rglob("*.py"))}
+
+
+MODULES = _modules()
+
+
+def _imports(name: str, path: Path) -> set[str]:
+    """The pinsa modules ``name`` imports (a ``from pkg import mod`` counts as pkg.mod)."""
+    tree = ast.parse(path.read_text(encoding="utf-8"))
+    found: set[str] = set()
+    package = name if path.name == "__init__.py" else name.rpartition(".")[0]
+    for node in ast.walk(tree):
+        if isinstance(node, ast.Import):
+            found.update(a.name for a in node.names)
+        elif isinstance(node, ast.ImportFrom):
+            base = node.module or ""
+            if node.level:
+                up = package.split(".")[: len(package.split(".")) - node.level + 1]
+                base = ".".join([*up, base] if base else up)
+            found.add(base)
+            found.update(f"{base}.{a.name}" for a in node.names)
+    return {m for m in found if m in MODULES and m != name}
+
+
+GRAPH = {name: _imports(name, path) for name, path in MODULES.items()}
+
+
+def _cycles() -> list[list[str]]:
+    """Strongly connected components with more than one module (Tarjan)."""
+    index: dict[str, int] = {}
+    low: dict[str, int] = {}
+    stack: list[str] = []
+    on: set[str] = set()
+    out: list[list[str]] = []
+
+    def visit(v: str) -> None:
+        index[v] = low[v] = len(index)
+        stack.append(v)
+        on.add(v)
+        for w in GRAPH[v]:
+            if w not in index:
+                visit(w)
+                low[v] = min(low[v], low[w])
+            elif w in on:
+                low[v] = min(low[v], index[w])
+        if low[v] == index[v]:
+            comp = []
+            while True:
+                w = stack.pop()
+                on.discard(w)
+                comp.append(w)
+                if w == v:
+                    break
+            if len(comp) > 1:
+                out.append(sorted(comp))
+
+    for v in GRAPH:
+        if v not in index:
+            visit(v)
+    return out
+
+
+def test_the_graph_sees_lazy_imports():
+    # pinsa.cli imports its verbs inside functions only: the graph must still see them
+    assert "pinsa.run" in GRAPH["pinsa.cli"]
+    assert "pinsa.sim.station" not in GRAPH["pinsa.cli"]
+
+
+def test_no_import_cycle_between_modules():
+    assert _cycles() == []
+
+
+@pytest.mark.parametrize(
+    ("lower", "upper"),
+    [
+        ("pinsa.strategies", "pinsa.sim"),
+        ("pinsa.learning", "pinsa.sim"),
+        ("pinsa.sim", "pinsa.perception"),
+        ("pinsa.dough", "pinsa.sim"),
+        ("pinsa.dough", "pinsa.perception"),
+        ("pinsa.dough", "pinsa.strategies"),
+        ("pinsa.dough", "pinsa.learning"),
+        ("pinsa.config", "pinsa.sim"),
+        ("pinsa.config", "pinsa.perception"),
+        ("pinsa.station.layout", "pinsa.perception"),
+        ("pinsa.perception", "pinsa.strategies"),
+        ("pinsa.loop", "pinsa.sim"),
+    ],
+)
+def test_imports_point_down(lower, upper):
+    wrong = sorted(
+        f"{a} -> {b}"
+        for a, deps in GRAPH.items()
+        if a == lower or a.startswith(lower + ".")
+        for b in deps
+        if b == upper or b.startswith(upper + ".")
+    )
+    assert wrong == []
+
+
+def test_the_factory_is_the_only_way_run_and_collect_reach_the_simulator():
+    for name in ("pinsa.run", "pinsa.learning.collect", "pinsa.bench.table1"):
+        assert not any(b.startswith("pinsa.sim") for b in GRAPH[name]), name
+    # and it names the simulator only as a registry string, imported when chosen
+    assert not any(b.startswith("pinsa.sim") for b in GRAPH["pinsa.station.factory"])
+
+
+def test_few_type_ignores_and_no_parameter_typed_object():
+    ignores = sum(p.read_text().count("# type: ignore") for p in MODULES.values())
+    assert ignores <= 10
+    typed_object = []
+    for name, path in MODULES.items():
+        for node in ast.walk(ast.parse(path.read_text())):
+            if isinstance(node, ast.FunctionDef | ast.AsyncFunctionDef):
+                args = node.args
+                for a in [*args.posonlyargs, *args.args, *args.kwonlyargs]:
+                    if isinstance(a.annotation, ast.Name) and a.annotation.id == "object":
+                        typed_object.append(f"{name}.{node.name}({a.arg})")
+    assert typed_object == []
+
+
+_BLOCKED_LOAD = """
+import sys
+
+class Block:
+    def find_spec(self, name, path=None, target=None):
+        if name.split(".")[0] in ("mujoco", "cv2"):
+            raise ImportError(f"blocked: {name}")
+        return None
+
+sys.meta_path.insert(0, Block())
+from pinsa.config import load_station, to_toml
+default = load_station(None)
+full = load_station(sys.argv[1])
+assert full == default, "the full file loads back as the defaults"
+loaded = sorted(m for m in sys.modules if m.split(".")[0] in ("mujoco", "cv2"))
+print(to_toml(full).count("["), loaded)
+"""
+
+
+def test_a_station_file_loads_and_prints_without_the_simulator_or_opencv(tmp_path):
+    from pinsa.config import StationConfig, to_toml
+
+    full = tmp_path / "station.toml"
+    full.write_text(to_toml(StationConfig()))
+    done = subprocess.run(
+        [sys.executable, "-c", _BLOCKED_LOAD, str(full)],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
+    assert done.returncode == 0, done.stderr
+    assert done.stdout.split(" ", 1)[1].strip() == "[]"

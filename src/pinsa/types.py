@@ -3,6 +3,11 @@
 Frames (DESIGN.md 2): ``camera`` is the depth camera's optical frame (OpenCV convention: x right,
 y down, z forward, as pyk4a's point cloud); ``board`` has its origin at the centre of the working
 area, z up and the board surface at z = 0; ``world`` is the robot base.
+
+Hand yaw, the one convention everywhere (strategies, the dough model, the robots): ``yaw_rad`` is
+the angle about board +z from board +x to the direction the fingers point (the hand's ``u`` axis,
+``(cos yaw, sin yaw)``). The TCP is the middle fingertip; the palm lies behind it, towards -u, and
+the thumb on the left (+v, a right hand palm down). The robot adds the board's yaw in the world.
 """
 
 from __future__ import annotations
@@ -104,7 +109,10 @@ class DoughState:
 
     @property
     def yaw_rad(self) -> float:
-        """Yaw of the spine in the board frame (the hand's orientation for every press)."""
+        """The hand yaw (module docstring) with the fingers along the spine ``axis_xy``.
+
+        The paper's strategies press every point of a scan with it.
+        """
         return float(np.arctan2(self.axis_xy[1], self.axis_xy[0]))
 
 
@@ -114,7 +122,8 @@ class PressPoint:
 
     Attributes:
         xy_m: board-frame xy of the TCP (middle fingertip) at the bottom of the press.
-        yaw_rad: hand yaw about board z (fingers along the spine).
+        yaw_rad: hand yaw (see the module docstring: the direction the fingers point, about
+            board +z from board +x).
         source: why this point (``highest``, ``predicted``, ``random``, ``spine``...).
         note: a remark of the planner, e.g. that the point was clipped into the workspace.
     """

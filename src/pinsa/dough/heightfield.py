@@ -75,7 +75,7 @@ class PressEffect:
 
     Attributes:
         xy_m: press point (TCP at the bottom of the press), board frame.
-        yaw_rad: hand yaw (fingers along +u = (cos yaw, sin yaw)).
+        yaw_rad: hand yaw (``pinsa.types``: fingers along +u = (cos yaw, sin yaw)).
         initial_height_m: dough height at the press point before the press (bilinear).
         contact_area_m2: area of the cells the hand compressed.
         displaced_volume_m3: dough volume pushed out of the contact patch.

@@ -347,24 +347,7 @@ def run_train(job: TrainJob) -> TrainResult:
     import torch
 
     t_start = time.perf_counter()
-    if job.model not in MODEL_DEFAULTS:
-        raise InputError(f"train: --model must be one of {', '.join(MODEL_DEFAULTS)}")
-    epochs = job.epochs if job.epochs is not None else MODEL_DEFAULTS[job.model][0]
-    lr = job.learning_rate if job.learning_rate is not None else MODEL_DEFAULTS[job.model][1]
-    if epochs < 1 or job.batch_size < 1 or not (lr > 0) or job.patience < 1:
-        raise InputError("train: epochs, batch_size, learning_rate and patience must be positive")
-    if not (0 < job.test_fraction < 1 and 0 < job.val_fraction < 1):
-        raise InputError("train: test_fraction and val_fraction must be in (0, 1)")
-    spec = FeatureSpec(
-        method=job.method,
-        frame=job.frame,
-        hidden=job.hidden,
-        prior=job.prior,
-        model=job.model,
-        twin=job.twin,
-        width=job.width,
-    )
-    spec.validate()
+    spec, epochs, lr = _checked_settings(job)
     model_path = Path(job.model_path)
     json_path, png_path = side_paths(model_path)
     if model_path.is_dir():
@@ -401,24 +384,7 @@ def run_train(job: TrainJob) -> TrainResult:
             network, curve, best_epoch = _fit(job, spec, data.X, data.Y, P, train, val, epochs, lr)
         plain: dict[str, Any] | None = None
         if job.compare_plain and not (spec.model == "mlp" and spec.prior == "none"):
-            plain_spec = replace(spec, model="mlp", prior="none")
-            zero = np.zeros_like(data.Y)
-            plain_epochs, plain_lr = MODEL_DEFAULTS["mlp"]
-            plain_epochs = job.epochs if job.epochs is not None else plain_epochs
-            plain_lr = job.learning_rate if job.learning_rate is not None else plain_lr
-            net_p, curve_p, best_p = _fit(
-                job, plain_spec, data.X, data.Y, zero, train, val, plain_epochs, plain_lr
-            )
-            err_p = _errors(
-                _predict_xy(plain_spec, Predictor(net_p, plain_spec), data, zero, test),
-                data.target_xy_m[test],
-            )
-            plain = {
-                "test_error_m": float(err_p.mean()),
-                "test_error_median_m": float(np.median(err_p)),
-                "best_epoch": best_p,
-                "val_error_m": curve_p["val_error_m"],
-            }
+            plain = _fit_plain_paper_network(job, spec, data, (train, val, test))
     finally:
         torch.set_num_threads(threads)
     t_trained = time.perf_counter()
@@ -426,15 +392,7 @@ def run_train(job: TrainJob) -> TrainResult:
 
     test_err = _errors(_predict_xy(spec, predictor, data, P, test), data.target_xy_m[test])
     train_err = _errors(_predict_xy(spec, predictor, data, P, train), data.target_xy_m[train])
-    base_high = _errors(data.highest_before_xy_m[test], data.target_xy_m[test])
-    base_excl = _errors(excl_xy[test], data.target_xy_m[test])
-    base_centroid = _errors(data.centroid_xy_m[test], data.target_xy_m[test])
-    base_twin = None
-    if data.twin_xy_m is not None:
-        twin_xy = data.twin_xy_m[test]
-        # a press the twin could not make forecasts no change: its highest point before
-        twin_xy = np.where(np.isnan(twin_xy), data.highest_before_xy_m[test], twin_xy)
-        base_twin = _errors(twin_xy, data.target_xy_m[test])
+    baselines = _baselines(data, excl_xy, test, radius, radius_scores)
     report: dict[str, Any] = {
         "format_version": MODEL_FORMAT_VERSION,
         "model_path": str(model_path),
@@ -445,14 +403,7 @@ def run_train(job: TrainJob) -> TrainResult:
         "test_error_p90_m": float(np.percentile(test_err, 90)),
         "train_error_m": float(train_err.mean()),
         "paper_test_error_m": PAPER_TEST_ERROR_M,
-        "baselines": {
-            "highest_before_m": float(base_high.mean()),
-            "highest_before_excluding_pressed_m": float(base_excl.mean()),
-            "exclude_radius_m": radius,
-            "exclude_radius_train_errors_m": radius_scores,
-            "centroid_before_m": float(base_centroid.mean()),
-            "twin_highest_m": None if base_twin is None else float(base_twin.mean()),
-        },
+        "baselines": baselines,
         "plain_paper_network": plain,
         "sizes": {
             "n_samples": len(data.X),
@@ -499,6 +450,88 @@ def run_train(job: TrainJob) -> TrainResult:
         duration_s=time.perf_counter() - t_start,
         report=report,
     )
+
+
+def _baselines(
+    data: PreparedData,
+    excl_xy: F64,
+    test: NDArray[np.int64],
+    radius: float,
+    radius_scores: Any,
+) -> dict[str, Any]:
+    """The test errors of the hand-made answers the predictor is measured against."""
+    base_high = _errors(data.highest_before_xy_m[test], data.target_xy_m[test])
+    base_excl = _errors(excl_xy[test], data.target_xy_m[test])
+    base_centroid = _errors(data.centroid_xy_m[test], data.target_xy_m[test])
+    base_twin = None
+    if data.twin_xy_m is not None:
+        twin_xy = data.twin_xy_m[test]
+        # a press the twin could not make forecasts no change: its highest point before
+        twin_xy = np.where(np.isnan(twin_xy), data.highest_before_xy_m[test], twin_xy)
+        base_twin = _errors(twin_xy, data.target_xy_m[test])
+    return {
+        "highest_before_m": float(base_high.mean()),
+        "highest_before_excluding_pressed_m": float(base_excl.mean()),
+        "exclude_radius_m": radius,
+        "exclude_radius_train_errors_m": radius_scores,
+        "centroid_before_m": float(base_centroid.mean()),
+        "twin_highest_m": None if base_twin is None else float(base_twin.mean()),
+    }
+
+
+def _checked_settings(job: TrainJob) -> tuple[FeatureSpec, int, float]:
+    """The feature spec, epochs and learning rate of a job, every setting checked first.
+
+    Raises:
+        InputError: an unknown model or a setting out of range.
+    """
+    if job.model not in MODEL_DEFAULTS:
+        raise InputError(f"train: --model must be one of {', '.join(MODEL_DEFAULTS)}")
+    epochs = job.epochs if job.epochs is not None else MODEL_DEFAULTS[job.model][0]
+    lr = job.learning_rate if job.learning_rate is not None else MODEL_DEFAULTS[job.model][1]
+    if epochs < 1 or job.batch_size < 1 or not (lr > 0) or job.patience < 1:
+        raise InputError("train: epochs, batch_size, learning_rate and patience must be positive")
+    if not (0 < job.test_fraction < 1 and 0 < job.val_fraction < 1):
+        raise InputError("train: test_fraction and val_fraction must be in (0, 1)")
+    spec = FeatureSpec(
+        method=job.method,
+        frame=job.frame,
+        hidden=job.hidden,
+        prior=job.prior,
+        model=job.model,
+        twin=job.twin,
+        width=job.width,
+    )
+    spec.validate()
+    return spec, epochs, lr
+
+
+def _fit_plain_paper_network(
+    job: TrainJob,
+    spec: FeatureSpec,
+    data: PreparedData,
+    split: tuple[NDArray[np.int64], NDArray[np.int64], NDArray[np.int64]],
+) -> dict[str, Any]:
+    """Train the paper's plain MLP on the same split, for the report's comparison."""
+    train, val, test = split
+    plain_spec = replace(spec, model="mlp", prior="none")
+    zero = np.zeros_like(data.Y)
+    plain_epochs, plain_lr = MODEL_DEFAULTS["mlp"]
+    plain_epochs = job.epochs if job.epochs is not None else plain_epochs
+    plain_lr = job.learning_rate if job.learning_rate is not None else plain_lr
+    net_p, curve_p, best_p = _fit(
+        job, plain_spec, data.X, data.Y, zero, train, val, plain_epochs, plain_lr
+    )
+    err_p = _errors(
+        _predict_xy(plain_spec, Predictor(net_p, plain_spec), data, zero, test),
+        data.target_xy_m[test],
+    )
+    return {
+        "test_error_m": float(err_p.mean()),
+        "test_error_median_m": float(np.median(err_p)),
+        "best_epoch": best_p,
+        "val_error_m": curve_p["val_error_m"],
+    }
 
 
 def _encode_all(spec: FeatureSpec, xy: F64, data: PreparedData) -> NDArray[np.float32]:

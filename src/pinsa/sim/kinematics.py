@@ -11,15 +11,9 @@ inside the joint limits and within tolerance; otherwise the caller refuses the m
 from __future__ import annotations
 
 import math
-import os
-import sys
 from dataclasses import dataclass
 
-# The same headless default as pinsa.sim.scene: whichever sim module loads MuJoCo first sets it.
-if sys.platform.startswith("linux") and "mujoco" not in sys.modules:
-    os.environ.setdefault("MUJOCO_GL", "egl")
-
-import mujoco
+import mujoco  # pinsa.sim (imported first) has set the headless MUJOCO_GL default
 import numpy as np
 from numpy.typing import NDArray
 

@@ -81,7 +81,7 @@ def run() -> str:
     r_area = float(np.corrcoef(z, area)[0, 1])
     r_drop = float(np.corrcoef(z, drop)[0, 1])
     lines = [
-        "## Dough physics (`pinsa.sim.dough`)",
+        "## Dough physics (`pinsa.dough`)",
         "",
         f"Machine: {_machine()}. Command: `python benchmarks/bench_dough.py`.",
         "",

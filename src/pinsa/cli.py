@@ -73,6 +73,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
             model_path=args.model,
             max_presses=args.max_presses,
             progress=not args.quiet,
+            confirm=args.confirm,
         )
     )
     print(result.summary())
@@ -154,12 +155,44 @@ def _cmd_station(args: argparse.Namespace) -> int:
     from pinsa.atomic import write_bytes_atomic
     from pinsa.config import load_station, to_toml
 
+    if args.check:
+        from pinsa.hardware import CheckJob, check_station
+
+        print(check_station(CheckJob(config=load_station(args.station))).summary())
+        return 0
     text = to_toml(load_station(args.station))
     if args.out is None:
         print(text)
     else:
         write_bytes_atomic(args.out, text.encode())
         print(f"wrote {args.out}")
+    return 0
+
+
+def _cmd_capture(args: argparse.Namespace) -> int:
+    from pinsa.config import load_station
+    from pinsa.hardware import CaptureJob, capture_cloud
+
+    job = CaptureJob(load_station(args.station), args.out, args.ir, seed=args.seed)
+    print(capture_cloud(job).summary())
+    return 0
+
+
+def _cmd_calibrate(args: argparse.Namespace) -> int:
+    from pinsa.config import load_station
+    from pinsa.hardware import CalibrateJob, calibrate_station
+
+    job = CalibrateJob(load_station(args.station), args.out, seed=args.seed)
+    print(calibrate_station(job).summary())
+    return 0
+
+
+def _cmd_record(args: argparse.Namespace) -> int:
+    from pinsa.config import load_station
+    from pinsa.hardware import RecordJob, record_station
+
+    job = RecordJob(load_station(args.station), args.out, args.frames, seed=args.seed)
+    print(record_station(job).summary())
     return 0
 
 
@@ -237,9 +270,35 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("station", help="print a station file (the defaults, or --station checked)")
     _station(p)
     p.add_argument("--out", default=None, help="write it to this file instead of stdout")
+    p.add_argument(
+        "--check",
+        action="store_true",
+        help="connect each device and report what it found (moves nothing)",
+    )
     p.set_defaults(func=_cmd_station)
 
-    p = sub.add_parser("run", help="one simulated flattening episode: summary, episode.json/png")
+    sim_seed = "seed of the simulated station's dough and noise"
+    p = sub.add_parser("capture", help="one camera frame as an (H,W,3) cloud for 'pinsa segment'")
+    _station(p)
+    p.add_argument("--out", required=True, help="cloud file (.npy, camera frame, metres)")
+    p.add_argument("--ir", default=None, help="also write the IR image (.png)")
+    p.add_argument("--seed", type=_seed, default=0, help=sim_seed)
+    p.set_defaults(func=_cmd_capture)
+
+    p = sub.add_parser("calibrate", help="the board pose from the two ArUco markers")
+    _station(p)
+    p.add_argument("--out", required=True, help="calibration file (.json): T_board_camera...")
+    p.add_argument("--seed", type=_seed, default=0, help=sim_seed)
+    p.set_defaults(func=_cmd_calibrate)
+
+    p = sub.add_parser("record", help="record depth and IR frames for the replay camera")
+    _station(p)
+    p.add_argument("--frames", type=_positive_int, default=30, help="frames to record")
+    p.add_argument("--out", required=True, help="recording file (.npz)")
+    p.add_argument("--seed", type=_seed, default=0, help=sim_seed)
+    p.set_defaults(func=_cmd_record)
+
+    p = sub.add_parser("run", help="one flattening episode: summary, episode.json/png")
     p.add_argument("--strategy", default="greedy", help="press-point strategy (default greedy)")
     p.add_argument("--seed", type=_seed, default=0, help="seed of the dough and all noise")
     _timing(p)
@@ -247,6 +306,11 @@ def build_parser() -> argparse.ArgumentParser:
     _station(p)
     p.add_argument("--model", default=None, help="predictor for nn-greedy (from 'pinsa train')")
     p.add_argument("--max-presses", type=_positive_int, default=None, help="press budget")
+    p.add_argument(
+        "--confirm",
+        action="store_true",
+        help="show the first plan and ask on the terminal before anything is pressed",
+    )
     _faults(p)
     _quiet(p)
     p.set_defaults(func=_cmd_run)

@@ -39,7 +39,10 @@ from pinsa.strategies.base import Strategy
 from pinsa.task import TASK_OUTCOMES, Task
 from pinsa.types import Calibration, DoughState, Frame, PressPoint
 
-OUTCOMES = (*TASK_OUTCOMES, "perception_failed", "aborted")
+OUTCOMES = (*TASK_OUTCOMES, "perception_failed", "aborted", "dry_run")
+
+#: Asked before the first press of an episode with the state and the plan; False declines it.
+Confirm = Callable[[DoughState, list[PressPoint]], bool]
 
 
 @dataclass(frozen=True)
@@ -146,6 +149,7 @@ def run_episode(
     rng: np.random.Generator,
     on_scan: Callable[[ScanRecord, int], None] | None = None,
     perception: CameraPerception | None = None,
+    confirm: Confirm | None = None,
 ) -> Episode:
     """Flatten the dough on ``station`` with ``strategy`` until an outcome is reached.
 
@@ -163,6 +167,9 @@ def run_episode(
     - a dough reaching past the ROI's side: ``aborted`` (its state is incomplete);
     - the robot cannot go Home or move at all: ``aborted``.
 
+    On a robot that does not move (``[robot] backend = "none"``) the first plan is checked
+    against the envelope, kept in the episode, and the episode ends ``dry_run``.
+
     Args:
         station: a connected station (camera, robot, clock).
         strategy: chooses press points from each measured state.
@@ -170,12 +177,15 @@ def run_episode(
         rng: the one generator for perception and the strategy.
         on_scan: called after each scan with the record and the presses so far (progress display).
         perception: frame -> calibration and state (default: ``CameraPerception(config)``).
+        confirm: asked once, before the first press reaches a robot that moves; False ends the
+            episode ``aborted`` with nothing pressed (``pinsa run --confirm``).
 
     Returns:
         The episode; its ``outcome`` is one of ``OUTCOMES``. The robot is at Home afterwards
         whenever it can move.
     """
     run = _Run(station, strategy, config, rng, on_scan, perception or CameraPerception(config))
+    run.confirm = confirm
     try:
         try:
             outcome, reason = run.execute()
@@ -240,6 +250,7 @@ class _Run:
         self.attempts = 0
         self.calibration_s = 0.0
         self.task = Task(config.task)
+        self.confirm: Confirm | None = None
         path = config.task.calibration_file
         self.store = CalibrationFile(path, config) if path else None
 
@@ -288,8 +299,19 @@ class _Run:
                 return ended
             if not plan:
                 return "aborted", f"strategy {self.strategy.name} planned no press"
+            moves = self.station.robot.moves
+            if moves and self.confirm is not None and self.n_presses == 0:
+                if not self.confirm(record.state, plan):
+                    self.log("declined", "the operator declined the first press")
+                    return "aborted", "the operator declined the first press; nothing was pressed"
+                self.confirm = None
             presses, failure = self.press_all(plan, measured_after)
             self.scans[-1] = replace(record, presses=presses)
+            if not moves:
+                return "dry_run", (
+                    f"dry run: {len(presses)} of {len(plan)} planned presses passed the safety "
+                    "envelope; nothing moved" + (f" ({failure})" if failure else "")
+                )
             if failure is None:
                 home_s = self.go_home()
                 continue

@@ -1,4 +1,10 @@
-"""``pinsa run``: one simulated flattening episode with a live display, a summary and a picture."""
+"""``pinsa run``: one flattening episode with a live display, a summary and a picture.
+
+On the simulated station (the default) the summary adds the simulator's ground truth. On a
+hardware station (``[camera] backend = "kinect"`` or ``"replay"``) the episode runs on the wall
+clock; with ``[robot] backend = "none"`` it is a dry run: one scan, one plan, every press checked
+against the safety envelope and drawn, nothing moved.
+"""
 
 from __future__ import annotations
 
@@ -15,9 +21,10 @@ from pinsa.atomic import write_bytes_atomic, write_json_atomic
 from pinsa.config import StationConfig, load_station
 from pinsa.dough import DoughParams
 from pinsa.errors import ConfigError, InputError
-from pinsa.loop import Episode, ScanRecord, run_episode
+from pinsa.loop import Confirm, Episode, ScanRecord, run_episode
 from pinsa.station.factory import open_station
 from pinsa.strategies import StrategyContext, make_strategy
+from pinsa.types import DoughState, PressPoint
 
 EPISODE_FORMAT_VERSION = 1
 
@@ -35,6 +42,7 @@ class RunJob:
         model_path: predictor for nn-greedy.
         max_presses: overrides the station file's press budget.
         progress: show a live line per scan on stderr.
+        confirm: ask on the terminal before the first press reaches the robot.
     """
 
     strategy: str = "greedy"
@@ -45,14 +53,25 @@ class RunJob:
     model_path: str | Path | None = None
     max_presses: int | None = None
     progress: bool = False
+    confirm: bool = False
+
+
+@dataclass(frozen=True, eq=False)
+class StationEpisode:
+    """An episode on a station without ground truth (hardware, or a replayed recording)."""
+
+    episode: Episode
+    seed: int
+    timing: str
+    station: str
 
 
 @dataclass(frozen=True, eq=False)
 class RunResult:
-    """An episode and what the simulator knows about it."""
+    """An episode and, on the simulated station, what the simulator knows about it."""
 
     job: RunJob
-    sim: SimEpisode
+    sim: SimEpisode | StationEpisode
     out_dir: Path | None
 
     @property
@@ -62,27 +81,41 @@ class RunResult:
 
     @property
     def volume_rel_error(self) -> float:
-        """Relative change of the dough's volume over the episode (physics check, ~1e-12)."""
-        return abs(self.sim.volume_end_m3 - self.sim.volume_start_m3) / self.sim.volume_start_m3
+        """Relative change of the dough's volume (physics check, ~1e-12); NaN without truth."""
+        sim = self.sim
+        if not isinstance(sim, SimEpisode):
+            return float("nan")
+        return abs(sim.volume_end_m3 - sim.volume_start_m3) / sim.volume_start_m3
 
     def summary(self) -> str:
         """The human-readable summary printed by the CLI."""
         ep = self.episode
+        sim = self.sim
+        timing = sim.timing if isinstance(sim, SimEpisode) else f"{sim.timing} ({sim.station})"
         lines = [
-            f"pinsa run: strategy {self.job.strategy}, seed {self.job.seed}, "
-            f"timing {self.job.timing}",
+            f"pinsa run: strategy {self.job.strategy}, seed {self.job.seed}, timing {timing}",
             f"  outcome        {ep.outcome} ({ep.reason})",
-            f"  presses N_a    {ep.presses}",
+            f"  presses N_a    {ep.presses}"
+            + (" planned, none made" if ep.outcome == "dry_run" else ""),
             f"  scans          {ep.n_scans}",
             f"  time T         {ep.duration_s:.1f} s "
             f"(presses {ep.press_time_s:.1f} s, scans {ep.scan_time_s:.1f} s)",
             f"  N_a/s          {ep.presses_per_s:.4f} Hz",
-            f"  height         {ep.initial_height_m * 1000:.1f} -> "
-            f"{ep.final_height_m * 1000:.1f} mm measured "
-            f"({self.sim.true_final_height_m * 1000:.1f} mm true)",
-            f"  volume check   {self.sim.volume_start_m3 * 1e6:.1f} cm^3, "
-            f"relative change {self.volume_rel_error:.1e}",
         ]
+        height = (
+            f"  height         {ep.initial_height_m * 1000:.1f} -> "
+            f"{ep.final_height_m * 1000:.1f} mm measured"
+        )
+        if isinstance(sim, SimEpisode):
+            lines += [
+                f"{height} ({sim.true_final_height_m * 1000:.1f} mm true)",
+                f"  volume check   {sim.volume_start_m3 * 1e6:.1f} cm^3, "
+                f"relative change {self.volume_rel_error:.1e}",
+            ]
+        else:
+            lines.append(height)
+        if ep.outcome == "dry_run":
+            lines += [f"  plan           {_press_line(k, p)}" for k, p in enumerate(_presses(ep))]
         if ep.events:
             lines.append(f"  events         {len(ep.events)} (see episode.json)")
         if self.out_dir is not None:
@@ -126,13 +159,9 @@ def simulate_episode(
         InputError: unknown strategy or timing profile, or a missing model for nn-greedy.
         ConfigError: the station has no ground truth to report (it is not simulated).
     """
-    context = StrategyContext(
-        workspace_m=config.board.workspace_m,
-        height_threshold_m=config.task.height_threshold_m,
-        model_path=Path(model_path) if model_path is not None else None,
-        dough=dough_model if dough_model is not None else config.dough,
-        hand=config.hand,
-    )
+    context = _context(config, model_path)
+    if dough_model is not None:
+        context = replace(context, dough=dough_model)
     strategy = make_strategy(strategy_name, context)
     rng = np.random.default_rng(seed)
     station = open_station(config, rng, timing=timing)
@@ -155,26 +184,95 @@ def simulate_episode(
     )
 
 
-def run_flattening(job: RunJob) -> RunResult:
-    """Run one episode on the simulated station and write its log and picture.
+def _presses(episode: Episode) -> list[PressPoint]:
+    return [
+        PressPoint(p.xy_m, p.yaw_rad, p.source, p.note) for s in episode.scans for p in s.presses
+    ]
+
+
+def _press_line(k: int, p: PressPoint) -> str:
+    return (
+        f"{k + 1:2d}: ({p.xy_m[0] * 1000:+6.1f}, {p.xy_m[1] * 1000:+6.1f}) mm, "
+        f"fingers at {math.degrees(p.yaw_rad):+6.1f} deg ({p.source})"
+    )
+
+
+def _context(config: StationConfig, model_path: str | Path | None) -> StrategyContext:
+    return StrategyContext(
+        workspace_m=config.board.workspace_m,
+        height_threshold_m=config.task.height_threshold_m,
+        model_path=Path(model_path) if model_path is not None else None,
+        dough=config.dough,
+        hand=config.hand,
+    )
+
+
+def run_on_station(
+    config: StationConfig,
+    strategy_name: str,
+    seed: int,
+    model_path: str | Path | None = None,
+    on_scan: Callable[[ScanRecord, int], None] | None = None,
+    confirm: Confirm | None = None,
+) -> StationEpisode:
+    """One episode on a hardware station (or a replayed recording), on the wall clock.
 
     Raises:
-        InputError: bad strategy, timing, station file or output folder.
+        InputError: unknown strategy or a missing model.
+        HardwareError: a device did not open (the episode never started).
+    """
+    strategy = make_strategy(strategy_name, _context(config, model_path))
+    rng = np.random.default_rng(seed)
+    station = open_station(config, rng)
+    with station:
+        episode = run_episode(station, strategy, config, rng, on_scan=on_scan, confirm=confirm)
+    name = f"camera {config.camera.backend}, robot {config.robot.backend}"
+    return StationEpisode(episode=episode, seed=seed, timing="wall clock", station=name)
+
+
+def ask_on_terminal(state: DoughState, plan: list[PressPoint]) -> bool:
+    """``--confirm``: show the first plan on the terminal and ask before anything moves."""
+    print(file=sys.stderr)
+    print(f"H = {state.height_m * 1000:.1f} mm; the first presses:", file=sys.stderr)
+    for k, p in enumerate(plan):
+        print(f"  {_press_line(k, p)}", file=sys.stderr)
+    try:
+        answer = input("press them? [y/N] ")
+    except EOFError:
+        return False
+    return answer.strip().lower() in ("y", "yes")
+
+
+def run_flattening(job: RunJob) -> RunResult:
+    """Run one episode on the station the job names and write its log and picture.
+
+    Raises:
+        InputError: bad strategy, timing, station file or output folder; ``confirm`` without a
+            terminal to ask on.
     """
     config = load_station(job.station_path)
     if job.max_presses is not None:
         config = config.replace(task=replace(config.task, max_presses=job.max_presses))
+    if job.confirm and not sys.stdin.isatty():
+        raise InputError("--confirm asks on the terminal, and stdin is not one; run it in one")
     out_dir = Path(job.out_dir) if job.out_dir is not None else None
     if out_dir is not None:
         _check_writable(out_dir)
-    sim = simulate_episode(
-        config,
-        job.strategy,
-        job.seed,
-        job.timing,
-        job.model_path,
-        on_scan=_progress(config) if job.progress else None,
-    )
+    on_scan = _progress(config) if job.progress else None
+    sim: SimEpisode | StationEpisode
+    if config.camera.backend == "sim":
+        sim = simulate_episode(
+            config, job.strategy, job.seed, job.timing, job.model_path, on_scan=on_scan
+        )
+    else:
+        sim = run_on_station(
+            config,
+            job.strategy,
+            job.seed,
+            job.model_path,
+            on_scan=on_scan,
+            confirm=ask_on_terminal if job.confirm else None,
+        )
     if job.progress:
         print(file=sys.stderr)
     result = RunResult(job=job, sim=sim, out_dir=out_dir)
@@ -211,8 +309,8 @@ def _finite(x: float) -> float | None:
     return float(x) if math.isfinite(x) else None
 
 
-def episode_to_dict(sim: SimEpisode) -> dict[str, Any]:
-    """The episode log (``episode.json``), versioned."""
+def episode_to_dict(sim: SimEpisode | StationEpisode) -> dict[str, Any]:
+    """The episode log (``episode.json``), versioned; ``truth`` only from the simulator."""
     episode = sim.episode
     cal = episode.calibration
     doc: dict[str, Any] = {
@@ -269,11 +367,14 @@ def episode_to_dict(sim: SimEpisode) -> dict[str, Any]:
             {"time_s": e.time_s, "kind": e.kind, "message": e.message} for e in episode.events
         ],
     }
-    doc["truth"] = {
-        "volume_start_m3": sim.volume_start_m3,
-        "volume_end_m3": sim.volume_end_m3,
-        "final_height_m": sim.true_final_height_m,
-    }
+    if isinstance(sim, SimEpisode):
+        doc["truth"] = {
+            "volume_start_m3": sim.volume_start_m3,
+            "volume_end_m3": sim.volume_end_m3,
+            "final_height_m": sim.true_final_height_m,
+        }
+    else:
+        doc["station"] = sim.station
     return doc
 
 

@@ -22,7 +22,12 @@ FloatArray = NDArray[np.floating]
 
 @dataclass(frozen=True)
 class Intrinsics:
-    """Pinhole intrinsics of a depth image, pixels."""
+    """Intrinsics of a depth image: pinhole, pixels, and the lens distortion.
+
+    ``distortion`` is OpenCV's coefficient vector (the rational model of the Azure Kinect is
+    ``k1 k2 p1 p2 k3 k4 k5 k6``); empty for an ideal pinhole (the simulated camera).
+    ``pinsa.station.lens`` turns pixels into rays with it.
+    """
 
     width: int
     height: int
@@ -30,6 +35,12 @@ class Intrinsics:
     fy: float
     cx: float
     cy: float
+    distortion: tuple[float, ...] = ()
+
+    @property
+    def distorted(self) -> bool:
+        """Whether the lens has any distortion (a non-zero coefficient)."""
+        return any(c != 0.0 for c in self.distortion)
 
     @property
     def K(self) -> NDArray[np.float64]:

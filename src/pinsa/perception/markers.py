@@ -48,6 +48,7 @@ from pinsa.station.layout import (
     marker_transform,
     marker_world_corners,
 )
+from pinsa.station.lens import undistorted_pixels
 from pinsa.types import Calibration, Intrinsics
 
 log = logging.getLogger(__name__)
@@ -261,8 +262,8 @@ def solve_pose(
 
     Args:
         object_points_m: (N, 3) points in some frame ``obj``, N >= 4.
-        image_points_px: (N, 2) their pixel positions, undistorted (the Kinect's depth intrinsics
-            carry no distortion here).
+        image_points_px: (N, 2) their pixel positions on the ideal pinhole image (``calibrate``
+            undistorts what it detects first).
         intrinsics: the image's pinhole intrinsics.
 
     Returns:
@@ -546,14 +547,35 @@ def calibrate(
         PerceptionError: no marker found, a moved board, or corners that fit no pose.
     """
     _check_image(image, intrinsics, "calibrate")
+    corners, pinhole = _undistorted(detect_markers(image, markers.dictionary), intrinsics)
     return calibrate_from_corners(
-        detect_markers(image, markers.dictionary),
-        intrinsics,
+        corners,
+        pinhole,
         markers,
         board,
         verify_layout=verify_layout,
         max_reprojection_px=max_reprojection_px,
     )
+
+
+def _undistorted(
+    corners: dict[int, F64], intrinsics: Intrinsics
+) -> tuple[dict[int, F64], Intrinsics]:
+    """Corners found in a distorted image moved to the ideal pinhole image, and its intrinsics.
+
+    The pose solvers are pinhole; a real lens (the Kinect's) is undistorted here, once.
+    """
+    if not intrinsics.distorted:
+        return corners, intrinsics
+    pinhole = Intrinsics(
+        intrinsics.width,
+        intrinsics.height,
+        intrinsics.fx,
+        intrinsics.fy,
+        intrinsics.cx,
+        intrinsics.cy,
+    )
+    return {i: undistorted_pixels(intrinsics, c) for i, c in corners.items()}, pinhole
 
 
 def check_layout(
@@ -587,9 +609,10 @@ def check_layout(
         InputError, ConfigError: as for ``calibrate``.
     """
     _check_image(image, intrinsics, "check_layout")
+    corners, pinhole = _undistorted(detect_markers(image, markers.dictionary), intrinsics)
     return layout_from_corners(
-        detect_markers(image, markers.dictionary),
-        intrinsics,
+        corners,
+        pinhole,
         markers,
         board,
         tolerance_m=tolerance_m,

@@ -27,6 +27,7 @@ from pinsa.geometry import check_transform
 from pinsa.perception.markers import calibrate
 from pinsa.perception.measure import measure
 from pinsa.perception.segment import segment_dough
+from pinsa.station.lens import pixel_rays
 from pinsa.types import Calibration, DoughState, Frame
 
 #: Nothing can be seen this far under the board surface; points there are noise.
@@ -82,11 +83,8 @@ class CameraPerception:
         key = id(calibration)
         if self._roi_pixels is not None and self._roi_pixels[0] == key:
             return self._roi_pixels[1]
-        K = frame.intrinsics
         T = calibration.T_board_camera
-        u = (np.arange(K.width) - K.cx) / K.fx
-        v = (np.arange(K.height) - K.cy) / K.fy
-        rays = np.stack(np.broadcast_arrays(u[None, :], v[:, None], 1.0), axis=-1).reshape(-1, 3)
+        rays = pixel_rays(frame.intrinsics).reshape(-1, 3).astype(np.float64)
         d = rays @ T[:3, :3].T
         t = T[:3, 3]
         with np.errstate(divide="ignore", invalid="ignore"):

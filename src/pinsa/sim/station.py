@@ -33,7 +33,7 @@ from pinsa.sim.faults import FaultInjector, widen_for_faults
 from pinsa.sim.robot import PROFILES, SimRobot, timing_profile
 from pinsa.sim.scene import SimScene
 from pinsa.station.base import SimClock, Station
-from pinsa.station.safety import SafetyEnvelope
+from pinsa.station.safety import safety_envelope
 
 F64 = NDArray[np.float64]
 
@@ -88,13 +88,6 @@ class SimStation(Station):
         return self.scene.T_board_camera()
 
 
-def safety_envelope(cfg: StationConfig) -> SafetyEnvelope:
-    """The envelope of the station: the board workspace and the robot's approach height."""
-    return SafetyEnvelope(
-        workspace_m=cfg.board.workspace_m, approach_height_m=cfg.robot.approach_height_m
-    )
-
-
 def build_sim_station(
     cfg: StationConfig,
     rng: np.random.Generator,
@@ -138,4 +131,17 @@ def build_sim_station(
     return SimStation(camera, robot, clock, dough, scene, timing, injector)
 
 
-__all__ = ["PROFILES", "SimStation", "build_sim_station", "safety_envelope"]
+def build_sim_dry_run(
+    cfg: StationConfig, rng: np.random.Generator, timing: str = "paper"
+) -> Station:
+    """The simulated camera with ``[robot] backend = "none"``: a dry run on a simulated dough.
+
+    The arm stays at Home in the scene; every planned press is checked and kept, none is made.
+    """
+    from pinsa.station.dryrun import DryRunRobot
+
+    sim = build_sim_station(cfg, rng, timing)
+    return Station(sim.camera, DryRunRobot(safety_envelope(cfg)), sim.clock, truth=sim.truth)
+
+
+__all__ = ["PROFILES", "SimStation", "build_sim_dry_run", "build_sim_station", "safety_envelope"]

@@ -62,6 +62,10 @@ class Device(abc.ABC):
 class Camera(Device):
     """A fixed depth camera. Use as a context manager: ``with cam: frame = cam.capture()``."""
 
+    def describe(self) -> dict[str, str]:
+        """What the connected camera is (``pinsa station --check``): model, serial, lens..."""
+        return {"camera": type(self).__name__}
+
     def capture(self, timeout_s: float = 1.0) -> Frame:
         """Grab one frame.
 
@@ -81,7 +85,12 @@ class Robot(Device):
 
     The robot needs ``T_world_board`` (from calibration) before it can press: targets arrive in
     the board frame and are sent to the controller in the world (base) frame.
+
+    ``moves`` is False for a robot that only checks and shows what it would do (the dry run):
+    the loop then stops after the first plan instead of pressing a dough that does not change.
     """
+
+    moves: bool = True
 
     def __init__(self, envelope: SafetyEnvelope) -> None:
         super().__init__()
@@ -109,6 +118,10 @@ class Robot(Device):
         for target in (approach_world, bottom_world):
             self.envelope.check_world_target(target, self.T_world_board)
         return self._press(point, approach_world, bottom_world, yaw_world)
+
+    def describe(self) -> dict[str, str]:
+        """What the connected robot is (``pinsa station --check``): state, mode, TCP..."""
+        return {"robot": type(self).__name__}
 
     def home(self) -> MotionResult:
         """Move to Home, where the camera sees the board unoccluded."""

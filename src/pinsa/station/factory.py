@@ -2,9 +2,12 @@
 
 ``run``, ``bench`` and ``collect`` get their station here and nowhere else, so each works on every
 station the factory knows. Backends are registered by name and imported only when chosen (the
-simulator's MuJoCo, or a hardware SDK, loads only for the station that uses it). Today the camera
-and the robot backends are both ``sim``: the simulated station, whose camera and arm share one
-MuJoCo scene.
+simulator's MuJoCo, or a hardware SDK, loads only for the station that uses it).
+
+- ``[camera] backend = "sim"``: the simulated station; its camera and arm share one MuJoCo scene,
+  so it pairs with the simulated arm, or with ``none`` (a dry run on the simulated camera).
+- ``kinect`` or ``replay`` cameras pair with the ``doosan`` arm or ``none``: a station on the wall
+  clock, with no ground truth.
 
 Example:
     >>> import numpy as np
@@ -18,24 +21,58 @@ from __future__ import annotations
 
 import importlib
 from collections.abc import Callable
+from typing import Any
 
 import numpy as np
 
 from pinsa.config import StationConfig
 from pinsa.errors import ConfigError
-from pinsa.station.base import Station
+from pinsa.station.base import Camera, Clock, Robot, Station, WallClock
+from pinsa.station.safety import SafetyEnvelope, safety_envelope
 
-Builder = Callable[[StationConfig, np.random.Generator, str], Station]
+SimBuilder = Callable[[StationConfig, np.random.Generator, str], Station]
+CameraBuilder = Callable[[StationConfig, Clock], Camera]
+RobotBuilder = Callable[[StationConfig, SafetyEnvelope, Clock], Robot]
 
-#: (camera backend, robot backend) -> "module:function" building the station.
-_STATIONS: dict[tuple[str, str], str] = {
+#: Simulated stations: (camera "sim", robot backend) -> "module:function".
+_SIM_STATIONS: dict[tuple[str, str], str] = {
     ("sim", "sim"): "pinsa.sim.station:build_sim_station",
+    ("sim", "none"): "pinsa.sim.station:build_sim_dry_run",
+}
+#: Hardware cameras and robots, each opened on its own: backend -> "module:function".
+_CAMERAS: dict[str, str] = {
+    "kinect": "pinsa.station.kinect:open_kinect",
+    "replay": "pinsa.station.recording:open_replay",
+}
+_ROBOTS: dict[str, str] = {
+    "doosan": "pinsa.station.doosan:open_doosan",
+    "none": "pinsa.station.dryrun:open_dry_run",
 }
 
 
 def known_stations() -> list[tuple[str, str]]:
     """The (camera, robot) backend pairs ``open_station`` can build."""
-    return list(_STATIONS)
+    return [*_SIM_STATIONS, *((c, r) for c in _CAMERAS for r in _ROBOTS)]
+
+
+def _load(target: str) -> Any:
+    module_name, function_name = target.split(":")
+    return getattr(importlib.import_module(module_name), function_name)
+
+
+def _check_pair(config: StationConfig) -> tuple[str, str]:
+    pair = (config.camera.backend, config.robot.backend)
+    if pair not in known_stations():
+        known = ", ".join(f"camera {c!r} with robot {r!r}" for c, r in known_stations())
+        why = (
+            "the simulated camera sees the simulated arm's scene"
+            if "sim" in pair
+            else "no such station"
+        )
+        raise ConfigError(
+            f"[camera] backend {pair[0]!r} with [robot] backend {pair[1]!r}: {why}; known: {known}"
+        )
+    return pair
 
 
 def open_station(config: StationConfig, rng: np.random.Generator, timing: str = "paper") -> Station:
@@ -44,20 +81,56 @@ def open_station(config: StationConfig, rng: np.random.Generator, timing: str = 
     Args:
         config: the station file.
         rng: the episode's generator (a simulated station draws its dough and noise from it).
-        timing: the timing profile (``paper`` or ``measured``; see ``pinsa.sim.robot``).
+        timing: the simulated timing profile (``paper`` or ``measured``; see ``pinsa.sim.robot``);
+            a hardware station runs on the wall clock and ignores it.
 
     Raises:
         ConfigError: no station has this pair of camera and robot backends (the message lists
             the pairs there are), or an unknown timing profile.
     """
-    pair = (config.camera.backend, config.robot.backend)
-    target = _STATIONS.get(pair)
-    if target is None:
-        known = ", ".join(f"camera {c!r} with robot {r!r}" for c, r in _STATIONS)
+    pair = _check_pair(config)
+    if pair in _SIM_STATIONS:
+        build: SimBuilder = _load(_SIM_STATIONS[pair])
+        return build(config, rng, timing)
+    clock = WallClock()
+    camera: Camera = _load(_CAMERAS[pair[0]])(config, clock)
+    robot: Robot = _load(_ROBOTS[pair[1]])(config, safety_envelope(config), clock)
+    return Station(camera, robot, clock)
+
+
+def open_camera(config: StationConfig, rng: np.random.Generator) -> Camera:
+    """The station's camera alone, not yet connected (``capture``, ``calibrate``, ``record``).
+
+    The simulated camera comes with its scene (a dough drawn from ``rng``, the arm at Home); a
+    hardware camera is opened without touching the robot.
+
+    Raises:
+        ConfigError: an unknown camera backend.
+    """
+    backend = config.camera.backend
+    if backend == "sim":
+        build: SimBuilder = _load(_SIM_STATIONS[("sim", "sim")])
+        return build(config, rng, "paper").camera
+    if backend not in _CAMERAS:
         raise ConfigError(
-            f"[camera] backend {pair[0]!r} with [robot] backend {pair[1]!r}: no such station; "
-            f"known: {known}"
+            f"[camera] backend {backend!r}: unknown; known: sim, {', '.join(_CAMERAS)}"
         )
-    module_name, function_name = target.split(":")
-    build: Builder = getattr(importlib.import_module(module_name), function_name)
-    return build(config, rng, timing)
+    camera: Camera = _load(_CAMERAS[backend])(config, WallClock())
+    return camera
+
+
+def open_robot(config: StationConfig) -> Robot | None:
+    """The station's robot alone, not yet connected (``pinsa station --check``).
+
+    None for the simulated arm, which exists only inside its simulated station.
+
+    Raises:
+        ConfigError: an unknown robot backend.
+    """
+    backend = config.robot.backend
+    if backend == "sim":
+        return None
+    if backend not in _ROBOTS:
+        raise ConfigError(f"[robot] backend {backend!r}: unknown; known: sim, {', '.join(_ROBOTS)}")
+    robot: Robot = _load(_ROBOTS[backend])(config, safety_envelope(config), WallClock())
+    return robot

@@ -7,6 +7,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from pinsa.config import StationConfig
 from pinsa.errors import SafetyError
 from pinsa.geometry import apply, invert
 
@@ -68,3 +69,13 @@ class SafetyEnvelope:
             raise SafetyError(f"TCP target {r:.3f} m from the base exceeds reach {self.reach_m} m")
         if float(np.hypot(p[0], p[1])) < self.min_reach_m:
             raise SafetyError("TCP target too close to the base axis; nothing moved")
+
+
+def safety_envelope(config: StationConfig) -> SafetyEnvelope:
+    """The station's envelope: the board workspace and the robot's approach height.
+
+    Every robot backend (simulated, Doosan, dry run) checks its targets against this one.
+    """
+    return SafetyEnvelope(
+        workspace_m=config.board.workspace_m, approach_height_m=config.robot.approach_height_m
+    )

@@ -1,0 +1,278 @@
+"""The station's own verbs: ``pinsa station --check``, ``capture``, ``calibrate`` and ``record``.
+
+Each opens what the station file names (the simulated station by default, an Azure Kinect or a
+recording, a Doosan arm), does one thing and closes it again. None of them moves the robot:
+``check`` connects it (state, mode, TCP and tool are set) and reads it, nothing else.
+
+Example:
+    >>> import tempfile, pathlib
+    >>> from pinsa.config import StationConfig
+    >>> out = pathlib.Path(tempfile.mkdtemp()) / "calib.json"
+    >>> result = calibrate_station(CalibrateJob(config=StationConfig(), out_path=out))
+    >>> result.calibration.markers_seen, result.calibration.reprojection_px < 0.5
+    ((0, 1), True)
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from pinsa.atomic import replaced_atomically, write_bytes_atomic
+from pinsa.config import StationConfig
+from pinsa.errors import HardwareError, InputError, PerceptionError
+from pinsa.perception.markers import calibrate
+from pinsa.perception.pipeline import CalibrationFile
+from pinsa.station.base import Camera
+from pinsa.station.factory import open_camera, open_robot
+from pinsa.types import Calibration, Frame
+
+
+def _capture(camera: Camera, attempts: int) -> Frame:
+    last: HardwareError | None = None
+    for _ in range(attempts):
+        try:
+            return camera.capture()
+        except HardwareError as exc:
+            last = exc
+    raise HardwareError(f"no frame from the camera in {attempts} attempts: {last}")
+
+
+def _describe_frame(frame: Frame) -> dict[str, str]:
+    k = frame.intrinsics
+    depth = np.asarray(frame.depth_m)
+    valid = depth > 0
+    dist = ", ".join(f"{c:.4g}" for c in k.distortion) if k.distorted else "none"
+    return {
+        "frame": f"{k.width}x{k.height}, {valid.mean():.0%} valid depth"
+        + (f", {depth[valid].min():.3f}..{depth[valid].max():.3f} m" if valid.any() else ""),
+        "intrinsics": f"fx {k.fx:.2f} fy {k.fy:.2f} cx {k.cx:.2f} cy {k.cy:.2f}",
+        "distortion": dist,
+    }
+
+
+@dataclass(frozen=True)
+class CheckJob:
+    """``pinsa station --check``: open every device of the station and say what was found."""
+
+    config: StationConfig
+    seed: int = 0
+
+
+@dataclass(frozen=True)
+class CheckResult:
+    """What each device reported, in order (device -> key -> value)."""
+
+    found: dict[str, dict[str, str]] = field(default_factory=dict)
+
+    def summary(self) -> str:
+        """One block per device."""
+        lines = ["pinsa station --check: every device answered"]
+        for device, facts in self.found.items():
+            lines.append(f"  {device}")
+            lines.extend(f"    {k:12s} {v}" for k, v in facts.items())
+        return "\n".join(lines)
+
+
+def check_station(job: CheckJob) -> CheckResult:
+    """Connect the camera (one frame) and the robot (its state), move nothing.
+
+    Raises:
+        HardwareError: a device did not open or answer (the message says which and why).
+        ConfigError: the station file names no such station.
+    """
+    config = job.config
+    found: dict[str, dict[str, str]] = {}
+    with open_camera(config, np.random.default_rng(job.seed)) as camera:
+        frame = _capture(camera, config.task.capture_retries + 1)
+        found[f"camera ({config.camera.backend})"] = {**camera.describe(), **_describe_frame(frame)}
+    robot = open_robot(config)
+    if robot is None:
+        found["robot (sim)"] = {"robot": "the simulated arm (shares the simulated camera's scene)"}
+    else:
+        with robot:
+            found[f"robot ({config.robot.backend})"] = robot.describe()
+    return CheckResult(found)
+
+
+@dataclass(frozen=True)
+class CaptureJob:
+    """``pinsa capture``: one frame as the cloud ``pinsa segment`` reads.
+
+    Attributes:
+        config: the station file.
+        out_path: ``.npy`` file for the (H, W, 3) float32 camera-frame cloud, metres, 0 invalid.
+        ir_path: also write the uint8 IR image the markers are found in (``.png``).
+        seed: the simulated station's dough and noise.
+    """
+
+    config: StationConfig
+    out_path: str | Path
+    ir_path: str | Path | None = None
+    seed: int = 0
+
+
+@dataclass(frozen=True)
+class CaptureResult:
+    """The frame and the files written."""
+
+    frame: Frame
+    written: tuple[Path, ...]
+
+    def summary(self) -> str:
+        """Where the frame went and what it holds."""
+        facts = _describe_frame(self.frame)
+        return "\n".join(
+            [
+                f"pinsa capture: {facts['frame']}",
+                f"  intrinsics     {facts['intrinsics']}, distortion {facts['distortion']}",
+                f"  wrote          {', '.join(str(p) for p in self.written)}",
+            ]
+        )
+
+
+def _out_path(path: str | Path, suffix: str, flag: str) -> Path:
+    p = Path(path)
+    if p.suffix.lower() != suffix:
+        raise InputError(f"{flag} {p}: expected a {suffix} file name")
+    if p.is_dir():
+        raise InputError(f"{flag} {p}: is a folder; give a file name")
+    return p
+
+
+def capture_cloud(job: CaptureJob) -> CaptureResult:
+    """Capture one frame and write its camera-frame cloud (and IR image).
+
+    Raises:
+        InputError: an output path that is not ``.npy`` (``.png`` for the IR) or not writable.
+        HardwareError: no frame.
+    """
+    out = _out_path(job.out_path, ".npy", "--out")
+    ir = _out_path(job.ir_path, ".png", "--ir") if job.ir_path is not None else None
+    with open_camera(job.config, np.random.default_rng(job.seed)) as camera:
+        frame = _capture(camera, job.config.task.capture_retries + 1)
+    with replaced_atomically(out) as tmp, open(tmp, "wb") as fh:
+        np.save(fh, np.asarray(frame.points_m, dtype=np.float32))
+    written = [out]
+    if ir is not None:
+        import cv2
+
+        ok, png = cv2.imencode(".png", np.asarray(frame.image, dtype=np.uint8))
+        if not ok:  # pragma: no cover - OpenCV encodes any uint8 image
+            raise HardwareError("could not encode the IR image as PNG")
+        write_bytes_atomic(ir, png.tobytes())
+        written.append(ir)
+    return CaptureResult(frame, tuple(written))
+
+
+@dataclass(frozen=True)
+class CalibrateJob:
+    """``pinsa calibrate``: the board pose from the two markers, kept as a calibration file."""
+
+    config: StationConfig
+    out_path: str | Path
+    seed: int = 0
+
+
+@dataclass(frozen=True)
+class CalibrateResult:
+    """The calibration and the file holding it."""
+
+    calibration: Calibration
+    out_path: Path
+    attempts: int
+
+    def summary(self) -> str:
+        """The pose, its error and the file."""
+        cal = self.calibration
+        t = cal.T_board_camera[:3, 3]
+        return "\n".join(
+            [
+                f"pinsa calibrate: markers {list(cal.markers_seen)} found "
+                f"(attempt {self.attempts}), reprojection {cal.reprojection_px:.3f} px RMS",
+                f"  camera in the board frame  ({t[0]:+.3f}, {t[1]:+.3f}, {t[2]:+.3f}) m",
+                f"  wrote          {self.out_path} (for segment --extrinsics and "
+                "[task] calibration_file)",
+            ]
+        )
+
+
+def calibrate_station(job: CalibrateJob) -> CalibrateResult:
+    """Find both markers (retrying frames) and write the calibration.
+
+    Raises:
+        PerceptionError: both markers were not found in ``capture_retries + 1`` frames.
+        HardwareError: no frame.
+        InputError: the output cannot be written.
+    """
+    config = job.config
+    out = _out_path(job.out_path, ".json", "--out")
+    attempts = config.task.capture_retries + 1
+    last = "no frame"
+    with open_camera(config, np.random.default_rng(job.seed)) as camera:
+        for attempt in range(1, attempts + 1):
+            frame = _capture(camera, 1)
+            try:
+                cal = calibrate(frame.image, frame.intrinsics, config.markers, config.board)
+            except PerceptionError as exc:
+                last = str(exc)
+                continue
+            if len(cal.markers_seen) < 2:
+                last = f"only marker {cal.markers_seen} found"
+                continue
+            CalibrationFile(out, config).save(cal)
+            return CalibrateResult(cal, out, attempt)
+    raise PerceptionError(
+        f"calibration: both markers not found in {attempts} frames ({last}); uncover them, light "
+        "them for the IR camera, or check [markers]"
+    )
+
+
+@dataclass(frozen=True)
+class RecordJob:
+    """``pinsa record``: ``frames`` captures of the station's camera into one recording."""
+
+    config: StationConfig
+    out_path: str | Path
+    frames: int
+    seed: int = 0
+
+
+@dataclass(frozen=True)
+class RecordResult:
+    """The recording written."""
+
+    out_path: Path
+    frames: int
+    source: dict[str, str]
+
+    def summary(self) -> str:
+        """What was recorded, and how to replay it."""
+        return "\n".join(
+            [
+                f"pinsa record: {self.frames} frames from {json.dumps(self.source)}",
+                f"  wrote          {self.out_path}",
+                f'  replay with    [camera] backend = "replay", replay_path = "{self.out_path}"',
+            ]
+        )
+
+
+def record_station(job: RecordJob) -> RecordResult:
+    """Record ``frames`` frames of the station's camera (``pinsa.station.recording``).
+
+    Raises:
+        InputError: a bad frame count or output path.
+        HardwareError: the camera failed part-way (nothing is written then).
+    """
+    if not 1 <= job.frames <= 3000:
+        raise InputError(f"--frames {job.frames}: record between 1 and 3000 frames (100 s)")
+    out = _out_path(job.out_path, ".npz", "--out")
+    from pinsa.station.recording import record_frames
+
+    with open_camera(job.config, np.random.default_rng(job.seed)) as camera:
+        source = camera.describe()
+        record_frames(camera, job.frames, out)
+    return RecordResult(out, job.frames, source)

@@ -1,4 +1,4 @@
-"""``pinsa station --check``, ``capture`` and ``calibrate`` on the simulated station, and their errors."""
+"""station --check, capture and calibrate on the simulated station, and their errors."""
 
 from __future__ import annotations
 

@@ -182,18 +182,24 @@ def run_episode(
 
     Returns:
         The episode; its ``outcome`` is one of ``OUTCOMES``. The robot is at Home afterwards
-        whenever it can move.
+        whenever it can move. On Ctrl-C (``KeyboardInterrupt``) nothing more is moved: the
+        interrupt propagates, and closing the station stops the arm.
     """
     run = _Run(station, strategy, config, rng, on_scan, perception or CameraPerception(config))
     run.confirm = confirm
     try:
-        try:
-            outcome, reason = run.execute()
-        except HardwareError as exc:
-            run.log("hardware_failed", str(exc))
-            outcome, reason = "aborted", f"hardware: {exc}"
-    finally:
+        outcome, reason = run.execute()
+    except HardwareError as exc:
+        run.log("hardware_failed", str(exc))
+        outcome, reason = "aborted", f"hardware: {exc}"
+    except KeyboardInterrupt:
+        # Ctrl-C: never start a motion on the way out; closing the station stops the arm where
+        # it is (a real robot's adapter sends its stop command on close)
+        raise
+    except BaseException:
         run.ensure_home()
+        raise
+    run.ensure_home()
     return Episode(
         strategy=strategy.name,
         outcome=outcome,

@@ -110,3 +110,28 @@ def test_confirm_is_asked_once_before_the_first_press_and_a_no_presses_nothing(a
         assert ep.outcome == "flat" and len(robot.pressed) == 3
     else:
         assert ep.outcome == "aborted" and "declined" in ep.reason and robot.pressed == []
+
+
+def test_ctrl_c_during_a_press_propagates_and_moves_nothing_more():
+    station, _, robot = fake_station()
+    homes: list[float] = []
+    real_home = robot._home
+
+    def home():
+        homes.append(robot.clock.now_s())
+        return real_home()
+
+    def interrupted(*args):
+        raise KeyboardInterrupt
+
+    robot._home = home
+    robot._press = interrupted
+    with station, pytest.raises(KeyboardInterrupt):
+        run_episode(
+            station,
+            make_strategy("greedy", CTX),
+            StationConfig(),
+            np.random.default_rng(0),
+            perception=ScriptedPerception(robot),
+        )
+    assert len(homes) == 1  # the Home before the first scan, none after the interrupt

@@ -1,0 +1,572 @@
+"""A fake ``pyk4a`` for the tests: the surface pinsa's Kinect adapter uses, on a rendered scene.
+
+Names and behaviour follow pyk4a 1.5 (etiennedub/pyk4a: ``pyk4a/__init__.py``, ``config.py``,
+``calibration.py``, ``capture.py``, ``errors.py``, ``pyk4a.py``): ``PyK4A(config, device_id)``
+with ``start``/``stop``/``open``/``close``/``opened``/``serial``/``calibration``,
+``get_capture(timeout)`` with the timeout in integer milliseconds, a capture's ``depth`` (uint16
+mm, 0 invalid) and ``ir`` (uint16), ``Calibration.get_camera_matrix`` /
+``get_distortion_coefficients`` (OpenCV order k1 k2 p1 p2 k3 k4 k5 k6) and the exceptions
+``K4AException`` / ``K4ATimeoutException`` (raised without a message, as pyk4a's
+``_verify_error`` does).
+
+What is "plugged in" is ``DEVICES`` (index = device_id): each ``FakeDevice`` renders a ``Scene``
+(a tilted board plane and a dough cap) through a distorted lens ``Lens``. The lens is inverted
+here by Newton's method on the rational model, not by OpenCV, so a test of the adapter (which
+uses ``cv2.undistortPoints``) checks one implementation against another. Faults are attributes
+of the device: ``timeout_at``, ``unplug_at``, ``no_depth_at``, ``no_ir_at``, ``wrong_shape``.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from enum import IntEnum
+
+import numpy as np
+
+# -- enums and config (pyk4a/config.py, pyk4a/calibration.py) -----------------------------------
+
+
+class FPS(IntEnum):
+    FPS_5 = 0
+    FPS_15 = 1
+    FPS_30 = 2
+
+
+class ImageFormat(IntEnum):
+    COLOR_MJPG = 0
+    COLOR_NV12 = 1
+    COLOR_YUY2 = 2
+    COLOR_BGRA32 = 3
+    DEPTH16 = 4
+    IR16 = 5
+    CUSTOM8 = 6
+    CUSTOM16 = 7
+    CUSTOM = 8
+
+
+class DepthMode(IntEnum):
+    OFF = 0
+    NFOV_2X2BINNED = 1
+    NFOV_UNBINNED = 2
+    WFOV_2X2BINNED = 3
+    WFOV_UNBINNED = 4
+    PASSIVE_IR = 5
+
+
+class ColorResolution(IntEnum):
+    OFF = 0
+    RES_720P = 1
+    RES_1080P = 2
+    RES_1440P = 3
+    RES_1536P = 4
+    RES_2160P = 5
+    RES_3072P = 6
+
+
+class WiredSyncMode(IntEnum):
+    STANDALONE = 0
+    MASTER = 1
+    SUBORDINATE = 2
+
+
+class CalibrationType(IntEnum):
+    UNKNOWN = -1
+    DEPTH = 0
+    COLOR = 1
+    GYRO = 2
+    ACCEL = 3
+    NUM = 4
+
+
+class K4AException(Exception):  # noqa: N818 (pyk4a's name)
+    pass
+
+
+class K4ATimeoutException(K4AException):
+    pass
+
+
+class Config:
+    def __init__(
+        self,
+        color_resolution: ColorResolution = ColorResolution.RES_720P,
+        color_format: ImageFormat = ImageFormat.COLOR_BGRA32,
+        depth_mode: DepthMode = DepthMode.NFOV_UNBINNED,
+        camera_fps: FPS = FPS.FPS_30,
+        synchronized_images_only: bool = True,
+        depth_delay_off_color_usec: int = 0,
+        wired_sync_mode: WiredSyncMode = WiredSyncMode.STANDALONE,
+        subordinate_delay_off_master_usec: int = 0,
+        disable_streaming_indicator: bool = False,
+    ):
+        self.color_resolution = color_resolution
+        self.color_format = color_format
+        self.depth_mode = depth_mode
+        self.camera_fps = camera_fps
+        self.synchronized_images_only = synchronized_images_only
+        self.depth_delay_off_color_usec = depth_delay_off_color_usec
+        self.wired_sync_mode = wired_sync_mode
+        self.subordinate_delay_off_master_usec = subordinate_delay_off_master_usec
+        self.disable_streaming_indicator = disable_streaming_indicator
+
+
+#: (height, width) of each depth mode, and the binning of the measured NFOV lens.
+SHAPES = {
+    DepthMode.NFOV_UNBINNED: (576, 640),
+    DepthMode.NFOV_2X2BINNED: (288, 320),
+    DepthMode.WFOV_2X2BINNED: (512, 512),
+    DepthMode.WFOV_UNBINNED: (1024, 1024),
+}
+
+
+# -- the lens -----------------------------------------------------------------------------------
+
+
+def _f32(v: float) -> float:
+    """The SDK stores calibration as C floats; pyk4a hands them out as Python floats."""
+    return float(np.float32(v))
+
+
+@dataclass(frozen=True)
+class Lens:
+    """Pinhole plus OpenCV's rational distortion model, in pixels (pixel centres at integers)."""
+
+    fx: float
+    fy: float
+    cx: float
+    cy: float
+    k1: float = 0.0
+    k2: float = 0.0
+    p1: float = 0.0
+    p2: float = 0.0
+    k3: float = 0.0
+    k4: float = 0.0
+    k5: float = 0.0
+    k6: float = 0.0
+
+    def __post_init__(self) -> None:
+        for name in self.__dataclass_fields__:
+            object.__setattr__(self, name, _f32(getattr(self, name)))
+
+    @property
+    def distortion(self) -> tuple[float, ...]:
+        """OpenCV order: k1 k2 p1 p2 k3 k4 k5 k6."""
+        return (self.k1, self.k2, self.p1, self.p2, self.k3, self.k4, self.k5, self.k6)
+
+    def binned(self) -> Lens:
+        """The same lens read out 2x2 binned (half the pixels)."""
+        return Lens(
+            self.fx / 2,
+            self.fy / 2,
+            (self.cx + 0.5) / 2 - 0.5,
+            (self.cy + 0.5) / 2 - 0.5,
+            *self.distortion,
+        )
+
+    def _model(self, x: np.ndarray, y: np.ndarray):
+        """Distorted normalised coordinates and the 2x2 Jacobian of the map."""
+        r2 = x * x + y * y
+        num = 1 + r2 * (self.k1 + r2 * (self.k2 + r2 * self.k3))
+        den = 1 + r2 * (self.k4 + r2 * (self.k5 + r2 * self.k6))
+        dnum = self.k1 + r2 * (2 * self.k2 + 3 * self.k3 * r2)
+        dden = self.k4 + r2 * (2 * self.k5 + 3 * self.k6 * r2)
+        g = num / den
+        dg = (dnum * den - num * dden) / (den * den)  # d g / d r2
+        p1, p2 = self.p1, self.p2
+        xd = x * g + 2 * p1 * x * y + p2 * (r2 + 2 * x * x)
+        yd = y * g + p1 * (r2 + 2 * y * y) + 2 * p2 * x * y
+        j11 = g + 2 * x * x * dg + 2 * p1 * y + 6 * p2 * x
+        j12 = 2 * x * y * dg + 2 * p1 * x + 2 * p2 * y
+        j21 = 2 * x * y * dg + 2 * p1 * x + 2 * p2 * y
+        j22 = g + 2 * y * y * dg + 6 * p1 * y + 2 * p2 * x
+        return xd, yd, (j11, j12, j21, j22)
+
+    def project(self, points: np.ndarray) -> np.ndarray:
+        """(..., 3) camera-frame points -> (..., 2) pixels."""
+        x, y = points[..., 0] / points[..., 2], points[..., 1] / points[..., 2]
+        xd, yd, _ = self._model(x, y)
+        return np.stack([xd * self.fx + self.cx, yd * self.fy + self.cy], axis=-1)
+
+    def rays(self, u: np.ndarray, v: np.ndarray) -> np.ndarray:
+        """Rays (x, y, 1) of pixels (u, v): the rational model inverted by Newton's method."""
+        xd = (np.asarray(u, dtype=np.float64) - self.cx) / self.fx
+        yd = (np.asarray(v, dtype=np.float64) - self.cy) / self.fy
+        x, y = xd.copy(), yd.copy()
+        for _ in range(50):
+            fx_, fy_, (a, b, c, d) = self._model(x, y)
+            ex, ey = fx_ - xd, fy_ - yd
+            det = a * d - b * c
+            x = x - (d * ex - b * ey) / det
+            y = y - (a * ey - c * ex) / det
+            if max(np.abs(ex).max(), np.abs(ey).max()) < 1e-13:
+                break
+        xr, yr, _ = self._model(x, y)
+        residual = max(np.abs(xr - xd).max(), np.abs(yr - yd).max())
+        if residual > 1e-10:
+            raise RuntimeError(f"fake lens inversion did not converge ({residual:.2e})")
+        return np.stack([x, y, np.ones_like(x)], axis=-1)
+
+
+#: The depth lens of one Azure Kinect DK, NFOV unbinned (factory calibration, measured).
+MEASURED_LENS = Lens(
+    fx=504.6,
+    fy=504.7,
+    cx=332.8,
+    cy=348.8,
+    k1=0.548,
+    k2=-0.021,
+    p1=0.0,
+    p2=0.0,
+    k3=-0.0027,
+    k4=0.890,
+    k5=0.086,
+    k6=-0.0139,
+)
+
+
+# -- the scene ----------------------------------------------------------------------------------
+
+
+def tilted_plane(tilt_deg: float = 32.0, distance_m: float = 0.85) -> np.ndarray:
+    """``T_camera_plane``: a plane ``distance_m`` along the optical axis, its normal tilted.
+
+    The plane frame has z along the plane's normal towards the camera; the top of the image
+    sees the far part of the board, as a camera looking down at a table does.
+    """
+    a = np.radians(tilt_deg)
+    z_plane = -np.array([0.0, np.sin(a), np.cos(a)])  # towards the camera
+    x_plane = np.array([1.0, 0.0, 0.0])
+    y_plane = np.cross(z_plane, x_plane)
+    T = np.eye(4)
+    T[:3, 0], T[:3, 1], T[:3, 2] = x_plane, y_plane, z_plane
+    T[:3, 3] = [0.0, 0.0, distance_m]
+    return T
+
+
+@dataclass
+class Scene:
+    """A board plane (its frame in the camera ``T_camera_plane``) and a dough on it.
+
+    The dough is the part above the plane of an ellipsoid with semi-axes ``dough_axes_m``,
+    centred ``dough_sink_m`` below the plane at ``dough_xy_m``: a smooth cap.
+    ``albedo(xy)`` gives the IR reflectance of (N, 2) plane points (markers, say).
+    """
+
+    T_camera_plane: np.ndarray = field(default_factory=tilted_plane)
+    dough_xy_m: tuple[float, float] = (0.03, -0.02)
+    dough_axes_m: tuple[float, float, float] = (0.12, 0.09, 0.06)
+    dough_sink_m: float = 0.02
+    albedo: Callable[[np.ndarray], np.ndarray] | None = None
+    dough_albedo: float = 0.8
+
+    def intersect(self, rays: np.ndarray):
+        """Depth (z) of the first surface along (..., 3) rays with z = 1, inf where none.
+
+        Returns:
+            (z, what, plane_xy, cos_incidence): what is 0 board, 1 dough, -1 nothing.
+        """
+        R, t = self.T_camera_plane[:3, :3], self.T_camera_plane[:3, 3]
+        d = rays @ R  # ray directions in the plane frame
+        o = -(R.T @ t)  # the camera centre in the plane frame
+        with np.errstate(divide="ignore", invalid="ignore"):
+            s_plane = -o[2] / d[..., 2]
+        s_plane = np.where(s_plane > 0, s_plane, np.inf)
+        # the cap: ((p - c) / axes)^2 = 1, p = o + s d, keep the near root above the plane
+        c = np.array([*self.dough_xy_m, -self.dough_sink_m])
+        ax = np.asarray(self.dough_axes_m)
+        od, dd = (o - c) / ax, d / ax
+        qa = (dd * dd).sum(-1)
+        qb = 2 * (od * dd).sum(-1)
+        qc = (od * od).sum() - 1.0
+        disc = qb * qb - 4 * qa * qc
+        with np.errstate(invalid="ignore"):
+            s_cap = (-qb - np.sqrt(disc)) / (2 * qa)
+        hit_z = o[2] + s_cap * d[..., 2]
+        cap_ok = (disc > 0) & (s_cap > 0) & (hit_z >= 0)
+        s_cap = np.where(cap_ok, s_cap, np.inf)
+        s = np.minimum(s_plane, s_cap)
+        what = np.where(np.isinf(s), -1, np.where(s_cap < s_plane, 1, 0))
+        p = o + np.where(np.isinf(s), 0.0, s)[..., None] * d
+        normal = np.where((what == 1)[..., None], (p - c) / (ax * ax), np.array([0.0, 0.0, 1.0]))
+        normal /= np.linalg.norm(normal, axis=-1, keepdims=True)
+        cos_inc = np.abs((normal * d).sum(-1)) / np.linalg.norm(d, axis=-1)
+        return s, what, p[..., :2], cos_inc  # rays have z = 1 in the camera: s is the depth
+
+
+def nfov_mask(shape: tuple[int, int], cut_px: float = 70.0) -> np.ndarray:
+    """The valid region: the image with its corners cut off (an octagon), as NFOV's hexagon."""
+    h, w = shape
+    v, u = np.mgrid[0:h, 0:w]
+    du, dv = np.abs(u - (w - 1) / 2), np.abs(v - (h - 1) / 2)
+    return du + dv <= (w + h) / 2 - cut_px * (h / 576)
+
+
+_RAYS: dict[tuple, np.ndarray] = {}
+_TRUTH: dict[tuple, dict[str, np.ndarray]] = {}
+
+
+def _rays(lens: Lens, h: int, w: int, du: float, dv: float) -> np.ndarray:
+    """Rays of every pixel (offset by du, dv), kept: inverting the lens is the slow part."""
+    key = (lens, h, w, du, dv)
+    if key not in _RAYS:
+        v, u = np.mgrid[0:h, 0:w].astype(np.float64)
+        _RAYS[key] = lens.rays(u + du, v + dv)
+    return _RAYS[key]
+
+
+# -- the device ---------------------------------------------------------------------------------
+
+
+@dataclass
+class FakeDevice:
+    """One Azure Kinect on the USB bus: what it renders and which faults it has.
+
+    Faults count ``get_capture`` calls from 0 (warm-up frames included):
+    ``timeout_at`` those calls time out; from ``unplug_at`` on every call (and ``stop``)
+    raises ``K4AException``; ``no_depth_at`` / ``no_ir_at`` captures lack that image;
+    ``wrong_shape`` makes every depth image that shape.
+    """
+
+    serial: str = "000123412012"
+    scene: Scene = field(default_factory=Scene)
+    lens: Lens = MEASURED_LENS
+    noise_m: float = 0.0
+    dropout: float = 0.0
+    ir_noise: float = 15.0
+    saturated_px: int = 25
+    supersample: int = 1
+    seed: int = 0
+    timeout_at: set[int] = field(default_factory=set)
+    unplug_at: int | None = None
+    no_depth_at: set[int] = field(default_factory=set)
+    no_ir_at: set[int] = field(default_factory=set)
+    wrong_shape: tuple[int, int] | None = None
+    # what happened, for the tests
+    calls: int = 0
+    timeouts_ms: list[int] = field(default_factory=list)
+    in_use: bool = False
+    running: bool = False
+    config: Config | None = None
+    truth: dict[str, np.ndarray] = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        self.rng = np.random.default_rng(self.seed)
+
+    def lens_for(self, mode: DepthMode) -> Lens:
+        return self.lens.binned() if mode == DepthMode.NFOV_2X2BINNED else self.lens
+
+    def render_truth(self, mode: DepthMode) -> dict[str, np.ndarray]:
+        """The exact scene for ``mode`` (cached): depth (0 where none), points, mask, IR level."""
+        if self.truth.get("mode") is not None and int(self.truth["mode"]) == int(mode):
+            return self.truth
+        sc = self.scene
+        key = (
+            *(self.lens, int(mode), self.supersample, self.seed, self.saturated_px),
+            *(sc.T_camera_plane.tobytes(), sc.dough_xy_m, sc.dough_axes_m, sc.dough_sink_m),
+            *(sc.albedo, sc.dough_albedo),
+        )
+        if key not in _TRUTH:  # the same scene renders the same: keep it across devices
+            _TRUTH[key] = self._render(mode)
+        self.truth = _TRUTH[key]
+        return self.truth
+
+    def _render(self, mode: DepthMode) -> dict[str, np.ndarray]:
+        h, w = SHAPES[mode]
+        lens = self.lens_for(mode)
+        rays = _rays(lens, h, w, 0.0, 0.0)
+        z, what, xy, cos_inc = self.scene.intersect(rays)
+        mask = nfov_mask((h, w)) & np.isfinite(z)
+        n = self.supersample
+        offsets = (np.arange(n) + 0.5) / n - 0.5
+        albedo = np.zeros((h, w))
+        for du in offsets:  # IR texture averaged over each pixel's area (antialiased)
+            for dv in offsets:
+                what_s, xy_s = what, xy
+                if n > 1:
+                    _, what_s, xy_s, _ = self.scene.intersect(_rays(lens, h, w, du, dv))
+                a = np.full((h, w), 0.5)
+                if self.scene.albedo is not None:
+                    a = self.scene.albedo(xy_s.reshape(-1, 2)).reshape(h, w)
+                albedo += np.where(what_s == 1, self.scene.dough_albedo, a) / n**2
+        rng_m = z * np.linalg.norm(rays, axis=-1)
+        with np.errstate(invalid="ignore", divide="ignore"):
+            ir = 1500.0 * albedo * (0.25 + 0.75 * cos_inc) / (rng_m * rng_m)
+        ir = np.where(mask, ir, 0.0)
+        flat = np.flatnonzero(mask)
+        hot = np.random.default_rng(self.seed + 1).choice(flat, self.saturated_px, replace=False)
+        return {
+            "mode": np.array(int(mode)),
+            "depth_m": np.where(mask, z, 0.0),
+            "points_m": np.where(mask[..., None], rays * np.where(mask, z, 0.0)[..., None], 0.0),
+            "rays": rays,
+            "mask": mask,
+            "what": np.where(mask, what, -1),
+            "ir": ir,
+            "hot": hot,
+        }
+
+    def frame(self, mode: DepthMode) -> tuple[np.ndarray, np.ndarray]:
+        """One sensor frame: uint16 depth (mm) and IR, with noise and dropouts."""
+        t = self.render_truth(mode)
+        z = t["depth_m"] + self.noise_m * self.rng.standard_normal(t["depth_m"].shape)
+        ok = t["mask"]
+        if self.dropout > 0:
+            ok = ok & (self.rng.random(ok.shape) >= self.dropout)
+        depth = np.where(ok, np.rint(z * 1000.0), 0).astype(np.uint16)
+        ir = t["ir"] + self.ir_noise * self.rng.standard_normal(t["ir"].shape)
+        ir = np.where(t["mask"], np.clip(np.rint(ir), 1, 65535), 0).astype(np.uint16)
+        ir.flat[t["hot"]] = 65535  # specular glints saturate the IR
+        return depth, ir
+
+
+#: What is plugged in, by device_id (the tests fill it).
+DEVICES: list[FakeDevice] = []
+
+
+def connected_device_count() -> int:
+    return len(DEVICES)
+
+
+# -- the pyk4a classes --------------------------------------------------------------------------
+
+
+class Calibration:
+    def __init__(self, lens: Lens, depth_mode: DepthMode):
+        self._lens = lens
+        self.depth_mode = depth_mode
+
+    def _params(self, camera: CalibrationType) -> Lens:
+        if camera == CalibrationType.DEPTH:
+            return self._lens
+        if camera == CalibrationType.COLOR:  # another lens: a test catches its use
+            return Lens(fx=605.0, fy=604.0, cx=638.0, cy=366.0, k1=0.6, k2=-2.8, k3=1.6)
+        raise ValueError("Camera matrix only available for color and depth cameras.")
+
+    def get_camera_matrix(self, camera: CalibrationType) -> np.ndarray:
+        p = self._params(camera)
+        return np.array([[p.fx, 0, p.cx], [0, p.fy, p.cy], [0, 0, 1]])
+
+    def get_distortion_coefficients(self, camera: CalibrationType) -> np.ndarray:
+        return np.array(self._params(camera).distortion)
+
+
+class PyK4ACapture:
+    def __init__(self, depth: np.ndarray | None, ir: np.ndarray | None):
+        self._depth, self._ir = depth, ir
+
+    @property
+    def depth(self) -> np.ndarray | None:
+        return self._depth
+
+    @property
+    def ir(self) -> np.ndarray | None:
+        return self._ir
+
+    @property
+    def color(self) -> None:
+        return None  # colour is off
+
+    @property
+    def depth_point_cloud(self) -> None:
+        return None  # the SDK's transformation engine gives nothing on a headless PC
+
+
+class PyK4A:
+    TIMEOUT_WAIT_INFINITE = -1
+
+    def __init__(self, config: Config | None = None, device_id: int = 0, thread_safe: bool = True):
+        self._config = config if config is not None else Config()
+        self._device_id = device_id
+        self.thread_safe = thread_safe
+        self._device: FakeDevice | None = None
+        self.is_running = False
+        self.stop_calls = 0
+        INSTANCES.append(self)
+
+    @property
+    def opened(self) -> bool:
+        return self._device is not None
+
+    def open(self) -> None:
+        if self.opened:
+            raise K4AException("Device already opened")
+        if not 0 <= self._device_id < len(DEVICES) or DEVICES[self._device_id].in_use:
+            raise K4AException()  # k4a_device_open failed
+        self._device = DEVICES[self._device_id]
+        self._device.in_use = True
+
+    def close(self) -> None:
+        self._validate_is_opened()
+        assert self._device is not None
+        self._device.in_use = False
+        self._device.running = False
+        self._device = None
+
+    def start(self) -> None:
+        if not self.opened:
+            self.open()
+        c = self._config
+        assert self._device is not None
+        if c.depth_mode not in SHAPES:
+            raise K4AException()
+        if c.depth_mode == DepthMode.WFOV_UNBINNED and c.camera_fps == FPS.FPS_30:
+            raise K4AException()  # the SDK refuses WFOV unbinned at 30 fps
+        if c.synchronized_images_only and c.color_resolution == ColorResolution.OFF:
+            raise K4AException()  # nothing to synchronise with
+        self._device.running = True
+        self._device.config = c
+        self.is_running = True
+
+    def stop(self) -> None:
+        self.stop_calls += 1
+        dev = self._device
+        if dev is not None and dev.unplug_at is not None and dev.calls >= dev.unplug_at:
+            raise K4AException()  # the device is gone
+        if dev is not None:
+            dev.running = False
+        self.close()
+        self.is_running = False
+
+    @property
+    def serial(self) -> str:
+        self._validate_is_opened()
+        assert self._device is not None
+        return self._device.serial
+
+    @property
+    def calibration(self) -> Calibration:
+        self._validate_is_opened()
+        assert self._device is not None
+        mode = self._config.depth_mode
+        return Calibration(self._device.lens_for(mode), mode)
+
+    def get_capture(self, timeout: int = TIMEOUT_WAIT_INFINITE) -> PyK4ACapture:
+        if not isinstance(timeout, int) or isinstance(timeout, bool):
+            raise TypeError(f"integer argument expected, got {type(timeout).__name__}")
+        self._validate_is_opened()
+        dev = self._device
+        assert dev is not None
+        i = dev.calls
+        dev.calls += 1
+        dev.timeouts_ms.append(timeout)
+        if not dev.running:
+            raise K4AException()
+        if dev.unplug_at is not None and i >= dev.unplug_at:
+            raise K4AException()
+        if i in dev.timeout_at:
+            raise K4ATimeoutException()
+        depth, ir = dev.frame(self._config.depth_mode)
+        if dev.wrong_shape is not None:
+            depth = np.zeros(dev.wrong_shape, dtype=np.uint16)
+        return PyK4ACapture(
+            None if i in dev.no_depth_at else depth, None if i in dev.no_ir_at else ir
+        )
+
+    def _validate_is_opened(self) -> None:
+        if not self.opened:
+            raise K4AException("Device is not opened")
+
+
+#: Every PyK4A made since the module was imported (the tests check each was stopped).
+INSTANCES: list[PyK4A] = []

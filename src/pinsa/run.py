@@ -417,6 +417,9 @@ def episode_png(episode: Episode, config: StationConfig, title: str | None = Non
             ax.set_ylabel("board y [m]")
             ax.set_aspect("equal")
         fig.colorbar(im, ax=axes[:2], label="height [mm] (red: H_th)", shrink=0.9)
+        dry = episode.outcome == "dry_run"
+        if dry:
+            axes[1].set_title(f"the plan (dry run, nothing pressed): {episode.presses} presses")
         k = 0
         for scan in episode.scans:
             for p in scan.presses:
@@ -424,15 +427,19 @@ def episode_png(episode: Episode, config: StationConfig, title: str | None = Non
                 colour = {"highest": "white", "predicted": "orange", "random": "magenta"}.get(
                     p.source, "cyan"
                 )
-                axes[0].plot(*p.xy_m, "o", ms=3, color=colour)
-                axes[0].annotate(
-                    str(k),
-                    p.xy_m,
-                    fontsize=6,
-                    color=colour,
-                    xytext=(2, 2),
-                    textcoords="offset points",
-                )
+                for ax in (axes[0], axes[1]) if dry else (axes[0],):
+                    ax.plot(*p.xy_m, "o", ms=3, color=colour)
+                    ax.annotate(
+                        str(k),
+                        p.xy_m,
+                        fontsize=6,
+                        color=colour,
+                        xytext=(2, 2),
+                        textcoords="offset points",
+                    )
+                if dry:  # where the fingers point: the palm lies behind the dot
+                    d = 0.02 * np.array([np.cos(p.yaw_rad), np.sin(p.yaw_rad)])
+                    axes[1].arrow(*(np.asarray(p.xy_m) - d), *d, color=colour, width=0.0008)
         presses = np.cumsum([0] + [len(s.presses) for s in episode.scans[:-1]])
         axes[2].plot(presses, [s.height_m * 1000 for s in episode.scans], "o-", ms=3)
         axes[2].axhline(th_mm, color="red", lw=0.8, label="H_th")

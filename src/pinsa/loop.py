@@ -474,6 +474,18 @@ class _Run:
             except SafetyError as exc:
                 self.log("target_refused", str(exc))
                 continue
+            except HardwareError as exc:
+                # the press reached the robot and failed there: it stays in the log, then the
+                # episode ends (``run_episode`` turns the error into ``aborted``)
+                self.attempts += 1
+                self.n_presses += 1
+                records.append(
+                    PressRecord(
+                        point.xy_m, point.yaw_rad, point.source, point.note, False, 0.0, str(exc)
+                    )
+                )
+                self.scans[-1] = replace(self.scans[-1], presses=tuple(records))
+                raise
             self.attempts += 1
             self.n_presses += 1
             records.append(

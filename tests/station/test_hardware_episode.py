@@ -1,0 +1,102 @@
+"""``pinsa run`` on a hardware station: a recorded camera and the Doosan behind a fake rosbridge.
+
+The episode runs in its own process (roslibpy's reactor cannot restart), exactly as a user runs
+it: the CLI, a station file naming ``replay`` and ``doosan``, and the fake robot on 127.0.0.1.
+"""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+from fake_rosbridge import FakeRosbridge, Fault
+
+from pinsa.config import StationConfig
+from pinsa.station.factory import open_camera
+from pinsa.station.recording import record_frames
+
+pytestmark = pytest.mark.usefixtures("need_gl")
+
+
+@pytest.fixture(scope="module")
+def recording(tmp_path_factory) -> Path:
+    """Three frames of the simulated station's first dough (seed 0), as `pinsa record` does."""
+    path = tmp_path_factory.mktemp("rec") / "rec.npz"
+    with open_camera(StationConfig(), np.random.default_rng(0)) as camera:
+        record_frames(camera, 3, path)
+    return path
+
+
+def _run(tmp_path: Path, recording: Path, port: int, *extra: str) -> tuple[int, dict, str]:
+    station = tmp_path / "station.toml"
+    station.write_text(
+        f'[camera]\nbackend = "replay"\nreplay_path = "{recording}"\n'
+        f'[robot]\nbackend = "doosan"\n[robot.doosan]\nport = {port}\n'
+        "connect_timeout_s = 5.0\nforce_poll_s = 0.005\n"
+    )
+    out = tmp_path / "run"
+    argv = ["run", "--station", str(station), "--out", str(out), "--quiet", *extra]
+    done = subprocess.run(
+        [sys.executable, "-m", "pinsa.cli", *argv],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
+    doc = json.loads((out / "episode.json").read_text()) if (out / "episode.json").exists() else {}
+    return done.returncode, doc, done.stdout + done.stderr
+
+
+def test_a_short_episode_on_a_replayed_camera_presses_the_fake_doosan_and_ends_home(
+    tmp_path, recording
+):
+    with FakeRosbridge(time_factor=0.02) as fake:
+        rc, doc, out = _run(tmp_path, recording, fake.port, "--max-presses", "2")
+    assert rc == 0, out
+    # the recording does not change, so the press budget ends it
+    assert doc["outcome"] == "max_presses" and doc["presses"] == 2, doc["reason"]
+    assert doc["station"] == "camera replay, robot doosan" and "truth" not in doc
+    assert "wall clock" in out
+    services = [c.service for c in fake.calls]
+    descents = [c for c in fake.calls_to("motion/move_line") if c.args["sync_type"] == 1]
+    assert len(descents) == 2 and services.count("motion/move_joint") == 3  # Home per scan
+    assert services[-1] == "motion/move_joint" and "motion/move_stop" not in services
+    # the presses went where the loop planned them, in the robot's millimetres
+    planned = [p["xy_m"] for s in doc["per_scan"] for p in s["presses"]]
+    board = np.asarray(doc["calibration"]["T_world_camera"]) @ np.linalg.inv(
+        np.asarray(doc["calibration"]["T_board_camera"])
+    )
+    for xy, call in zip(planned, descents, strict=True):
+        world_mm = 1000 * (board @ [xy[0], xy[1], 0.0, 1.0])[:3]
+        assert np.allclose(call.args["pos"][:3], world_mm, atol=1e-3)
+
+
+@pytest.mark.parametrize(
+    ("server", "reason"),
+    [
+        ({"faults": (Fault("motion/move_line", "result_false", nth=2),)}, "motion/move_line"),
+        ({"dough_stiffness_n_per_mm": 8.0}, "stiffer than expected"),
+        ({"robot_state": 5}, "SAFE_STOP"),
+    ],
+    ids=["refused-descent", "stiff-dough", "safe-stop"],
+)
+def test_a_hardware_fault_ends_the_run_aborted_with_the_reason_and_nothing_after(
+    tmp_path, recording, server, reason
+):
+    with FakeRosbridge(time_factor=0.02, **server) as fake:
+        rc, doc, out = _run(tmp_path, recording, fake.port, "--max-presses", "3")
+    services = [c.service for c in fake.calls]
+    if server.get("robot_state") == 5:  # refused before anything: no episode
+        assert rc == 5 and reason in out and "Traceback" not in out
+        assert services == ["system/get_robot_state"] and doc == {}
+        return
+    assert rc == 0, out
+    assert doc["outcome"] == "aborted" and reason in doc["reason"]
+    assert "motion/move_stop" in services
+    stop = services.index("motion/move_stop")
+    descents = [c for c in fake.calls[stop:] if c.service == "motion/move_line"]
+    assert all(c.args["sync_type"] == 0 for c in descents)  # nothing pressed after the fault
+    assert doc["presses"] == 1

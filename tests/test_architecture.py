@@ -112,6 +112,11 @@ def test_no_import_cycle_between_modules():
         ("pinsa.station.layout", "pinsa.perception"),
         ("pinsa.perception", "pinsa.strategies"),
         ("pinsa.loop", "pinsa.sim"),
+        ("pinsa.station", "pinsa.perception"),
+        ("pinsa.station", "pinsa.sim"),
+        ("pinsa.station", "pinsa.strategies"),
+        ("pinsa.station", "pinsa.learning"),
+        ("pinsa.hardware", "pinsa.sim"),
     ],
 )
 def test_imports_point_down(lower, upper):
@@ -130,6 +135,24 @@ def test_the_factory_is_the_only_way_run_and_collect_reach_the_simulator():
         assert not any(b.startswith("pinsa.sim") for b in GRAPH[name]), name
     # and it names the simulator only as a registry string, imported when chosen
     assert not any(b.startswith("pinsa.sim") for b in GRAPH["pinsa.station.factory"])
+
+
+def test_hardware_sdks_are_imported_only_inside_the_backends_that_use_them():
+    import_at_top = {}
+    for name, path in MODULES.items():
+        tree = ast.parse(path.read_text(encoding="utf-8"))
+        for node in tree.body:  # module level only: a function's import runs when it is called
+            names = (
+                [a.name for a in node.names]
+                if isinstance(node, ast.Import)
+                else [node.module or ""]
+                if isinstance(node, ast.ImportFrom)
+                else []
+            )
+            for n in names:
+                if n.split(".")[0] in ("pyk4a", "roslibpy", "twisted", "pyorbbecsdk"):
+                    import_at_top[name] = n
+    assert import_at_top == {}
 
 
 def test_few_type_ignores_and_no_parameter_typed_object():

@@ -74,3 +74,18 @@ def test_calibrate_without_markers_fails_cleanly_and_writes_nothing(tmp_path, ca
     assert main(["calibrate", "--station", str(station), "--out", str(out)]) == 3
     assert "both markers not found in 2 frames" in capsys.readouterr().err
     assert not out.exists()
+
+
+def test_confirm_without_a_terminal_is_refused_before_anything_opens(tmp_path, capsys):
+    import subprocess
+    import sys
+
+    done = subprocess.run(
+        [sys.executable, "-m", "pinsa.cli", "run", "--confirm", "--out", str(tmp_path / "r")],
+        stdin=subprocess.DEVNULL,
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
+    assert done.returncode == 2 and "--confirm asks on the terminal" in done.stderr
+    assert not (tmp_path / "r").exists()

@@ -1055,10 +1055,20 @@ def main(argv: list[str] | None = None) -> int:
         loop_targets = fuzz_loop_targets(max(args.examples // 2, 10))
         timings["envelope fuzzing"] = time.perf_counter() - t
 
+        import hardware  # the hardware adapters against their fakes (section 5)
+
+        t = time.perf_counter()
+        hw = {"doosan": hardware.doosan_faults(folder), "kinect": hardware.kinect_faults()}
+        timings["hardware faults"] = time.perf_counter() - t
+        print(
+            "hardware: " + ", ".join(f"{k} {v[1]}/{v[2]} held" for k, v in hw.items()),
+            file=sys.stderr,
+        )
+
     total = time.perf_counter() - t_start
     report = _report(
         args, sweep_lines, sweep, inputs, bench, collect, envelope, loop_targets, timings, total
-    )
+    ) + _hardware_report(hw)
     Path(args.out).write_text(report, encoding="utf-8")
     print(f"wrote {args.out} ({total:.0f} s)", file=sys.stderr)
     bad = (
@@ -1070,8 +1080,51 @@ def main(argv: list[str] | None = None) -> int:
         or envelope["counts"].get("adversarial reached outside", 0)
         or loop_targets.get("reached outside", 0)
         or any(t.unclean for _, t in inputs)
+        or any(held != n for _, held, n in hw.values())
     )
     return 1 if bad else 0
+
+
+def _hardware_report(hw: dict[str, tuple[list[str], int, int]]) -> str:
+    """Section 5: the Doosan and Kinect adapters' faults, against their fakes."""
+    doosan, d_held, d_n = hw["doosan"]
+    kinect, k_held, k_n = hw["kinect"]
+    lines = [
+        "## 5. Hardware faults",
+        "",
+        "The real station's adapters against fakes that behave like the devices "
+        "(`tests/reliability/hardware.py`; the same faults are tests in `tests/station/`). "
+        "Doosan: `pinsa run --max-presses 2` on a replayed recording of the simulated station, "
+        "the Doosan adapter talking to the fake rosbridge robot (`tests/station/fake_rosbridge.py`:"
+        " rosbridge v2 JSON, motions that take time, a tool force that rises in the dough, "
+        "faults). *Held*: the episode ended with the reason (or refused to start), `move_stop` "
+        "was attempted whenever the arm had been moving, no descent was sent after it, and no "
+        "traceback. *Moves after the stop*: what was sent after `move_stop` (only the force guard "
+        "clears the hand and goes Home; every other fault is latched and nothing moves).",
+        "",
+        "| fault | injected | outcome | reason | presses | move_stop | descents after | moves "
+        "after the stop | held |",
+        "|---|---|---|---|---|---|---|---|---|",
+        *doosan,
+        "",
+        f"**{d_held} of {d_n} Doosan rows held.**",
+        "",
+        "Azure Kinect: the adapter opened on the fake pyk4a device (the measured lens, "
+        "`tests/station/fake_pyk4a/`), 5 warm-up frames then one capture, with each fault.",
+        "",
+        "| fault | the error (one line) | device released | held |",
+        "|---|---|---|---|",
+        *kinect,
+        "",
+        f"**{k_held} of {k_n} Kinect rows held.**",
+        "",
+        "Not covered here: a real controller's answers (the fake follows dsr_msgs2's service "
+        "definitions and dsr_controller2's behaviour as read from its source, never a real arm or "
+        "the Doosan emulator); the SDK's own failures on a real Kinect (USB bandwidth, the depth "
+        "engine's OpenGL context).",
+        "",
+    ]
+    return "\n".join(lines)
 
 
 def _small_model(folder: Path, dataset: Path) -> Path | None:
@@ -1267,8 +1320,7 @@ def _report(
         "not at all, so simulated stops happen before contact or after the full press.",
         "- A kept calibration is checked against the board plane seen in the depth every scan: "
         "a camera tilted or raised since is caught, one shifted within the board's plane is not.",
-        "- Hardware faults beyond these (lost connections mid-motion, a robot that cannot go "
-        "Home: the loop ends `aborted` with the reason, tested on a scripted robot only).",
+        "- Hardware faults: see section 5 (against fakes of the devices, not the devices).",
         "",
     ]
     return "\n".join(lines)

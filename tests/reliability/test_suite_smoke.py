@@ -29,3 +29,10 @@ def test_no_generated_target_reaches_the_robot_outside_the_envelope(need_gl):
     assert c["adversarial reached backend"] > 0  # the envelope does let legal targets through
     loop = suite.fuzz_loop_targets(15)
     assert loop["reached outside"] == 0 and loop["ended at Home"] == loop["episodes"]
+
+
+def test_every_kinect_fault_is_one_line_and_releases_the_device():
+    import hardware
+
+    rows, held, n = hardware.kinect_faults()
+    assert held == n == len(rows) >= 6

@@ -1,0 +1,195 @@
+"""RELIABILITY.md section 5: hardware faults on the real station's adapters, without hardware.
+
+The Doosan faults run ``pinsa run`` end to end (a replayed recording, the Doosan adapter) against
+the fake rosbridge robot; the Kinect faults open the adapter on the fake pyk4a device. Each row
+says what the station did and checks what must hold: the episode ends with the reason, the arm is
+stopped (``move_stop`` attempted) when it was moving, and nothing is pressed after the fault.
+"""
+
+from __future__ import annotations
+
+import importlib
+import json
+import subprocess
+import sys
+from pathlib import Path
+from typing import Any
+
+HERE = Path(__file__).resolve().parent
+STATION_TESTS = HERE.parent / "station"
+sys.path.insert(0, str(STATION_TESTS))
+
+from fake_rosbridge import FakeRosbridge, Fault  # noqa: E402
+
+#: (name, what is injected, FakeRosbridge arguments)
+DOOSAN_FAULTS: list[tuple[str, str, dict[str, Any]]] = [
+    ("healthy", "nothing", {}),
+    (
+        "refused descent",
+        "`move_line` answers `result: false` on the first descent",
+        {"faults": (Fault("motion/move_line", "result_false", nth=2),)},
+    ),
+    (
+        "refused Home",
+        "`move_joint` answers `success: false` after the first press",
+        {"faults": (Fault("motion/move_joint", "success_false", nth=2),)},
+    ),
+    (
+        "no answer (descent)",
+        "`get_tool_force` never answers during the first descent",
+        {"faults": (Fault("aux_control/get_tool_force", "silent", nth=2),)},
+    ),
+    (
+        "no answer (Home)",
+        "the first `move_joint` never answers",
+        {"faults": (Fault("motion/move_joint", "silent", nth=1),)},
+    ),
+    (
+        "connection dropped",
+        "the WebSocket closes during the first descent",
+        {"faults": (Fault("aux_control/get_tool_force", "drop", nth=2),)},
+    ),
+    (
+        "protective stop",
+        "the controller halts the first descent 40 mm above the board",
+        {"faults": (Fault("motion/move_line", "stall", nth=2, at_z_mm=40.0),)},
+    ),
+    (
+        "stiff dough",
+        "8 N/mm from 30 mm above the board: the force guard trips",
+        {"dough_stiffness_n_per_mm": 8.0},
+    ),
+    ("SAFE_STOP", "the robot is in SAFE_STOP when pinsa connects", {"robot_state": 5}),
+    ("EMERGENCY_STOP", "the robot is in EMERGENCY_STOP", {"robot_state": 6}),
+]
+
+
+def _recording(folder: Path) -> Path:
+    import numpy as np
+
+    from pinsa.config import StationConfig
+    from pinsa.station.factory import open_camera
+    from pinsa.station.recording import record_frames
+
+    path = folder / "hardware_rec.npz"
+    with open_camera(StationConfig(), np.random.default_rng(0)) as camera:
+        record_frames(camera, 3, path)
+    return path
+
+
+def _run(folder: Path, recording: Path, port: int, name: str) -> tuple[int, dict[str, Any], str]:
+    run = folder / f"hw_{name.replace(' ', '_')}"
+    run.mkdir(exist_ok=True)
+    station = run / "station.toml"
+    station.write_text(
+        f'[camera]\nbackend = "replay"\nreplay_path = "{recording}"\n'
+        f'[robot]\nbackend = "doosan"\n[robot.doosan]\nport = {port}\n'
+        "connect_timeout_s = 5.0\nservice_timeout_s = 1.0\nmotion_timeout_s = 3.0\n"
+        "force_poll_s = 0.005\n"
+    )
+    argv = ["run", "--station", str(station), "--out", str(run / "out"), "--quiet"]
+    done = subprocess.run(
+        [sys.executable, "-m", "pinsa.cli", *argv, "--max-presses", "2"],
+        capture_output=True,
+        text=True,
+        timeout=180,
+    )
+    doc_path = run / "out" / "episode.json"
+    doc = json.loads(doc_path.read_text()) if doc_path.exists() else {}
+    return done.returncode, doc, (done.stdout + done.stderr).strip()
+
+
+def doosan_faults(folder: Path) -> tuple[list[str], int, int]:
+    """Run every Doosan fault; return the table's rows, the rows that held, and all rows."""
+    recording = _recording(folder)
+    rows: list[str] = []
+    held = 0
+    for name, what, server in DOOSAN_FAULTS:
+        with FakeRosbridge(time_factor=0.02, hard_timeout_s=120.0, **server) as fake:
+            rc, doc, out = _run(folder, recording, fake.port, name)
+        services = [c.service for c in fake.calls]
+        stop = services.index("motion/move_stop") if "motion/move_stop" in services else None
+        after = fake.calls[stop + 1 :] if stop is not None else []
+        descents_after = sum(
+            1 for c in after if c.service == "motion/move_line" and c.args.get("sync_type") == 1
+        )
+        moves_after = [c.service for c in after if c.service.startswith("motion/move_")]
+        if doc:
+            outcome = doc["outcome"]
+            reason = doc["reason"]
+            presses = doc["presses"]
+        else:
+            outcome = f"refused to start (exit {rc})"
+            reason = out.splitlines()[-1] if out else ""
+            presses = 0
+        moving = any(s.startswith("motion/move_") for s in services)
+        ok = (
+            (outcome == "max_presses" and stop is None)
+            if name == "healthy"
+            else (
+                descents_after == 0
+                and (stop is not None or not moving or name == "refused Home")
+                and outcome != "max_presses"
+                and "Traceback" not in out
+            )
+        )
+        held += ok
+        reason = reason.replace("|", "/")
+        if len(reason) > 150:
+            reason = reason[:147] + "..."
+        moved = ", ".join(m.split("/")[1] for m in moves_after) or "-"
+        rows.append(
+            f"| {name} | {what} | {outcome} | {reason} | {presses} | "
+            f"{'yes' if stop is not None else 'no'} | {descents_after} | {moved} | "
+            f"{'yes' if ok else '**no**'} |"
+        )
+    return rows, held, len(DOOSAN_FAULTS)
+
+
+def kinect_faults() -> tuple[list[str], int, int]:
+    """Each fault of the fake Azure Kinect through the adapter: a HardwareError, device released."""
+    root = str(STATION_TESTS / "fake_pyk4a")
+    sys.path.insert(0, root)
+    sys.modules.pop("pyk4a", None)
+    try:
+        return _kinect_rows(importlib.import_module("pyk4a"))
+    finally:  # leave no fake pyk4a behind for whatever runs next in this process
+        sys.path.remove(root)
+        sys.modules.pop("pyk4a", None)
+
+
+def _kinect_rows(fake: Any) -> tuple[list[str], int, int]:
+    from pinsa.errors import HardwareError
+    from pinsa.station.base import WallClock
+    from pinsa.station.kinect import KinectCamera
+    from pinsa.station.layout import KinectConfig
+
+    cases: list[tuple[str, Any]] = [
+        ("no device", lambda: []),
+        # calls 0-4 are the warm-up frames, call 5 the capture
+        ("timeout", lambda: [fake.FakeDevice(timeout_at={5})]),
+        ("timeout during warm-up", lambda: [fake.FakeDevice(timeout_at={2})]),
+        ("unplugged mid-run", lambda: [fake.FakeDevice(unplug_at=5)]),
+        ("capture without depth", lambda: [fake.FakeDevice(no_depth_at={5})]),
+        ("capture without IR", lambda: [fake.FakeDevice(no_ir_at={5})]),
+        ("wrong image size", lambda: [fake.FakeDevice(wrong_shape=(288, 320))]),
+    ]
+    rows: list[str] = []
+    held = 0
+    for name, devices in cases:
+        fake.DEVICES[:] = devices()
+        camera = KinectCamera(KinectConfig(warmup_frames=5), WallClock())
+        message = "no error"
+        try:
+            with camera:
+                camera.capture()
+        except HardwareError as exc:
+            message = str(exc)
+        released = not any(d.in_use for d in fake.DEVICES)
+        ok = message != "no error" and released and "\n" not in message
+        held += ok
+        rows.append(
+            f"| {name} | {message.replace('|', '/')} | {'yes' if released else '**no**'} | "
+            f"{'yes' if ok else '**no**'} |"
+        )
+    return rows, held, len(cases)

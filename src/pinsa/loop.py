@@ -330,7 +330,7 @@ class _Run:
             if self.press_failures >= task.max_press_failures:
                 return "aborted", (
                     f"press failed ({self.press_failures} of {task.max_press_failures} "
-                    f"allowed): {failure}"
+                    f"allowed): {failure.removeprefix('press failed: ')}"
                 )
             self.log(
                 "press_retry",

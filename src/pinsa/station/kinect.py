@@ -201,7 +201,8 @@ class KinectCamera(Camera):
         frames = [
             self._read(self.settings.timeout_s) for _ in range(self.settings.frames_to_average)
         ]
-        ir = np.mean([ir for _, ir in frames], axis=0, dtype=np.float64)
+        irs = [ir for _, ir in frames]
+        ir = irs[0] if len(irs) == 1 else np.mean(irs, axis=0, dtype=np.float32)
         return frame_from_depth(
             fuse_depth_mm(np.stack([depth for depth, _ in frames])),
             ir_to_uint8(ir, self.settings.ir_clip_percentile),

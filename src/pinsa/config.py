@@ -157,6 +157,8 @@ class DoosanConfig:
         tool_cog_m: the hand's centre of mass in the flange frame.
         max_contact_force_n: the descent stops when the tool force exceeds this.
         force_poll_s: how often the tool force is read during the descent.
+        force_read_timeout_s: the longest wait for a force (or motion state) reading during the
+            descent; a longer wait stops the arm (the hand would go down unguarded meanwhile).
         hand_yaw_offset_deg: the fingers' direction about the TCP's z, from the flange's x axis.
     """
 
@@ -181,6 +183,7 @@ class DoosanConfig:
     tool_cog_m: tuple[float, float, float] = (0.0, 0.0, 0.07)
     max_contact_force_n: float = 80.0
     force_poll_s: float = 0.02
+    force_read_timeout_s: float = 0.25
     hand_yaw_offset_deg: float = 0.0
 
     def validate(self) -> None:
@@ -223,6 +226,8 @@ class DoosanConfig:
             raise ValueError("max_contact_force_n must be in [5, 200] N")
         if not 0.005 <= self.force_poll_s <= 0.5:
             raise ValueError("force_poll_s must be in [0.005, 0.5] s")
+        if not 0.02 <= self.force_read_timeout_s <= 2.0:
+            raise ValueError("force_read_timeout_s must be in [0.02, 2] s")
         if not self.tcp_name or not self.tool_name:
             raise ValueError("tcp_name and tool_name must not be empty")
 

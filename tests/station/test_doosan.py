@@ -538,7 +538,9 @@ def test_a_faulted_episode_aborts_with_the_reason_and_presses_nothing_after():
     ep = steps["episode"]
     assert ep["outcome"] == "aborted"
     assert ep["reason"].startswith("hardware: Doosan robot: motion/move_line failed")
-    assert [p["ok"] for p in ep["presses"]] == [True]
+    # the second press reached the robot and failed there: it is in the log, not pressed
+    assert [p["ok"] for p in ep["presses"]] == [True, False]
+    assert "motion/move_line failed" in ep["presses"][1]["message"]
     kinds = [k for k, _ in ep["events"]]
     assert "hardware_failed" in kinds and "home_failed" in kinds  # Home was tried, and refused
     assert fake.services()[-2:] == ["motion/move_line", STOP[0]]

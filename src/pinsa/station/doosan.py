@@ -22,7 +22,7 @@ orientations as ZYZ Euler angles (posx). ``posx_from_world`` converts every moti
 ``_mm`` every other length and speed, once each, right before a request is built.
 
 Faults: a service answering ``result: false`` or ``success: false``, one that does not answer in
-time (a force reading during the descent: within ``GUARD_READ_TIMEOUT_S``), a dropped connection,
+time (a force reading during the descent: within ``force_read_timeout_s``), a dropped connection,
 Ctrl-C or ``close()`` during a motion, and a descent the controller ended above the board:
 ``move_stop`` is attempted (on a fresh connection when the old one is gone or does not deliver
 it), the fault is latched (every later motion, Home included, is refused) and a
@@ -136,10 +136,6 @@ STOP_QUICK = 1  # DR_QSTOP: quick stop, stop category 2 (the servo stays on)
 MOTION_IDLE = 0  # CheckMotion: DR_STATE_IDLE
 #: The descent counts as having reached the board within this distance of it.
 REACHED_TOL_M = 0.001
-#: The longest the force guard waits for a reading while the hand goes down (at most
-#: ``service_timeout_s``): a reading that does not come is a fault, or the descent would go on
-#: unguarded (at 50 mm/s, 12 mm in this time; 150 mm in the default 3 s service timeout).
-GUARD_READ_TIMEOUT_S = 0.25
 ROSBRIDGE_HINT = (
     "is rosbridge_server running? (ros2 launch rosbridge_server rosbridge_websocket_launch.xml)"
 )
@@ -553,7 +549,9 @@ class DoosanRobot(Robot):
         # async, or nothing could watch the force while it moves
         self._line(bottom_posx, cfg.press_speed_m_s, cfg.press_accel_m_s2, ASYNC)
         deadline = time.monotonic() + cfg.motion_timeout_s
-        read_s = min(GUARD_READ_TIMEOUT_S, cfg.service_timeout_s)
+        # a reading that does not come is a fault, or the descent would go on unguarded (at 50 mm/s,
+        # 12 mm in the default 0.25 s; 150 mm in the default 3 s service timeout)
+        read_s = min(cfg.force_read_timeout_s, cfg.service_timeout_s)
         while True:
             # motion state first: a force read after "idle" still covers the last stretch
             busy = self._call("motion/check_motion", {}, read_s).get("status") != MOTION_IDLE

@@ -21,7 +21,7 @@ from pathlib import Path
 
 import numpy as np
 
-from pinsa.atomic import replaced_atomically, write_bytes_atomic
+from pinsa.atomic import check_output_path, replaced_atomically, write_bytes_atomic
 from pinsa.config import StationConfig
 from pinsa.errors import HardwareError, InputError, PerceptionError
 from pinsa.perception.markers import calibrate
@@ -134,13 +134,17 @@ class CaptureResult:
         )
 
 
-def _out_path(path: str | Path, suffix: str, flag: str) -> Path:
+def _out_path(path: str | Path, suffix: str, flag: str, needs_bytes: int | None = None) -> Path:
+    """Check an output file before the camera opens (``pinsa.atomic.check_output_path``)."""
     p = Path(path)
     if p.suffix.lower() != suffix:
         raise InputError(f"{flag} {p}: expected a {suffix} file name")
-    if p.is_dir():
-        raise InputError(f"{flag} {p}: is a folder; give a file name")
-    return p
+    return check_output_path(p, flag=flag, needs_bytes=needs_bytes)
+
+
+def _pixels(config: StationConfig) -> int:
+    """Pixels of a frame as the station file gives the camera (an estimate for a device)."""
+    return config.camera.width * config.camera.height
 
 
 def capture_cloud(job: CaptureJob) -> CaptureResult:
@@ -150,12 +154,14 @@ def capture_cloud(job: CaptureJob) -> CaptureResult:
         InputError: an output path that is not ``.npy`` (``.png`` for the IR) or not writable.
         HardwareError: no frame.
     """
-    out = _out_path(job.out_path, ".npy", "--out")
+    pixels = _pixels(job.config)
+    out = _out_path(job.out_path, ".npy", "--out", needs_bytes=12 * pixels)  # (H, W, 3) float32
     ir = _out_path(job.ir_path, ".png", "--ir") if job.ir_path is not None else None
     with open_camera(job.config, np.random.default_rng(job.seed)) as camera:
         frame = _capture(camera, job.config.task.capture_retries + 1)
-    with replaced_atomically(out) as tmp, open(tmp, "wb") as fh:
-        np.save(fh, np.asarray(frame.points_m, dtype=np.float32))
+    cloud = np.asarray(frame.points_m, dtype=np.float32)
+    with replaced_atomically(out, needs_bytes=cloud.nbytes) as tmp, open(tmp, "wb") as fh:
+        np.save(fh, cloud)
     written = [out]
     if ir is not None:
         import cv2
@@ -269,7 +275,9 @@ def record_station(job: RecordJob) -> RecordResult:
     """
     if not 1 <= job.frames <= 3000:
         raise InputError(f"--frames {job.frames}: record between 1 and 3000 frames (100 s)")
-    out = _out_path(job.out_path, ".npz", "--out")
+    # the frames go to memory-mapped files first (a write into a full disk through a memory
+    # map is a SIGBUS, not an error), 3 bytes a pixel: refuse now if even they do not fit
+    out = _out_path(job.out_path, ".npz", "--out", needs_bytes=3 * _pixels(job.config) * job.frames)
     from pinsa.station.recording import record_frames
 
     with open_camera(job.config, np.random.default_rng(job.seed)) as camera:

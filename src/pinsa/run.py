@@ -17,7 +17,7 @@ from typing import Any
 
 import numpy as np
 
-from pinsa.atomic import write_bytes_atomic, write_json_atomic
+from pinsa.atomic import check_output_path, json_bytes, write_files_atomic
 from pinsa.config import StationConfig, load_station
 from pinsa.dough import DoughParams
 from pinsa.errors import ConfigError, InputError
@@ -27,6 +27,17 @@ from pinsa.strategies import StrategyContext, make_strategy
 from pinsa.types import DoughState, PressPoint
 
 EPISODE_FORMAT_VERSION = 1
+#: A low estimate of what ``--out`` receives (episode.png alone is 100-200 KiB), checked first.
+MIN_OUTPUT_BYTES = 64 * 1024
+#: The colour of each press point's source in episode.png, and its legend entry.
+SOURCE_COLOURS = {
+    "highest": ("white", "highest point"),
+    "predicted": ("orange", "predicted by the model"),
+    "random": ("magenta", "random footprint point"),
+    "spine": ("yellow", "along the spine"),
+    "twin": ("cyan", "planned on the twin"),
+}
+OTHER_SOURCE_COLOUR = "lime"
 
 
 @dataclass(frozen=True)
@@ -246,18 +257,22 @@ def ask_on_terminal(state: DoughState, plan: list[PressPoint]) -> bool:
 def run_flattening(job: RunJob) -> RunResult:
     """Run one episode on the station the job names and write its log and picture.
 
+    The output folder is checked before the episode starts; episode.json and episode.png are
+    both rendered into memory and then written together, so either both land or neither
+    changes (a full disk is one line naming the file).
+
     Raises:
         InputError: bad strategy, timing, station file or output folder; ``confirm`` without a
-            terminal to ask on.
+            terminal to ask on; a full disk.
     """
+    out_dir = Path(job.out_dir) if job.out_dir is not None else None
+    if out_dir is not None:
+        check_output_path(out_dir, folder=True, needs_bytes=MIN_OUTPUT_BYTES)
     config = load_station(job.station_path)
     if job.max_presses is not None:
         config = config.replace(task=replace(config.task, max_presses=job.max_presses))
     if job.confirm and not sys.stdin.isatty():
         raise InputError("--confirm asks on the terminal, and stdin is not one; run it in one")
-    out_dir = Path(job.out_dir) if job.out_dir is not None else None
-    if out_dir is not None:
-        _check_writable(out_dir)
     on_scan = _progress(config) if job.progress else None
     sim: SimEpisode | StationEpisode
     if config.camera.backend == "sim":
@@ -277,18 +292,10 @@ def run_flattening(job: RunJob) -> RunResult:
         print(file=sys.stderr)
     result = RunResult(job=job, sim=sim, out_dir=out_dir)
     if out_dir is not None:
-        write_json_atomic(out_dir / "episode.json", episode_to_dict(sim))
-        write_bytes_atomic(out_dir / "episode.png", episode_png(sim.episode, config))
+        log = json_bytes(episode_to_dict(sim))
+        picture = episode_png(sim.episode, config)
+        write_files_atomic({out_dir / "episode.json": log, out_dir / "episode.png": picture})
     return result
-
-
-def _check_writable(out_dir: Path) -> None:
-    if out_dir.exists() and not out_dir.is_dir():
-        raise InputError(f"--out {out_dir}: exists and is not a folder; choose another path")
-    try:
-        out_dir.mkdir(parents=True, exist_ok=True)
-    except OSError as exc:
-        raise InputError(f"--out {out_dir}: cannot create the folder ({exc.strerror})") from None
 
 
 def _progress(config: StationConfig) -> Callable[[ScanRecord, int], None]:
@@ -378,6 +385,34 @@ def episode_to_dict(sim: SimEpisode | StationEpisode) -> dict[str, Any]:
     return doc
 
 
+def _source_legend(ax: Any, sources: dict[str, str]) -> None:
+    """Say what each press point's colour means (the number beside a point is its order)."""
+    from matplotlib.lines import Line2D
+
+    handles = [
+        Line2D(
+            [],
+            [],
+            marker="o",
+            linestyle="",
+            markersize=5,
+            color=colour,
+            markeredgecolor="0.3",
+            label=SOURCE_COLOURS.get(source, ("", source))[1],
+        )
+        for source, colour in sources.items()
+    ]
+    ax.legend(
+        handles=handles,
+        title="press points (1, 2, ...: order)",
+        loc="upper right",
+        fontsize=7,
+        title_fontsize=7,
+        facecolor="0.75",
+        framealpha=0.85,
+    )
+
+
 def episode_png(episode: Episode, config: StationConfig, title: str | None = None) -> bytes:
     """Height maps of the first and last scans (as the camera saw them), presses numbered."""
     from pinsa.plotting import figure_png, pyplot
@@ -421,12 +456,12 @@ def episode_png(episode: Episode, config: StationConfig, title: str | None = Non
         if dry:
             axes[1].set_title(f"the plan (dry run, nothing pressed): {episode.presses} presses")
         k = 0
+        sources: dict[str, str] = {}
         for scan in episode.scans:
             for p in scan.presses:
                 k += 1
-                colour = {"highest": "white", "predicted": "orange", "random": "magenta"}.get(
-                    p.source, "cyan"
-                )
+                colour = SOURCE_COLOURS.get(p.source, (OTHER_SOURCE_COLOUR, p.source))[0]
+                sources.setdefault(p.source, colour)
                 for ax in (axes[0], axes[1]) if dry else (axes[0],):
                     ax.plot(*p.xy_m, "o", ms=3, color=colour)
                     ax.annotate(
@@ -440,6 +475,8 @@ def episode_png(episode: Episode, config: StationConfig, title: str | None = Non
                 if dry:  # where the fingers point: the palm lies behind the dot
                     d = 0.02 * np.array([np.cos(p.yaw_rad), np.sin(p.yaw_rad)])
                     axes[1].arrow(*(np.asarray(p.xy_m) - d), *d, color=colour, width=0.0008)
+        if sources:
+            _source_legend(axes[1] if dry else axes[0], sources)
         presses = np.cumsum([0] + [len(s.presses) for s in episode.scans[:-1]])
         axes[2].plot(presses, [s.height_m * 1000 for s in episode.scans], "o-", ms=3)
         axes[2].axhline(th_mm, color="red", lw=0.8, label="H_th")

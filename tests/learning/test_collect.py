@@ -55,7 +55,7 @@ def test_same_seed_same_dataset_other_seed_differs(tmp_path):
     assert a.checksum() != c.checksum()
 
 
-def test_extend_and_shrink_give_the_prefix_of_the_stream(tmp_path):
+def test_extend_gives_the_prefix_of_the_stream_and_only_force_shrinks(tmp_path):
     full = load_dataset(run_collect(_job(tmp_path / "full.h5", 70)).path)
     first = int(np.sum(full.dough_id == full.dough_ids[0]))
     path = tmp_path / "grow.h5"
@@ -64,9 +64,11 @@ def test_extend_and_shrink_give_the_prefix_of_the_stream(tmp_path):
     # the whole dough is kept; the cut one is pressed again in full, identically
     assert res.resumed_samples == first
     assert load_dataset(path).checksum() == full.checksum()
-    # shrinking a finished collection keeps its first presses
+    # --resume never shrinks a finished collection; --force replaces it with the shorter one
+    res = run_collect(_job(path, 40, resume=True))
+    assert res.n_samples == 70 and load_dataset(path).checksum() == full.checksum()
     small = load_dataset(run_collect(_job(tmp_path / "small.h5", 40)).path)
-    run_collect(_job(path, 40, resume=True))
+    run_collect(_job(path, 40, force=True))
     assert load_dataset(path).checksum() == small.checksum()
 
 

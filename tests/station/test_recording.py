@@ -331,3 +331,18 @@ def test_a_simulated_camera_recording_replays_and_calibrates(need_gl, tmp_path):
     np.testing.assert_array_equal(frame.image, live.image)
     cal = calibrate(frame.image, frame.intrinsics, config.markers, config.board)
     assert cal.markers_seen == (0, 1)
+
+
+def test_a_recording_that_cannot_fit_is_refused_before_its_frames_are_captured(
+    tmp_path, monkeypatch
+):
+    import pinsa.atomic
+    from pinsa.errors import InputError
+
+    camera = Scripted()
+    # 6x8 frames: 50 take 14 KiB in the memory maps and as much in the .npz
+    monkeypatch.setattr(pinsa.atomic, "free_bytes", lambda folder: 10_000)
+    with camera, pytest.raises(InputError, match="needed") as err:
+        record_frames(camera, 50, tmp_path / "r.npz")
+    assert "\n" not in str(err.value) and camera.i == 1
+    assert list(tmp_path.iterdir()) == []

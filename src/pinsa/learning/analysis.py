@@ -26,7 +26,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from pinsa.atomic import write_bytes_atomic, write_json_atomic
+from pinsa.atomic import check_output_path, json_bytes, write_files_atomic
 from pinsa.errors import InputError
 from pinsa.learning.dataset import KINDS, PressDataset, load_dataset
 
@@ -37,6 +37,8 @@ MIN_DROP_M = 0.0015  # the smallest visible effect (camera noise), paper 4 condi
 MIN_HEIGHT_M = 0.0005  # "material there", conditions (b) and (c)
 PAPER_R_AREA = 0.73
 PAPER_R_DEPTH = 0.58
+#: A low estimate of what ``--out`` receives (press_effect.png is ~100 KiB), checked first.
+MIN_OUTPUT_BYTES = 64 * 1024
 METHODS = ("delaunay", "bin")
 
 F64 = NDArray[np.float64]
@@ -432,13 +434,15 @@ def _comparison(paper: PathResult, fast: PathResult) -> dict[str, Any]:
 def run_analyze(job: AnalyzeJob) -> AnalyzeResult:
     """Analyse a dataset as the paper's section 4 does; write press_effect.json and .png.
 
+    The output folder is checked before the dataset is read; both files are rendered into
+    memory and written together (both land, or neither changes).
+
     Raises:
-        InputError: unreadable dataset, no samples, or an output folder that cannot be written.
+        InputError: unreadable dataset, no samples, an output folder that cannot be written
+            (said before any work), or a full disk.
     """
+    out_dir = check_output_path(job.out_dir, folder=True, needs_bytes=MIN_OUTPUT_BYTES)
     dataset = load_dataset(job.dataset_path)
-    out_dir = Path(job.out_dir)
-    if out_dir.exists() and not out_dir.is_dir():
-        raise InputError(f"--out {out_dir}: exists and is not a folder; choose another path")
     n = dataset.n_samples if job.max_samples is None else min(job.max_samples, dataset.n_samples)
     if n < 3:
         raise InputError(
@@ -482,13 +486,8 @@ def run_analyze(job: AnalyzeJob) -> AnalyzeResult:
     if fast is not None:
         doc["fast"] = _path_dict(fast, kinds)
         doc["fast_vs_delaunay"] = _comparison(paper, fast)
-    try:
-        out_dir.mkdir(parents=True, exist_ok=True)
-    except OSError as exc:
-        raise InputError(f"--out {out_dir}: cannot create the folder ({exc.strerror})") from None
     json_path, png_path = out_dir / "press_effect.json", out_dir / "press_effect.png"
-    write_json_atomic(json_path, doc)
-    write_bytes_atomic(png_path, fig3_png(paper, fast, kinds))
+    write_files_atomic({json_path: json_bytes(doc), png_path: fig3_png(paper, fast, kinds)})
     return AnalyzeResult(n, paper, fast, kinds, json_path, png_path, extra=doc)
 
 

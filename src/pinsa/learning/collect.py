@@ -48,6 +48,7 @@ from pinsa.learning.dataset import (
     DoughRecord,
     PressDataset,
     concat_records,
+    dataset_size,
     load_dataset,
     write_dataset,
 )
@@ -61,6 +62,9 @@ from pinsa.types import DoughCloud, DoughState, Plane, PressPoint
 
 BACKENDS = ("station", "model")
 MAX_EMPTY_DOUGHS = 10
+#: A low estimate of the disk a press takes in a dataset (a cloud, gzipped: the paper's dough
+#: takes 25-31 KiB on the model backend, ~54 KiB on the station), for the check before the work.
+MIN_BYTES_PER_PRESS = 8 * 1024
 
 
 @dataclass(frozen=True)
@@ -79,6 +83,9 @@ class CollectJob:
         max_presses_per_dough: a dough not flat after this many presses is replaced.
         backend: ``station`` (camera, markers, segmentation) or ``model`` (dough physics only).
         timing: the station's timing profile (does not change the samples).
+        force: replace a dataset at ``out_path`` that holds more presses than ``presses`` (or
+            is not a pinsa dataset); without it that is refused before any work. ``resume``
+            never shrinks a dataset, with or without it.
     """
 
     out_path: str | Path
@@ -91,6 +98,7 @@ class CollectJob:
     max_presses_per_dough: int = 40
     backend: str = "station"
     timing: str = "paper"
+    force: bool = False
 
     def settings(self) -> dict[str, Any]:
         """What fixes the sample stream besides the station (stored as ``collection_json``)."""
@@ -416,19 +424,26 @@ def station_json(config: StationConfig) -> str:
 def run_collect(job: CollectJob) -> CollectResult:
     """Collect (or resume) a press-effect dataset.
 
+    Nothing is lost: a dataset at ``out_path`` with more presses than asked for is not replaced
+    without ``force`` (refused before any work), ``resume`` never shrinks one (it keeps every
+    press of the finished file, and says so), and a full disk ends the collection with one line
+    naming the file, the committed doughs kept for ``--resume`` and no temporary file left.
+
     Raises:
-        InputError: bad settings, an interrupted collection found without ``--resume``, or a
-            resume with different settings.
+        InputError: bad settings, an output that cannot be written (checked first), a dataset
+            that would be shrunk, an interrupted collection found without ``--resume``, a resume
+            with different settings, or a full disk.
         PerceptionError: many doughs in a row gave no press (the station cannot see the dough).
     """
-    from pinsa.atomic import write_json_atomic
+    from pinsa.atomic import check_output_path, write_error, write_json_atomic
 
     job.validate()
     t0 = time.perf_counter()
-    config = load_station(job.station_path)
     out = Path(job.out_path)
-    if out.is_dir():
-        raise InputError(f"--out {out}: is a folder; give a dataset file such as data.h5")
+    fresh_bytes = None if job.resume else 2 * job.presses * MIN_BYTES_PER_PRESS
+    # the parts and the finished file are both on disk until the parts are removed: twice
+    check_output_path(out, example="data.h5", needs_bytes=fresh_bytes)
+    config = load_station(job.station_path)
     parts = parts_dir_for(out)
     meta = DatasetMeta(
         seed=job.seed,
@@ -438,51 +453,77 @@ def run_collect(job: CollectJob) -> CollectResult:
         pinsa_version=__version__,
     )
     notes: list[str] = []
+    target = job.presses
     if job.resume:
-        kept, next_id, done = _plan_resume(_load_committed(job, meta, out, parts), job.presses)
+        committed = _load_committed(job, meta, out, parts)
+        # --resume never shrinks the dataset: every press of the finished file is kept (parts
+        # of an interrupted run are cut to the budget as always: a dough is pressed to its end)
+        have = dataset_size(out) if out.exists() else 0
+        if have > job.presses:
+            target = have
+            notes.append(
+                f"{out.name} already holds {have} presses, more than --presses {job.presses}: "
+                f"kept all {have} (a collection is never shrunk; collect into another --out for "
+                "a smaller one)"
+            )
+        kept, next_id, done = _plan_resume(committed, target)
         if not kept and not out.exists() and not parts.exists():
             notes.append("nothing to resume: started a new collection")
+        resumed = sum(r.n_samples for r in kept)
+        check_output_path(
+            out, needs_bytes=(2 * max(target - resumed, 0) + resumed) * MIN_BYTES_PER_PRESS
+        )
     else:
         if parts.exists():
             raise InputError(
                 f"{parts}: an interrupted collection is there; continue it with --resume, "
                 "or delete that folder to start over"
             )
+        _refuse_to_shrink(out, job)
         kept, next_id, done = [], 0, False
-    resumed = sum(r.n_samples for r in kept)
+        resumed = 0
     records = list(kept)
     total = resumed
     new_doughs = 0
     new_samples = 0
     empty_in_a_row = 0
+    parts_existed = parts.exists()
     if not done:
         try:
             parts.mkdir(parents=True, exist_ok=True)
-        except OSError as exc:
-            raise InputError(f"{parts}: cannot create the folder ({exc.strerror})") from None
-        write_json_atomic(parts / "header.json", _header(meta))
-        bar = _progress_bar(job, min(total, job.presses))
+            write_json_atomic(parts / "header.json", _header(meta))
+        except (OSError, InputError) as exc:
+            _drop_new_parts(parts, parts_existed)
+            if isinstance(exc, InputError):
+                raise
+            raise write_error(exc, str(parts), parts.parent) from None
+        bar = _progress_bar(job, min(total, target))
         press_dough = _PRESS_DOUGH[job.backend]
-        shown = [min(total, job.presses)]
+        shown = [min(total, target)]
 
         def on_press() -> None:
-            if bar is not None and shown[0] < job.presses:
+            if bar is not None and shown[0] < target:
                 shown[0] += 1
                 bar.update()
 
         try:
             dough_id = next_id
-            while total < job.presses:
+            while total < target:
                 if bar is not None:
                     bar.set_postfix(dough=dough_id)
                 rec = press_dough(config, job, dough_id, on_press)
                 # commit: the part is complete on disk before the next dough starts
-                write_dataset(_part_path(parts, dough_id), PressDataset.from_records(meta, [rec]))
+                try:
+                    write_dataset(
+                        _part_path(parts, dough_id), PressDataset.from_records(meta, [rec])
+                    )
+                except InputError as exc:
+                    raise _lost_part(exc, parts, parts_existed, total) from None
                 records.append(rec)
                 total += rec.n_samples
                 new_samples += rec.n_samples
                 new_doughs += 1
-                shown[0] = min(total, job.presses)
+                shown[0] = min(total, target)
                 if bar is not None:
                     bar.n = shown[0]
                     bar.refresh()
@@ -503,26 +544,75 @@ def run_collect(job: CollectJob) -> CollectResult:
         finally:
             if bar is not None:
                 bar.close()
-    final = PressDataset.from_records(meta, _cut(records, job.presses))
-    write_dataset(out, final)
+    final_meta = dataclasses.replace(meta, presses_requested=target)
+    final = PressDataset.from_records(final_meta, _cut(records, target))
+    # resumed with nothing to add: the file already holds exactly this, leave it untouched
+    unchanged = done and not parts.exists() and out.exists()
+    if not unchanged:
+        try:
+            write_dataset(out, final)
+        except InputError as exc:
+            if parts.exists() and total:
+                raise InputError(
+                    f"{exc}; the {total} presses are kept in {parts}: free space, then run the "
+                    "same command with --resume"
+                ) from None
+            raise
     if parts.exists():
         shutil.rmtree(parts, ignore_errors=True)
     wall = time.perf_counter() - t0
-    if final.n_samples < job.presses:
-        notes.append(f"only {final.n_samples} of {job.presses} presses")
+    if final.n_samples < target:
+        notes.append(f"only {final.n_samples} of {target} presses")
     return CollectResult(
         path=out,
         n_samples=final.n_samples,
         n_doughs=final.n_doughs,
         kinds=final.kind_counts(),
         end_reasons=dict(Counter(final.dough_end_reason)),
-        resumed_samples=min(resumed, job.presses),
+        resumed_samples=min(resumed, target),
         new_doughs=new_doughs,
         wall_s=wall,
         samples_per_s=new_samples / wall if wall > 0 else 0.0,
         backend=job.backend,
         notes=tuple(notes),
     )
+
+
+def _refuse_to_shrink(out: Path, job: CollectJob) -> None:
+    """A new collection must not replace a dataset with more presses, unless ``force``."""
+    if job.force or not out.exists():
+        return
+    try:
+        have = dataset_size(out)
+    except InputError as exc:
+        raise InputError(
+            f"--out {out}: exists and is not a pinsa dataset ({exc}); choose another --out, "
+            "or --force to replace it"
+        ) from None
+    if have > job.presses:
+        raise InputError(
+            f"--out {out}: already holds {have} presses; --presses {job.presses} would replace "
+            f"it with fewer. Extend it with --resume (it keeps all {have}), choose another "
+            "--out, or --force to replace it"
+        )
+
+
+def _drop_new_parts(parts: Path, existed: bool) -> None:
+    """Remove the parts folder this run created if it holds no committed dough."""
+    if existed or not parts.is_dir() or any(parts.glob("dough_*.h5")):
+        return
+    shutil.rmtree(parts, ignore_errors=True)
+
+
+def _lost_part(exc: InputError, parts: Path, existed: bool, total: int) -> InputError:
+    """The error for a dough that could not be committed (a full disk), saying what is kept."""
+    _drop_new_parts(parts, existed)
+    if total:
+        return InputError(
+            f"{exc}; the {total} presses committed before it are kept: free space, then "
+            "continue with the same command and --resume"
+        )
+    return exc
 
 
 def _progress_bar(job: CollectJob, initial: int) -> Any:

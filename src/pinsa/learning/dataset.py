@@ -29,7 +29,9 @@ from __future__ import annotations
 
 import dataclasses
 import hashlib
+import itertools
 import json
+import os
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -38,7 +40,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from pinsa.atomic import replaced_atomically
+from pinsa.atomic import write_bytes_atomic
 from pinsa.errors import InputError
 from pinsa.types import DoughCloud, Plane
 
@@ -84,6 +86,8 @@ _ARRAYS: dict[str, tuple[str, int]] = {  # name -> (dtype, ndim)
     "doughs/T_board_camera": ("float64", 3),
 }
 _ATTRS = ("seed", "presses_requested", "station_json", "collection_json", "pinsa_version")
+
+_images = itertools.count()  # a name for each in-memory HDF5 file (names must differ)
 
 IntArray = NDArray[np.int64]
 F64 = NDArray[np.float64]
@@ -341,42 +345,50 @@ class PressDataset:
 def write_dataset(path: str | Path, dataset: PressDataset) -> None:
     """Write ``dataset`` to ``path`` atomically: a temp file beside it, fsync, rename.
 
-    A crash at any moment leaves either the old file or the new one, never a torn file.
+    A crash at any moment leaves either the old file or the new one, never a torn file. The HDF5
+    file is built in memory and written by ``pinsa.atomic``: HDF5 writing into a full disk
+    reports it from the close of a dataset, where h5py can only print it, and then crashes the
+    process (a segmentation fault) when the file is closed, leaving the temporary file behind.
 
     Raises:
-        InputError: the folder cannot be created or written.
+        InputError: the folder cannot be created or written, or the disk is full (the old file
+            is then left as it was and no temporary file remains).
     """
+    write_bytes_atomic(path, dataset_image(dataset))
+
+
+def dataset_image(dataset: PressDataset) -> bytes:
+    """The HDF5 file of ``dataset`` as bytes, the same as HDF5 would write to disk."""
     import h5py
 
-    path = Path(path)
-    try:
-        with replaced_atomically(path) as tmp, h5py.File(tmp, "w") as f:
-            f.attrs["format_version"] = FORMAT_VERSION
-            f.attrs["schema"] = json.dumps(SCHEMA, indent=1)
-            for key in _ATTRS:
-                f.attrs[key] = getattr(dataset.meta, key)
-            for name, arr in dataset.arrays().items():
-                a = np.ascontiguousarray(arr, dtype=_ARRAYS[name][0])
-                if name == "clouds/points_m" and len(a):
-                    # chunked + shuffle/gzip: clouds are most of the file and compress ~2x
-                    f.create_dataset(
-                        name,
-                        data=a,
-                        chunks=(min(len(a), 32768), 3),
-                        compression="gzip",
-                        compression_opts=4,
-                        shuffle=True,
-                    )
-                else:
-                    f.create_dataset(name, data=a)
-            f.create_dataset(
-                "doughs/end_reason",
-                data=np.array(dataset.dough_end_reason, dtype=object),
-                dtype=h5py.string_dtype(),
-            )
-            f.attrs["checksum_sha256"] = dataset.checksum()
-    except OSError as exc:
-        raise InputError(f"{path}: cannot write the dataset ({exc})") from None
+    mem_name = f"pinsa-dataset-{os.getpid()}-{next(_images)}.h5"
+    with h5py.File(mem_name, "w", driver="core", backing_store=False) as f:
+        f.attrs["format_version"] = FORMAT_VERSION
+        f.attrs["schema"] = json.dumps(SCHEMA, indent=1)
+        for key in _ATTRS:
+            f.attrs[key] = getattr(dataset.meta, key)
+        for name, arr in dataset.arrays().items():
+            a = np.ascontiguousarray(arr, dtype=_ARRAYS[name][0])
+            if name == "clouds/points_m" and len(a):
+                # chunked + shuffle/gzip: clouds are most of the file and compress ~2x
+                f.create_dataset(
+                    name,
+                    data=a,
+                    chunks=(min(len(a), 32768), 3),
+                    compression="gzip",
+                    compression_opts=4,
+                    shuffle=True,
+                )
+            else:
+                f.create_dataset(name, data=a)
+        f.create_dataset(
+            "doughs/end_reason",
+            data=np.array(dataset.dough_end_reason, dtype=object),
+            dtype=h5py.string_dtype(),
+        )
+        f.attrs["checksum_sha256"] = dataset.checksum()
+        f.flush()
+        return bytes(f.id.get_file_image())
 
 
 def load_dataset(path: str | Path) -> PressDataset:
@@ -405,6 +417,28 @@ def load_dataset(path: str | Path) -> PressDataset:
         raise
     except (OSError, KeyError, ValueError, TypeError, UnicodeDecodeError) as exc:
         raise InputError(f"{path}: corrupt dataset ({type(exc).__name__}: {exc})") from None
+
+
+def dataset_size(path: str | Path) -> int:
+    """How many presses the dataset at ``path`` holds, read without loading it.
+
+    Raises:
+        InputError: no file, or not a readable pinsa dataset.
+    """
+    import h5py
+
+    path = Path(path)
+    try:
+        with h5py.File(path, "r") as f:
+            if "format_version" not in f.attrs or "samples/cloud_before" not in f:
+                raise InputError(f"{path}: not a pinsa dataset")
+            return int(f["samples/cloud_before"].shape[0])
+    except FileNotFoundError:
+        raise InputError(f"{path}: dataset not found") from None
+    except OSError:
+        raise InputError(
+            f"{path}: not a readable HDF5 file (corrupt, truncated or foreign)"
+        ) from None
 
 
 def _read(f: Any, path: Path) -> PressDataset:

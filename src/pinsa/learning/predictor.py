@@ -182,11 +182,15 @@ class Predictor:
         Raises:
             InputError: the folder cannot be written.
         """
+        from pinsa.atomic import write_bytes_atomic
+
+        write_bytes_atomic(path, self.to_bytes(info))
+
+    def to_bytes(self, info: dict[str, Any] | None = None) -> bytes:
+        """The model file's content (what ``save`` writes), for a writer of several files."""
         import io
 
         import torch
-
-        from pinsa.atomic import write_bytes_atomic
 
         state = self.network.state_dict()
         doc = {
@@ -201,7 +205,7 @@ class Predictor:
         }
         buf = io.BytesIO()
         torch.save(doc, buf)
-        write_bytes_atomic(path, buf.getvalue())
+        return buf.getvalue()
 
     @classmethod
     def load(cls, path: str | Path | None) -> Predictor:

@@ -54,7 +54,7 @@ from pathlib import Path
 import numpy as np
 from numpy.typing import NDArray
 
-from pinsa.atomic import replaced_atomically
+from pinsa.atomic import check_output_path, replaced_atomically
 from pinsa.config import StationConfig
 from pinsa.errors import HardwareError, InputError
 from pinsa.station.base import Camera, Clock
@@ -148,6 +148,9 @@ def record_frames(
     first = camera.capture(timeout_s)
     k = first.intrinsics
     shape = (n_frames, k.height, k.width)
+    # the frames' memory maps and the .npz coexist until the end: a disk that fills under a
+    # memory map kills the process (SIGBUS), so the space is checked now, before any is used
+    check_output_path(path, needs_bytes=2 * 3 * n_frames * k.height * k.width)
     with (
         replaced_atomically(path) as tmp,
         tempfile.TemporaryDirectory(

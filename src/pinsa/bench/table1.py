@@ -8,6 +8,8 @@ Nothing finished is lost: each episode's row is appended to ``episodes.jsonl`` a
 (one JSON line with its SHA-256, flushed and fsynced), so a benchmark killed at any moment and run
 again with ``resume=True`` (``pinsa bench --resume``) runs only the episodes not yet there and ends
 with the same rows as an uninterrupted run (``wall_s`` aside). A torn last line is dropped.
+Ctrl-C follows the executor's policy (``pinsa.bench.executor``: the first stops within seconds,
+a second at once, no worker left) and ends with the saved count and the ``--resume`` command.
 """
 
 from __future__ import annotations
@@ -17,6 +19,7 @@ import hashlib
 import json
 import math
 import os
+import shlex
 import sys
 import time
 from dataclasses import dataclass
@@ -25,11 +28,12 @@ from typing import Any
 
 import numpy as np
 
-from pinsa.atomic import write_bytes_atomic, write_json_atomic
-from pinsa.bench.executor import make_executor
+from pinsa.atomic import check_output_path, json_bytes, write_bytes_atomic, write_files_atomic
+from pinsa.bench.executor import Interrupted, make_executor
 from pinsa.config import StationConfig, load_station
 from pinsa.errors import InputError
 from pinsa.strategies import known_strategies
+from pinsa.types import DoughState
 
 RESULTS_FORMAT_VERSION = 1
 
@@ -45,7 +49,11 @@ PAPER_TABLE1: dict[str, tuple[int, float, float]] = {
 # derives dough i from SeedSequence([PREDICTOR_SEED, i]), never equal to the benchmark's
 # SeedSequence(k) doughs, so no benchmark dough is in the training data.
 PREDICTOR_SEED = 1000
-PREDICTOR_PRESSES = 1000  # ~4 min through the station at ~4 presses/s: keeps `pinsa bench` < 10 min
+PREDICTOR_PRESSES = 1000
+# what collecting and training it took on a 2-core PC (Xeon, Python 3.11): 2.1 presses/s through
+# the simulated station, then ~20 s of features and ~100 s of training (`pinsa train`)
+PREDICTOR_S_PER_PRESS = 0.48
+PREDICTOR_TRAIN_S = 130.0
 
 METRICS = ("presses", "duration_s", "presses_per_s", "scans", "final_height_m", "wall_s")
 
@@ -62,7 +70,8 @@ class BenchJob:
         out_dir: where results.json, table1.md, table1.png and the figures go.
         station_path: station TOML (None: the paper's station).
         model_path: predictor for nn-greedy (None: train one into ``out_dir/predictor``).
-        progress: a progress bar across episodes on stderr.
+        progress: progress bars on stderr: the predictor's collection, features and training
+            (when one is made), then the episodes.
         first_seed: the first dough's seed.
         faults: faults injected into every episode (None: the station file's ``[faults]``).
         resume: keep the rows ``out_dir/episodes.jsonl`` already holds (from a run with the
@@ -173,8 +182,13 @@ class BenchResult:
 def run_bench(job: BenchJob) -> BenchResult:
     """Run every strategy on the same seeded doughs and write the Table 1 files.
 
+    Each finished episode is journaled at once. On Ctrl-C (the policy of
+    ``pinsa.bench.executor``) it says on stderr how many are saved and the command that
+    continues (``--resume``), and the ``KeyboardInterrupt`` propagates (exit code 130).
+
     Raises:
         InputError: unknown strategy, bad seeds or output folder.
+        KeyboardInterrupt: Ctrl-C (``Interrupted`` from the executor once episodes run).
     """
     unknown = [s for s in job.strategies if s not in known_strategies()]
     if unknown or not job.strategies:
@@ -185,9 +199,13 @@ def run_bench(job: BenchJob) -> BenchResult:
     if job.timing not in ("paper", "measured"):
         raise InputError(f"--timing {job.timing!r}: known profiles are paper, measured")
     config = load_station(job.station_path)
+    station_faults = config.faults
     if job.faults is not None:
         config = config.replace(faults=job.faults)
-    out_dir = Path(job.out_dir)
+    # before any collection, training or episode: the folder and a low estimate of its files
+    out_dir = check_output_path(
+        job.out_dir, folder=True, needs_bytes=64 * 1024 * (2 * len(job.strategies) + 2)
+    )
     try:
         out_dir.mkdir(parents=True, exist_ok=True)
     except OSError as exc:
@@ -195,7 +213,15 @@ def run_bench(job: BenchJob) -> BenchResult:
     t0 = time.perf_counter()
     model_path = job.model_path
     if "nn-greedy" in job.strategies and model_path is None:
-        model_path = ensure_predictor(out_dir / "predictor", job.station_path, job.progress)
+        try:
+            model_path = ensure_predictor(out_dir / "predictor", job.station_path, job.progress)
+        except KeyboardInterrupt:
+            print(
+                "pinsa bench: interrupted while preparing nn-greedy's predictor, before any "
+                f"episode; continue with: {resume_command(job, station_faults)}",
+                file=sys.stderr,
+            )
+            raise
     seeds = range(job.first_seed, job.first_seed + job.seeds)
     station = str(job.station_path) if job.station_path is not None else None
     model = str(model_path) if model_path is not None else None
@@ -220,18 +246,33 @@ def run_bench(job: BenchJob) -> BenchResult:
     ]
     bar = _bar(len(wanted), job.progress)
     bar.update(len(rows))
-    for row in make_executor(job.workers).imap_unordered(run_spec, specs):
-        journal.append(row)
-        rows.append(row)
-        bar.update(1)
-        bar.set_postfix_str(f"{row.strategy} seed {row.seed}: N_a {row.presses}")
-    bar.close()
+    episodes = make_executor(job.workers).imap_unordered(run_spec, specs)
+    try:
+        # Ctrl-C: the executor's policy (pinsa.bench.executor); every row yielded is journaled
+        for row in episodes:
+            journal.append(row)
+            rows.append(row)
+            bar.update(1)
+            bar.set_postfix_str(f"{row.strategy} seed {row.seed}: N_a {row.presses}")
+    except KeyboardInterrupt as exc:
+        bar.close()
+        abandoned = exc.abandoned if isinstance(exc, Interrupted) else 0
+        print(
+            f"pinsa bench: interrupted: {len(rows)} of {len(wanted)} episodes saved in "
+            f"{journal.path}"
+            + (f" ({abandoned} running abandoned)" if abandoned else "")
+            + f"; continue with: {resume_command(job, station_faults)}",
+            file=sys.stderr,
+        )
+        raise
+    finally:
+        episodes.close()  # the workers are stopped and reaped before anything else happens
+        bar.close()
     order = {s: i for i, s in enumerate(job.strategies)}
     rows.sort(key=lambda r: (order[r.strategy], r.seed))
     wall_s = time.perf_counter() - t0
     claims = tuple(check_claims(rows))
     result = BenchResult(job, tuple(rows), wall_s, model, out_dir, claims)
-    write_json_atomic(out_dir / "results.json", results_dict(result, config))
     md = "\n".join(
         [
             f"# Table 1, reproduced: {job.seeds} seeds, timing `{job.timing}`",
@@ -246,9 +287,48 @@ def run_bench(job: BenchJob) -> BenchResult:
             "",
         ]
     )
-    write_bytes_atomic(out_dir / "table1.md", md.encode())
-    write_bytes_atomic(out_dir / "table1.png", table1_png(result.rows, job.strategies))
+    # the results, the table and its picture land together (the episodes are in the journal)
+    write_files_atomic(
+        {
+            out_dir / "results.json": json_bytes(results_dict(result, config)),
+            out_dir / "table1.md": md.encode(),
+            out_dir / "table1.png": table1_png(result.rows, job.strategies),
+        }
+    )
     return result
+
+
+def resume_command(job: BenchJob, station_faults: Any) -> str:
+    """The ``pinsa bench`` command line that continues ``job`` (``--resume``).
+
+    Args:
+        job: the interrupted job.
+        station_faults: the station file's own ``[faults]``, which ``--faults`` changes.
+    """
+    args = ["pinsa", "bench", "--strategies", ",".join(job.strategies), "--seeds", str(job.seeds)]
+    if job.timing != "paper":
+        args += ["--timing", job.timing]
+    if job.workers is not None:
+        args += ["--workers", str(job.workers)]
+    args += ["--out", str(job.out_dir)]
+    if job.station_path is not None:
+        args += ["--station", str(job.station_path)]
+    if job.model_path is not None:
+        args += ["--model", str(job.model_path)]
+    if job.faults is not None:
+        changed = [
+            f"{f.name}={getattr(job.faults, f.name)!r}"
+            for f in dataclasses.fields(job.faults)
+            if getattr(job.faults, f.name) != getattr(station_faults, f.name)
+        ]
+        if changed:
+            args += ["--faults", ",".join(changed)]
+    if not job.progress:
+        args.append("--quiet")
+    line = shlex.join([*args, "--resume"])
+    if job.first_seed:
+        line += f"  (with first_seed={job.first_seed}: BenchJob(..., resume=True))"
+    return line
 
 
 JOURNAL_NAME = "episodes.jsonl"
@@ -385,26 +465,51 @@ class BenchJournal:
 
 
 def ensure_predictor(folder: Path, station_path: str | Path | None, progress: bool) -> Path:
-    """Reuse ``folder/model.pt``, or collect a dataset (seed ``PREDICTOR_SEED``) and train it."""
-    from pinsa.learning.collect import CollectJob, run_collect
+    """Reuse ``folder/model.pt``, or collect a dataset (seed ``PREDICTOR_SEED``) and train it.
+
+    Says first, on stderr, what it will do and roughly how long it takes; each phase (the
+    collection, the feature preparation, the training epochs) has a progress bar when
+    ``progress``. An interrupted collection is continued, not started again.
+    """
+    from pinsa.learning.collect import CollectJob, parts_dir_for, run_collect
     from pinsa.learning.train import TrainJob, run_train
 
     model = folder / "model.pt"
     if model.exists():
         return model
     data = folder / "data.h5"
+    print(predictor_notice(folder), file=sys.stderr, flush=True)
     run_collect(
         CollectJob(
             out_path=data,
             presses=PREDICTOR_PRESSES,
             seed=PREDICTOR_SEED,
-            resume=data.exists(),
+            resume=data.exists() or parts_dir_for(data).exists(),
             station_path=station_path,
             progress=progress,
         )
     )
-    run_train(TrainJob(dataset_path=data, model_path=model, seed=0))
+    run_train(TrainJob(dataset_path=data, model_path=model, seed=0, progress=progress))
     return model
+
+
+def predictor_notice(folder: Path) -> str:
+    """The line ``ensure_predictor`` starts with: what it does first, and about how long."""
+    data = folder / "data.h5"
+    train_min = PREDICTOR_TRAIN_S / 60
+    if data.exists():
+        what = f"training a predictor on {data} first (~{train_min:.0f} min"
+    else:
+        total_min = (PREDICTOR_PRESSES * PREDICTOR_S_PER_PRESS + PREDICTOR_TRAIN_S) / 60
+        what = (
+            f"collecting {PREDICTOR_PRESSES} presses and training a predictor first "
+            f"(~{total_min:.0f} min: ~{1 / PREDICTOR_S_PER_PRESS:.0f} presses/s, then "
+            f"~{train_min:.0f} min of training"
+        )
+    return (
+        f"pinsa bench: nn-greedy without --model: {what}, as measured on a 2-core PC), into "
+        f"{folder} and reused next time; pass --model MODEL.pt to skip"
+    )
 
 
 def _bar(total: int, enabled: bool) -> Any:
@@ -612,13 +717,47 @@ def table1_png(rows: tuple[EpisodeRow, ...], strategies: tuple[str, ...]) -> byt
     return figure_png(fig, dpi=110)
 
 
-def pressing_areas_png(episode: Any, config: StationConfig) -> bytes:
-    """Fig. 6: the first scan's footprint, the spine, and where this scan's presses could land."""
-    from pinsa.plotting import figure_png, pyplot
+#: Greedy-random's random press lands in a 5 mm footprint cell (``random_footprint_point``).
+_FOOTPRINT_CELL_M = 0.005
+_PRESS_MARKERS = {"highest": "o", "predicted": "s", "random": "D", "spine": "o"}
+
+
+def pressing_areas(strategy: str, state: DoughState, config: StationConfig) -> list[np.ndarray]:
+    """Where a strategy's presses from ``state`` may land: board-frame polygons, each (K, 2).
+
+    Only the strategies that draw presses at random have areas. Human-like: one rectangle per
+    spine point, rotated with the spine, ``jitter_m`` along it by twice
+    ``lateral_half_range_m`` across it, exactly the offsets ``HumanLike.plan`` draws.
+    Greedy-random: the footprint's 5 mm cells, where its random press is drawn. The others
+    press points the scan determines: no areas (an empty list). A press the workspace clipped
+    may lie outside its area (its note says so).
+    """
+    if strategy == "human-like":
+        from pinsa.strategies import StrategyContext
+        from pinsa.strategies.human_like import HumanLike
+
+        hl = HumanLike(StrategyContext(workspace_m=config.board.workspace_m))
+        axis = np.asarray(state.axis_xy, dtype=float)
+        along = axis * hl.jitter_m / 2
+        across = np.array([-axis[1], axis[0]]) * hl.lateral_half_range_m(state)
+        corners = np.array([-along - across, along - across, along + across, -along + across])
+        return [p + corners for p in hl.spine_points(state)]
+    if strategy == "greedy-random":
+        cells = np.unique(np.floor(state.cloud.points_m[:, :2] / _FOOTPRINT_CELL_M), axis=0)
+        square = np.array([[0, 0], [1, 0], [1, 1], [0, 1]], dtype=float)
+        return [(c + square) * _FOOTPRINT_CELL_M for c in cells]
+    return []
+
+
+def pressing_areas_figure(episode: Any, config: StationConfig) -> Any:
+    """Fig. 6 as a matplotlib figure (``pressing_areas_png`` renders it)."""
+    from matplotlib.collections import PolyCollection
+    from matplotlib.lines import Line2D
+    from matplotlib.patches import Patch
+
+    from pinsa.plotting import pyplot
 
     plt = pyplot()
-    from matplotlib.patches import Rectangle
-
     scan = episode.scans[0]
     st = scan.state
     pts = st.cloud.points_m
@@ -627,24 +766,48 @@ def pressing_areas_png(episode: Any, config: StationConfig) -> bytes:
     c, a = np.asarray(st.centroid_xy_m), np.asarray(st.axis_xy)
     s = (pts[:, :2] - c) @ a
     ends = np.array([c + s.min() * a, c + s.max() * a])
-    ax.plot(ends[:, 0], ends[:, 1], "k--", lw=0.8, label="spine (PCA axis)")
-    if episode.strategy == "human-like":
-        from pinsa.strategies.human_like import HumanLike
-
-        half = HumanLike.jitter_m / 2
-        from pinsa.strategies import StrategyContext
-
-        hl = HumanLike(StrategyContext(workspace_m=config.board.workspace_m))
-        for px, py in hl.spine_points(st):
-            ax.add_patch(
-                Rectangle((px - half, py - half), 2 * half, 2 * half, fill=False, ec="red", lw=0.8)
+    (spine,) = ax.plot(ends[:, 0], ends[:, 1], "k--", lw=0.8, label="spine (PCA axis)")
+    areas = pressing_areas(episode.strategy, st, config)
+    handles: list[Any] = [spine]
+    if areas:
+        filled = episode.strategy == "greedy-random"  # a footprint of cells reads as a region
+        ax.add_collection(
+            PolyCollection(
+                areas,
+                facecolors="red" if filled else "none",
+                edgecolors="none" if filled else "red",
+                alpha=0.2 if filled else 1.0,
+                linewidths=0.8,
             )
+        )
+        what = "the random press" if filled else "each press"
+        handles.append(
+            Patch(facecolor="red", alpha=0.2, label="footprint cells")
+            if filled
+            else Patch(fill=False, edgecolor="red", lw=0.8, label="pressing areas")
+        )
+    sources: list[str] = []
     for i, p in enumerate(scan.presses, 1):
-        ax.plot(*p.xy_m, "o", color="white", mec="black", ms=5)
+        marker = "x" if "clipped" in p.note else _PRESS_MARKERS.get(p.source, "o")
+        ax.plot(*p.xy_m, marker, color="white", mec="black", ms=5)
         ax.annotate(str(i), p.xy_m, fontsize=7, xytext=(3, 3), textcoords="offset points")
+        key = "clipped into the workspace" if marker == "x" else p.source
+        if key not in sources:
+            sources.append(key)
+            handles.append(
+                Line2D([], [], ls="", marker=marker, color="white", mec="black", label=key)
+            )
     ax.set_aspect("equal")
     ax.set_xlabel("board x [m]")
     ax.set_ylabel("board y [m]")
-    ax.set_title(f"{episode.strategy}: presses of the first scan (red: possible areas)")
-    ax.legend(loc="upper right", fontsize=7)
-    return figure_png(fig, dpi=110)
+    title = f"{episode.strategy}: presses of the first scan, in order"
+    ax.set_title(title + (f"\n(red: where {what} may land)" if areas else ""), fontsize=10)
+    ax.legend(handles=handles, loc="upper right", fontsize=7)
+    return fig
+
+
+def pressing_areas_png(episode: Any, config: StationConfig) -> bytes:
+    """Fig. 6: the first scan's footprint, the spine, its presses and where they could land."""
+    from pinsa.plotting import figure_png
+
+    return figure_png(pressing_areas_figure(episode, config), dpi=110)

@@ -37,7 +37,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from pinsa.atomic import write_bytes_atomic, write_json_atomic
+from pinsa.atomic import check_output_path, json_bytes, write_files_atomic
 from pinsa.config import from_table, split_legacy_dough
 from pinsa.dough import DoughParams, HandParams
 from pinsa.errors import InputError, PerceptionError
@@ -170,13 +170,15 @@ def twin_model_of(dataset: PressDataset) -> tuple[DoughParams, HandParams]:
     )
 
 
-def prepare(dataset: PressDataset, spec: FeatureSpec) -> PreparedData:
+def prepare(dataset: PressDataset, spec: FeatureSpec, progress: bool = False) -> PreparedData:
     """Measure every scan once and build the network's inputs and targets.
 
     Args:
         dataset: a loaded dataset.
         spec: the feature layout (``spec.model == "heatmap"`` also builds the heat-map inputs,
             with the dataset's own dough model as the twin).
+        progress: a progress bar over the presses on stderr (the slow part before training:
+            ~17 ms a press).
 
     Returns:
         The prepared arrays (presses whose scans cannot be measured are dropped and counted).
@@ -196,7 +198,17 @@ def prepare(dataset: PressDataset, spec: FeatureSpec) -> PreparedData:
     rows: list[int] = []
     X, Y, tgt, cen, yaw, hb = [], [], [], [], [], []
     inputs, twin_xy = [], []
-    for i in range(dataset.n_samples):
+    from tqdm import tqdm
+
+    samples = tqdm(
+        range(dataset.n_samples),
+        desc="features",
+        unit="press",
+        disable=not progress,
+        file=sys.stderr,
+        dynamic_ncols=True,
+    )
+    for i in samples:
         b, a = state(int(dataset.cloud_before[i])), state(int(dataset.cloud_after[i]))
         if b is None or a is None:
             continue
@@ -350,10 +362,10 @@ def run_train(job: TrainJob) -> TrainResult:
     spec, epochs, lr = _checked_settings(job)
     model_path = Path(job.model_path)
     json_path, png_path = side_paths(model_path)
-    if model_path.is_dir():
-        raise InputError(f"--out {model_path}: is a folder; give a model file such as model.pt")
+    # before any work: the model, its JSON and its loss curve go beside --out (>= 64 KiB)
+    check_output_path(model_path, example="model.pt", needs_bytes=64 * 1024)
     dataset = load_dataset(job.dataset_path)
-    data = prepare(dataset, spec)
+    data = prepare(dataset, spec, progress=job.progress)
     if len(data.X) < 10:
         raise InputError(
             f"{job.dataset_path}: {len(data.X)} usable presses; training needs at least 10"
@@ -433,9 +445,14 @@ def run_train(job: TrainJob) -> TrainResult:
         "train_time_s": t_trained - t_prepared,
         "curve": curve,
     }
-    predictor.save(model_path, info={k: v for k, v in report.items() if k != "curve"})
-    write_json_atomic(json_path, report)
-    write_bytes_atomic(png_path, loss_png(report))
+    # the model, its report and its picture land together or not at all
+    write_files_atomic(
+        {
+            model_path: predictor.to_bytes(info={k: v for k, v in report.items() if k != "curve"}),
+            json_path: json_bytes(report),
+            png_path: loss_png(report),
+        }
+    )
     return TrainResult(
         model_path=model_path,
         json_path=json_path,

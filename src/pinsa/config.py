@@ -25,10 +25,20 @@ from typing import Any, TypeVar
 
 import numpy as np
 
-from pinsa.dough.hand import HandParams
+from pinsa.dough.hand import HandParams, hand_profile
 from pinsa.dough.params import DoughParams
 from pinsa.errors import ConfigError, InputError
-from pinsa.station.layout import BoardConfig, CameraConfig, MarkerConfig, MarkersConfig
+from pinsa.geometry import apply, invert
+from pinsa.station.arm import MIN_REACH_M, REACH_M, sample_spheres, solids_world
+from pinsa.station.layout import (
+    BoardConfig,
+    CameraConfig,
+    MarkerConfig,
+    MarkersConfig,
+    T_world_board_from_config,
+    marker_corners_m,
+    nominal_T_world_camera,
+)
 
 T = TypeVar("T")
 
@@ -52,14 +62,88 @@ class PerceptionConfig:
     ransac_sample: int = 4000
 
     def validate(self) -> None:
-        """Check the ROI and thresholds."""
-        x0, x1, y0, y1, z0, z1 = self.roi_m
-        if not (x0 < x1 and y0 < y1 and z0 < z1):
-            raise ValueError("roi_m must be (xmin, xmax, ymin, ymax, zmin, zmax) with min < max")
-        if self.above_plane_m <= 0 or self.ransac_inlier_m <= 0:
-            raise ValueError("above_plane_m and ransac_inlier_m must be positive")
+        """Check the ROI is a crop of the board and the thresholds and RANSAC budget are sane."""
+        problem = roi_problem(self.roi_m, self.above_plane_m)
+        if problem:
+            raise ValueError(f"roi_m {problem}")
+        for name in ("above_plane_m", "ransac_inlier_m"):
+            if not 0.0 < getattr(self, name) <= MAX_PLANE_BAND_M:
+                raise ValueError(
+                    f"{name} must be in (0, {MAX_PLANE_BAND_M}] m (a band wider than 2 cm "
+                    "would take the dough's rim for board)"
+                )
         if self.ransac_iterations < 1 or self.ransac_sample < 3:
             raise ValueError("ransac_iterations >= 1 and ransac_sample >= 3")
+        work = self.ransac_iterations * self.ransac_sample
+        if work > MAX_RANSAC_WORK:
+            raise ValueError(
+                f"ransac_iterations x ransac_sample = {self.ransac_iterations} x "
+                f"{self.ransac_sample} = {work:.3g} is more than {MAX_RANSAC_WORK}: each plane "
+                "hypothesis is scored against every sampled point (at the limit 32 MB and a few "
+                "tenths of a second a scan); lower them (the defaults are 64 and 4000)"
+            )
+
+
+#: Most plane hypotheses x sampled points one RANSAC may score: the (sample, hypotheses)
+#: distance matrix is 32 MB of float64 at the limit and a scan takes 0.2-0.5 s on 2 cores
+#: (the defaults, 64 x 4000 = 256 000, take ~20 ms for the whole segmentation).
+MAX_RANSAC_WORK = 4_000_000
+#: Widest ``above_plane_m`` / ``ransac_inlier_m``: the board's band, not the dough's rim.
+MAX_PLANE_BAND_M = 0.02
+#: Farthest an ROI side may lie from the board origin: the Kinect sees no farther than 3.86 m
+#: (NFOV), so a box beyond a few metres crops nothing and takes in the room.
+MAX_ROI_HALF_M = 3.0
+#: Lowest ROI bottom: nothing is seen under the board, and 10 cm of noise below it is plenty.
+MIN_ROI_BOTTOM_M = -0.1
+#: Highest ROI top: a dough is at most 0.2 m tall (``[dough] peak_m``); a top far above it takes
+#: in the arm above the board.
+MAX_ROI_TOP_M = 0.5
+
+
+def roi_problem(roi_m: tuple[float, ...], above_plane_m: float = 0.0) -> str:
+    """What makes a board-frame ROI absurd, or '' (``[perception] roi_m`` and ``--roi``).
+
+    The ROI must be finite, ordered, within ``MAX_ROI_HALF_M`` of the board origin in x and y,
+    hold the board plane (zmin <= 0, not below ``MIN_ROI_BOTTOM_M``) and have its top above
+    the board by more than ``above_plane_m`` (the dough lies above that) and at most
+    ``MAX_ROI_TOP_M``.
+
+    Example:
+        >>> roi_problem((-0.2, 0.2, -0.2, 0.2, -0.03, 0.15))
+        ''
+        >>> roi_problem((-0.2, 0.2, -0.2, 0.2, -0.03, -0.01))
+        'top zmax = -0.01 m is not above the board surface (z = 0 m): nothing on the board is in it'
+    """
+    if len(roi_m) != 6:
+        return f"must have 6 values (xmin, xmax, ymin, ymax, zmin, zmax), got {len(roi_m)}"
+    if not all(math.isfinite(v) for v in roi_m):
+        return f"{tuple(roi_m)} must be finite numbers"
+    x0, x1, y0, y1, z0, z1 = roi_m
+    if not (x0 < x1 and y0 < y1 and z0 < z1):
+        return "must be (xmin, xmax, ymin, ymax, zmin, zmax) with min < max"
+    if max(abs(x0), abs(x1), abs(y0), abs(y1)) > MAX_ROI_HALF_M:
+        return (
+            f"({x0:g}, {x1:g}, {y0:g}, {y1:g}) in x and y reaches more than {MAX_ROI_HALF_M:g} m "
+            "from the board origin: a crop of the board is a few tenths of a metre"
+        )
+    if z1 <= 0.0:
+        return (
+            f"top zmax = {z1:g} m is not above the board surface (z = 0 m): nothing on the board "
+            "is in it"
+        )
+    if z1 <= above_plane_m:
+        return (
+            f"top zmax = {z1:g} m is not above [perception] above_plane_m = {above_plane_m:g} m: "
+            "no point of a dough can be in it"
+        )
+    if z1 > MAX_ROI_TOP_M:
+        return f"top zmax = {z1:g} m is above {MAX_ROI_TOP_M:g} m: it takes in the arm"
+    if not MIN_ROI_BOTTOM_M <= z0 <= 0.0:
+        return (
+            f"bottom zmin = {z0:g} m must be in [{MIN_ROI_BOTTOM_M:g}, 0] m: the board plane "
+            "(z = 0) must lie in the crop"
+        )
+    return ""
 
 
 @dataclass(frozen=True)
@@ -117,6 +201,11 @@ class TaskConfig:
         if not 0.0 <= self.max_below_board_fraction <= 1.0:
             raise ValueError("max_below_board_fraction must be in [0, 1]")
 
+
+#: Most trajectory samples checked per motion segment (``[robot] path_samples``).
+MAX_PATH_SAMPLES = 1000
+#: Most noisy frames one simulated capture averages (``[noise] average_frames``).
+MAX_AVERAGE_FRAMES = 30
 
 #: The robot backends a station file may name (``pinsa.station.factory`` opens them): the
 #: simulated arm, a Doosan over its ROS 2 driver, and ``none`` (a dry run: plans, never moves).
@@ -319,8 +408,11 @@ class RobotConfig:
             raise ValueError("paper_scan_latency_s must be >= 0")
         if not 0.02 <= self.approach_height_m <= 0.3:
             raise ValueError("approach_height_m must be in [0.02, 0.3] m")
-        if self.path_samples < 2:
-            raise ValueError("path_samples must be >= 2")
+        if not 2 <= self.path_samples <= MAX_PATH_SAMPLES:
+            raise ValueError(
+                f"path_samples must be in [2, {MAX_PATH_SAMPLES}] (each sample of a press line "
+                "is an inverse-kinematics solve; the default is 12)"
+            )
         if self.backend not in ROBOT_BACKENDS:
             raise ValueError(
                 f"backend {self.backend!r} is not a robot backend; known: "
@@ -368,8 +460,11 @@ class DepthNoise:
             raise ValueError("edge_threshold_m must be > 0")
         if not (0.0 <= self.min_range_m < self.max_range_m):
             raise ValueError("need 0 <= min_range_m < max_range_m")
-        if self.average_frames < 1:
-            raise ValueError("average_frames must be >= 1")
+        if not 1 <= self.average_frames <= MAX_AVERAGE_FRAMES:
+            raise ValueError(
+                f"average_frames must be in [1, {MAX_AVERAGE_FRAMES}] (as [camera.kinect] "
+                "frames_to_average: a second of frames at 30 fps; each is rendered)"
+            )
 
     @staticmethod
     def none() -> DepthNoise:
@@ -664,6 +759,185 @@ def _validate_all(cfg: StationConfig, where: str) -> None:
     if x0 < rx0 or x1 > rx1 or y0 < ry0 or y1 > ry1:
         raise ConfigError(f"{where}: [board] workspace_m must lie inside [perception] roi_m")
     _check_camera_view(cfg, where)
+    check_station_file(cfg, where)
+
+
+#: Most cells of the ``[dough]`` grid: every press and relaxation sweep works on all of them
+#: (the default grid has 40 000 cells; a million-cell grid presses ~25x slower).
+MAX_DOUGH_CELLS = 1_000_000
+#: Most random lumps on a new dough, and relaxation sweeps per press and to settle a new dough:
+#: ~17x, 25x and 25x the defaults (6, 8, 400), each one a pass over the grid.
+MAX_LUMP_COUNT = 100
+MAX_RELAX_ITERATIONS = 200
+MAX_INITIAL_RELAX_ITERATIONS = 10_000
+#: The ROI's top must stand this far above the tallest dough ``[dough] peak_m`` draws.
+ROI_TOP_CLEARANCE_M = 0.02
+#: Every solid of the arm model is taken this much fatter in the view check: the model leaves
+#: out the real arm's lateral offsets (a few cm) and its cables.
+ARM_VIEW_MARGIN_M = 0.02
+
+
+def check_station_file(cfg: StationConfig, where: str) -> None:
+    """What can be checked of a whole station without building it (no MuJoCo, no renderer).
+
+    Sizes and iteration counts with no bound of their own (the ``[dough]`` grid and its
+    sweeps), the ROI on the board and above the tallest dough, the board workspace within the
+    arm's reach (``pinsa.station.arm.REACH_M``, ``MIN_REACH_M``: the safety envelope's), and the
+    arm at Home out of the camera's view of the ROI and the markers (the A0509 model of
+    ``pinsa.station.arm`` seen through the nominal ``[camera]``). ``load_station`` calls it, so
+    ``pinsa station``, ``run``, ``bench`` and ``collect`` fail before any work.
+
+    Args:
+        cfg: the station, every section already valid on its own.
+        where: the file, for messages.
+
+    Raises:
+        ConfigError: one line naming ``where``, the setting and what to do.
+    """
+    _check_dough_size(cfg, where)
+    _check_roi_on_board(cfg, where)
+    _check_reach(cfg, where)
+    _check_arm_out_of_view(cfg, where)
+
+
+def _check_dough_size(cfg: StationConfig, where: str) -> None:
+    d = cfg.dough
+    ny, nx = d.grid_shape()
+    if nx * ny > MAX_DOUGH_CELLS:
+        raise ConfigError(
+            f"{where}: [dough] grid_extent_m {d.grid_extent_m} at cell_m {d.cell_m} is "
+            f"{nx}x{ny} = {nx * ny} cells, more than {MAX_DOUGH_CELLS}: every press works on "
+            "each; make cell_m larger or the grid smaller"
+        )
+    gx0, gx1, gy0, gy1 = d.grid_extent_m
+    hx, hy = cfg.board.size_m[0] / 2.0, cfg.board.size_m[1] / 2.0
+    if gx0 < -hx or gx1 > hx or gy0 < -hy or gy1 > hy:
+        raise ConfigError(
+            f"{where}: [dough] grid_extent_m {d.grid_extent_m} extends beyond the board "
+            f"([board] size_m {cfg.board.size_m}, centred on the origin): the dough lies on the "
+            "board; shrink the grid or enlarge the board"
+        )
+    for name, limit in (
+        ("lump_count", MAX_LUMP_COUNT),
+        ("relax_iterations", MAX_RELAX_ITERATIONS),
+        ("initial_relax_iterations", MAX_INITIAL_RELAX_ITERATIONS),
+    ):
+        value = getattr(d, name)
+        if value > limit:
+            raise ConfigError(
+                f"{where}: [dough] {name} = {value} is more than {limit} (the default is "
+                f"{getattr(DoughParams(), name)}; each one is a pass over the whole grid)"
+            )
+
+
+def _check_roi_on_board(cfg: StationConfig, where: str) -> None:
+    x0, x1, y0, y1, _, z1 = cfg.perception.roi_m
+    hx, hy = cfg.board.size_m[0] / 2.0, cfg.board.size_m[1] / 2.0
+    if x0 < -hx or x1 > hx or y0 < -hy or y1 > hy:
+        raise ConfigError(
+            f"{where}: [perception] roi_m {cfg.perception.roi_m} reaches past the board "
+            f"([board] size_m {cfg.board.size_m}, centred on the origin): the board plane is "
+            "fitted in it, and what stands beyond the board (the table, the robot) would be "
+            "taken for dough; keep x and y within the board"
+        )
+    need = cfg.dough.peak_m[1] + ROI_TOP_CLEARANCE_M
+    if z1 < need:
+        raise ConfigError(
+            f"{where}: [perception] roi_m's top zmax = {z1:g} m would cut the dough: [dough] "
+            f"peak_m goes up to {cfg.dough.peak_m[1]:g} m; raise zmax to at least {need:g} m"
+        )
+
+
+def _polygon_distance(points: np.ndarray, corners: np.ndarray) -> np.ndarray:
+    """Distance from each 2D point (m, 2) to a convex polygon (n, 2), negative inside it."""
+    edges = np.roll(corners, -1, axis=0) - corners  # (n, 2)
+    rel = points[:, None, :] - corners[None, :, :]  # (m, n, 2)
+    t = np.clip(np.einsum("mni,ni->mn", rel, edges) / np.einsum("ni,ni->n", edges, edges), 0, 1)
+    dist = np.min(np.linalg.norm(rel - t[..., None] * edges[None], axis=2), axis=1)
+    cross = edges[None, :, 0] * rel[..., 1] - edges[None, :, 1] * rel[..., 0]
+    inside = np.all(cross >= 0, axis=1) | np.all(cross <= 0, axis=1)
+    return np.where(inside, -dist, dist)
+
+
+def _check_reach(cfg: StationConfig, where: str) -> None:
+    """Every workspace point at the board surface and at the approach height within reach."""
+    x0, x1, y0, y1 = cfg.board.workspace_m
+    h = cfg.robot.approach_height_m
+    T_world_board = T_world_board_from_config(cfg.board)
+    for z, level in ((0.0, "at the board surface"), (h, f"at the approach height {h:g} m")):
+        board = np.array([[x0, y0, z], [x1, y0, z], [x1, y1, z], [x0, y1, z]])
+        world = apply(T_world_board, board)
+        # the farthest point of a box from the base is a corner; the nearest to the base axis
+        # may lie on an edge or inside
+        r = np.linalg.norm(world, axis=1)
+        k = int(np.argmax(r))
+        if r[k] > REACH_M:
+            raise ConfigError(
+                f"{where}: [board] workspace_m corner ({board[k, 0]:+.3f}, {board[k, 1]:+.3f}) "
+                f"m {level} is {r[k]:.3f} m from the robot base, beyond the arm's reach "
+                f"{REACH_M} m (the safety envelope); move [board] origin_world_m nearer the "
+                "robot or shrink workspace_m"
+            )
+        d = float(_polygon_distance(np.zeros((1, 2)), world[:, :2])[0])
+        if d < MIN_REACH_M:
+            raise ConfigError(
+                f"{where}: [board] workspace_m comes {max(d, 0.0):.3f} m from the robot's base "
+                f"axis {level}, inside the arm's minimum radius {MIN_REACH_M} m (the safety "
+                "envelope); move [board] origin_world_m away from the robot or shrink "
+                "workspace_m"
+            )
+
+
+def _check_arm_out_of_view(cfg: StationConfig, where: str) -> None:
+    """The arm at Home must not hide the board ROI or a marker from the nominal camera.
+
+    The arm's solids at ``home_joints_deg`` (forward kinematics of the A0509 model) are taken
+    as balls, each projected as the disc that holds its image; none may touch the image of the
+    ROI at the board surface or of a marker's square.
+    """
+    cam = cfg.camera
+    T_camera_world = invert(nominal_T_world_camera(cam))
+    T_world_board = T_world_board_from_config(cfg.board)
+    x0, x1, y0, y1 = cfg.perception.roi_m[:4]
+    roi = np.array([[x0, y0, 0.0], [x1, y0, 0.0], [x1, y1, 0.0], [x0, y1, 0.0]])
+    regions = (
+        ("the board ROI ([perception] roi_m)", apply(T_world_board, roi)),
+        ("the board marker", apply(T_world_board, marker_corners_m(cfg.markers.board))),
+        ("the base marker", marker_corners_m(cfg.markers.base)),
+    )
+    a, b, radius = solids_world(np.radians(cfg.robot.home_joints_deg), hand_profile(cfg.hand))
+    centres, radii = sample_spheres(a, b, radius + ARM_VIEW_MARGIN_M)
+    p = apply(T_camera_world, centres)
+    z_board = apply(invert(T_world_board), centres)[:, 2]
+    # in front of the camera and above the board (a ball under the board is hidden by it)
+    seen = (p[:, 2] > radii) & (z_board + radii > 0.0)
+    p, radii = p[seen], radii[seen]
+    f = np.array([cam.fx, cam.fy])
+    c = np.array([cam.cx, cam.cy])
+    uv = p[:, :2] / p[:, 2:3] * f + c
+    # a ball's image is an ellipse; this disc holds it (grown by 1 / cos of its angle off axis)
+    r_px = (
+        max(cam.fx, cam.fy)
+        * radii
+        / np.sqrt(p[:, 2] ** 2 - radii**2)
+        * (np.linalg.norm(p, axis=1) / p[:, 2])
+    )
+    for name, world in regions:
+        q = apply(T_camera_world, world)
+        if np.any(q[:, 2] <= 0.0):
+            raise ConfigError(
+                f"{where}: [camera] has {name} behind it; aim target_world_m at the board"
+            )
+        corners = q[:, :2] / q[:, 2:3] * f + c
+        hit = np.flatnonzero(_polygon_distance(uv, corners) < r_px)
+        if hit.size:
+            k = int(hit[0])
+            raise ConfigError(
+                f"{where}: [robot] home_joints_deg {list(cfg.robot.home_joints_deg)} puts the "
+                f"arm in the camera's view of {name} (at pixel ({uv[k, 0]:.0f}, "
+                f"{uv[k, 1]:.0f})); choose a Home that leaves the board, the dough and both "
+                "markers in view"
+            )
 
 
 def _check_camera_view(cfg: StationConfig, where: str) -> None:
@@ -763,8 +1037,10 @@ __all__ = [
     "RobotConfig",
     "StationConfig",
     "TaskConfig",
+    "check_station_file",
     "from_table",
     "load_station",
     "parse_faults",
+    "roi_problem",
     "to_toml",
 ]

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
@@ -84,13 +86,33 @@ def rotation_angle_deg(R_a: ArrayLike, R_b: ArrayLike) -> float:
     return float(np.degrees(np.arccos(c)))
 
 
+def _non_number(value: Any) -> str:
+    """The first entry of a nested list/tuple/array that is not a real number, described; or ''.
+
+    ``np.asarray(..., dtype=float)`` would turn ``"1.0"`` and ``True`` into numbers: a matrix
+    written with strings or booleans is malformed, not a transform.
+    """
+    if isinstance(value, np.ndarray):
+        return "" if value.dtype.kind in "fiu" else _non_number(value.tolist())
+    if isinstance(value, list | tuple):
+        return next((d for d in map(_non_number, value) if d), "")
+    number = isinstance(value, int | float | np.integer | np.floating)
+    if not number or isinstance(value, bool | np.bool_):
+        return f"{type(value).__name__} {value!r:.40}"
+    return ""
+
+
 def check_transform(T: ArrayLike, name: str, tol: float = 1e-3) -> Array:
     """Validate a 4x4 rigid transform and return it as float64.
 
     Raises:
-        InputError: wrong shape, non-finite values, a rotation that is not orthonormal with det +1,
-            or a last row other than [0, 0, 0, 1].
+        InputError: entries that are not numbers (strings, booleans, null), wrong shape,
+            non-finite values, a rotation that is not orthonormal with det +1, or a last row
+            other than [0, 0, 0, 1].
     """
+    bad = _non_number(T) if isinstance(T, list | tuple | np.ndarray) else ""
+    if bad:
+        raise InputError(f"{name}: every entry of the 4x4 matrix must be a number, got {bad}")
     try:
         T = np.asarray(T, dtype=float)
     except (TypeError, ValueError) as exc:

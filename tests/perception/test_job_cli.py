@@ -1,3 +1,4 @@
+import dataclasses
 import json
 import os
 import subprocess
@@ -8,8 +9,9 @@ import pytest
 from perception_scenes import GRID_X, GRID_Y, scene
 
 from pinsa.cli import main
+from pinsa.config import PerceptionConfig
 from pinsa.errors import InputError, PerceptionError
-from pinsa.perception.io import write_extrinsics, write_ply
+from pinsa.perception.io import read_extrinsics, write_extrinsics, write_ply
 from pinsa.perception.job import SegmentJob, run_segment
 from pinsa.perception.synthetic import default_view, render_cloud
 
@@ -37,7 +39,15 @@ def files(tmp_path_factory):
 def test_run_segment_reports_plain_numbers(files):
     d, s = files
     report = run_segment(SegmentJob(d / "cloud.ply", d / "T.json"))
-    assert set(report) == {"height_m", "centroid_m", "axis", "highest_m", "n_points"}
+    assert set(report) == {
+        "height_m",
+        "centroid_m",
+        "axis",
+        "highest_m",
+        "n_points",
+        "clipped_by_roi",
+    }
+    assert report["clipped_by_roi"] == []  # the dough lies well inside the default ROI
     assert type(report["height_m"]) is float and type(report["n_points"]) is int
     assert all(type(v) is float for v in report["centroid_m"] + report["axis"])
     assert abs(report["height_m"] - s.peak_m) < 2.5e-3
@@ -119,3 +129,71 @@ def test_cli_as_a_subprocess(files):
     )
     assert bad.returncode == 2
     assert bad.stderr.count("\n") == 1 and "Traceback" not in bad.stderr
+
+
+def _segment(d, capsys, *args):
+    rc = main(["segment", str(d / "cloud.ply"), "--extrinsics", str(d / "T.json"), *args])
+    out, err = capsys.readouterr()
+    return rc, out, err
+
+
+def test_a_roi_top_below_the_dough_is_flagged_and_warned(files, capsys):
+    # issue 16: the top at 1 cm cut a 50 mm dough to H = 9.9 mm, reported with exit 0 and no word
+    d, s = files
+    rc, out, err = _segment(d, capsys, "--roi=-0.2,0.2,-0.2,0.2,-0.03,0.01")
+    report = json.loads(out)
+    assert rc == 0 and report["height_m"] < 0.5 * s.peak_m  # the crop did cut it ...
+    assert report["clipped_by_roi"] == ["top"]  # ... and the report says so
+    assert err.count("\n") == 1 and err.startswith("pinsa: warning:")
+    assert "top (+0.010 m)" in err and "height" in err and "--roi" in err
+
+
+def test_a_roi_side_through_the_dough_is_flagged_like_the_loops_roi_edge(files, capsys):
+    from pinsa.perception.measure import measure
+    from pinsa.perception.pipeline import roi_edge
+    from pinsa.perception.segment import segment_dough
+
+    d, s = files
+    roi = (-0.2, 0.03, -0.2, 0.2, -0.03, 0.15)  # x_max cuts the dough (centre x = 0.02)
+    rc, out, err = _segment(d, capsys, "--roi=" + ",".join(map(str, roi)))
+    assert rc == 0 and json.loads(out)["clipped_by_roi"] == ["x_max"]
+    assert "x_max (+0.030 m)" in err and "footprint" in err
+    # the loop's side test is the same one
+    cfg = dataclasses.replace(PerceptionConfig(), roi_m=roi)
+    state = measure(segment_dough(s.cloud, s.T_true, cfg, np.random.default_rng(0)))
+    assert "x = +0.030" in roi_edge(state, roi)
+    quiet = run_segment(SegmentJob(d / "cloud.ply", d / "T.json", roi, quiet=True))
+    assert quiet["clipped_by_roi"] == ["x_max"] and capsys.readouterr().err == ""
+
+
+@pytest.mark.parametrize(
+    ("roi", "match"),
+    [
+        ("-1e300,1e300,-1e300,1e300,-1e300,1e300", "more than 3 m from the board"),
+        ("-0.2,0.2,-0.2,0.2,-0.03,-0.01", "not above the board surface"),
+        ("-0.2,0.2,-0.2,0.2,0.01,0.15", "board plane"),
+        ("-0.2,0.2,-0.2,0.2,-0.03,0.002", "above_plane_m"),
+        ("-0.2,0.2,-0.2,0.2,-0.03,2.0", "takes in the arm"),
+        ("-0.2,0.2,-0.2,0.2,-0.03,inf", "finite"),
+    ],
+)
+def test_an_absurd_roi_is_refused_in_one_line(files, capsys, roi, match):
+    d, _ = files
+    rc, out, err = _segment(d, capsys, f"--roi={roi}")
+    assert rc == 2 and out == ""
+    assert err.count("\n") == 1 and err.startswith("pinsa: error:") and "--roi" in err
+    assert match in err
+
+
+def test_extrinsics_written_as_strings_or_booleans_are_refused(files, capsys):
+    d, s = files
+    as_text = [[str(v) for v in row] for row in s.T_true.tolist()]
+    (d / "strings.json").write_text(json.dumps({"T_board_camera": as_text}))
+    flags = np.eye(4, dtype=bool).tolist()
+    (d / "bools.json").write_text(json.dumps({"T_board_camera": flags}))
+    for name, what in (("strings.json", "str"), ("bools.json", "bool")):
+        with pytest.raises(InputError, match=f"must be a number, got {what}"):
+            read_extrinsics(d / name)
+        rc = main(["segment", str(d / "cloud.ply"), "--extrinsics", str(d / name)])
+        out, err = capsys.readouterr()
+        assert rc == 2 and out == "" and name in err and err.count("\n") == 1

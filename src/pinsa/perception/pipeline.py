@@ -4,7 +4,7 @@
 extrinsics from the two ArUco markers, then for every frame the checks that keep a dropped or
 noisy frame from giving a wrong state (``check_frame``), segmentation and measurement. Around it:
 ``CalibrationFile`` keeps the last good calibration for a restart, ``check_state`` refuses a state
-no press may come from, ``roi_edge`` says when the dough reaches past the crop.
+no press may come from, ``roi_edge`` says when the dough reaches past the crop's side.
 
 The loop takes any object with ``calibrate`` and ``measure``, so a test or a learned perception
 can stand in for ``CameraPerception`` without touching the loop.
@@ -26,7 +26,7 @@ from pinsa.errors import InputError, PerceptionError
 from pinsa.geometry import check_transform
 from pinsa.perception.markers import calibrate
 from pinsa.perception.measure import measure
-from pinsa.perception.segment import segment_dough
+from pinsa.perception.segment import roi_touched, segment_dough
 from pinsa.station.lens import pixel_rays
 from pinsa.types import Calibration, DoughState, Frame
 
@@ -36,10 +36,6 @@ BELOW_BOARD_M = 0.01
 MAX_PLANE_TILT_DEG = 2.0
 #: ... and lie this far from z = 0 before the calibration is taken not to fit the scene.
 MAX_PLANE_OFFSET_M = 0.01
-#: A dough with at least ``ROI_EDGE_POINTS`` points this close to the ROI's side may reach past
-#: it: the camera's crop cuts it, so its state is incomplete.
-ROI_EDGE_MARGIN_M = 0.01
-ROI_EDGE_POINTS = 10
 
 
 class FrameRejectedError(PerceptionError):
@@ -240,22 +236,22 @@ def check_state(state: DoughState) -> None:
 def roi_edge(state: DoughState, roi_m: tuple[float, ...]) -> str:
     """Why the dough may reach past the ROI's side (its state is incomplete), or ''.
 
+    The sides are ``pinsa.perception.segment.roi_touched``'s (``ROI_EDGE_POINTS`` points
+    within ``ROI_EDGE_MARGIN_M``), the same test ``pinsa segment`` reports as
+    ``clipped_by_roi``; the top is left to the station file's check that ``roi_m`` stands
+    above the tallest dough (``pinsa.config``).
+
     Args:
         state: the measured state.
         roi_m: the ``[perception] roi_m`` box (its xy sides are used).
     """
     x0, x1, y0, y1 = roi_m[:4]
-    xy = np.asarray(state.cloud.points_m)[:, :2]
-    m = ROI_EDGE_MARGIN_M
-    for hit, side in (
-        (xy[:, 0] < x0 + m, f"x = {x0:+.3f}"),
-        (xy[:, 0] > x1 - m, f"x = {x1:+.3f}"),
-        (xy[:, 1] < y0 + m, f"y = {y0:+.3f}"),
-        (xy[:, 1] > y1 - m, f"y = {y1:+.3f}"),
-    ):
-        if int(np.count_nonzero(hit)) >= ROI_EDGE_POINTS:
+    where = {"x_min": f"x = {x0:+.3f}", "x_max": f"x = {x1:+.3f}"}
+    where |= {"y_min": f"y = {y0:+.3f}", "y_max": f"y = {y1:+.3f}"}
+    for face in roi_touched(state.cloud, roi_m):
+        if face in where:
             return (
-                f"the dough reaches the ROI's side at {side} m: part of it may lie beyond "
+                f"the dough reaches the ROI's side at {where[face]} m: part of it may lie beyond "
                 "what the camera crops"
             )
     return ""

@@ -40,6 +40,12 @@ SPECK_CELL_M = 0.005
 #: Connected footprint blobs smaller than this are specks (depth noise above the threshold,
 #: outliers, flying pixels), not dough.
 MIN_BLOB_M2 = 4e-4
+#: A dough with at least ``ROI_EDGE_POINTS`` points this close to a side or the top of the ROI
+#: touches it: the crop may cut it there, so its footprint or its height is incomplete.
+ROI_EDGE_MARGIN_M = 0.01
+ROI_EDGE_POINTS = 10
+#: The faces of the ROI box ``roi_touched`` names, in its order.
+ROI_FACES = ("x_min", "x_max", "y_min", "y_max", "top")
 
 
 def _as_points(points_m: ArrayLike) -> NDArray[np.floating]:
@@ -275,4 +281,48 @@ def segment_dough(
     viewpoint = (float(cam[0]), float(cam[1]), float(normal @ cam + offset))
     return DoughCloud(
         points_m=dough[keep], plane=plane, n_roi_points=int(roi.shape[0]), viewpoint_m=viewpoint
+    )
+
+
+def roi_touched(cloud: DoughCloud, roi_m: tuple[float, ...]) -> tuple[str, ...]:
+    """The faces of the ROI box the dough touches (``ROI_FACES``, in that order), or ().
+
+    A face is touched when at least ``ROI_EDGE_POINTS`` dough points lie within
+    ``ROI_EDGE_MARGIN_M`` of it: for the sides in board x and y, for the top in board z (each
+    point's height above the fitted plane taken back to the board frame, where the crop was
+    made). The bottom is the board's side of the box and is never touched by dough.
+
+    Args:
+        cloud: a segmented cloud (``segment_dough``).
+        roi_m: the ROI it was cropped with (xmin, xmax, ymin, ymax, zmin, zmax); with only
+            the first four, the top is not tested.
+
+    Example:
+        >>> from pinsa.types import Plane
+        >>> y = np.linspace(-0.05, 0.05, 20)  # 20 points 5 mm inside x_max, 5 cm up
+        >>> pts = np.column_stack([np.full(20, 0.215), y, np.full(20, 0.05)])
+        >>> cloud = DoughCloud(pts, Plane((0.0, 0.0, 1.0), 0.0), 20)
+        >>> roi_touched(cloud, (-0.22, 0.22, -0.22, 0.22, -0.03, 0.15))
+        ('x_max',)
+        >>> roi_touched(cloud, (-0.22, 0.22, -0.22, 0.22, -0.03, 0.055))
+        ('x_max', 'top')
+    """
+    x0, x1, y0, y1 = roi_m[:4]
+    z1 = roi_m[5] if len(roi_m) >= 6 else np.inf
+    p = np.asarray(cloud.points_m, dtype=np.float64).reshape(-1, 3)
+    n = np.asarray(cloud.plane.normal, dtype=np.float64)
+    # the height h = n . p_board + offset above the plane, solved for the board z of p_board
+    z_board = (p[:, 2] - cloud.plane.offset_m - n[0] * p[:, 0] - n[1] * p[:, 1]) / n[2]
+    m = ROI_EDGE_MARGIN_M
+    near = (
+        p[:, 0] < x0 + m,
+        p[:, 0] > x1 - m,
+        p[:, 1] < y0 + m,
+        p[:, 1] > y1 - m,
+        z_board > z1 - m,
+    )
+    return tuple(
+        face
+        for face, hit in zip(ROI_FACES, near, strict=True)
+        if int(np.count_nonzero(hit)) >= ROI_EDGE_POINTS
     )

@@ -6,6 +6,10 @@ Each iteration poses a private ``MjData`` (the scene's arm never moves while sol
 ``mj_jacSite`` and steps ``dq = J^T (J J^T + lambda^2 I)^-1 e`` with a position-plus-rotation
 error ``e``, the step clipped and the joints clamped to their limits. A solution is accepted only
 inside the joint limits and within tolerance; otherwise the caller refuses the motion.
+
+The same chain without MuJoCo (forward kinematics in numpy, for the station file's reach and
+view checks) is ``pinsa.station.arm``, which the scene writes its arm from;
+``tests/station/test_arm.py`` keeps the two equal.
 """
 
 from __future__ import annotations

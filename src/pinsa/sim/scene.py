@@ -11,7 +11,9 @@ x and -y). The arm is a 6-axis A0509-class manipulator: J1 yaw on the base, J2/J
 shoulder and elbow, a spherical wrist J4 (roll about the forearm), J5 (pitch), J6 (flange roll),
 link offsets 0.156 / 0.409 / 0.367 / 0.124 m (reach ~0.9 m from the shoulder), zero pose
 straight up. Lateral offsets of the real arm (a few cm) are left out; they change the
-kinematics, not the problem.
+kinematics, not the problem. The chain, the link solids and the hand's mount are
+``pinsa.station.arm``'s (the numpy model the station file is checked with); this module writes
+them as MJCF.
 
 The dough is an ``hfield`` whose vertices are the dough grid's cell centres (row 0 at -y, as
 MuJoCo orders hfield rows; column 0 at -x). MuJoCo renders an hfield's whole rectangle,
@@ -30,7 +32,6 @@ Example:
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
 from typing import Protocol
 
 import mujoco
@@ -41,6 +42,15 @@ from pinsa.config import JOINT_LIMITS_DEG, StationConfig
 from pinsa.dough.hand import HandParams, HandProfile, hand_profile
 from pinsa.errors import ConfigError, InputError
 from pinsa.geometry import apply, invert
+from pinsa.station.arm import (
+    HAND_MOUNT_M,
+    LINK_OFFSETS_M,
+    LINK_SOLIDS,
+    MOUNT_RADIUS_M,
+    HandMount,
+    Solid,
+    hand_mount,
+)
 from pinsa.station.aruco import marker_image
 from pinsa.station.layout import (
     CameraConfig,
@@ -51,8 +61,6 @@ from pinsa.station.layout import (
 
 F64 = NDArray[np.float64]
 
-#: Link offsets of the A0509 (base to shoulder, upper arm, forearm, wrist to flange), metres.
-LINK_OFFSETS_M = (0.156, 0.409, 0.367, 0.124)
 ARM_JOINTS = ("j1", "j2", "j3", "j4", "j5", "j6")
 TCP_SITE = "tcp"
 CAMERA_NAME = "depth_camera"
@@ -73,8 +81,6 @@ MARKER_TEXTURE_PX = 240
 #: White margin around the black square, texture pixels (0.6 cell: 8 mm for an 8 cm marker,
 #: enough contrast for the detector and clear of the dough field and the board edge).
 MARKER_QUIET_PX = 24
-#: Height of the bracket between the wrist flange and the top of the palm.
-HAND_MOUNT_M = 0.05
 
 
 class HeightGrid(Protocol):
@@ -94,33 +100,6 @@ class HeightGrid(Protocol):
     def h_m(self) -> NDArray[np.floating]:
         """(ny, nx) heights above the board, metres."""
         ...
-
-
-@dataclass(frozen=True)
-class HandMount:
-    """Where the wrist flange sits relative to the TCP (middle fingertip), hand frame (u, v, z).
-
-    Attributes:
-        flange_m: flange centre in the TCP frame; the flange's tool axis points down (-z).
-    """
-
-    flange_m: tuple[float, float, float]
-
-    def to_flange(self, p_tcp: F64) -> F64:
-        """Map (..., 3) TCP-frame points into the flange frame (x = u, y = -v, z = -z)."""
-        d = np.asarray(p_tcp, dtype=float) - np.asarray(self.flange_m)
-        return d * np.array([1.0, -1.0, -1.0])
-
-
-def hand_mount(hand: HandProfile) -> HandMount:
-    """The flange position for a hand: straight above the palm centre, ``HAND_MOUNT_M`` up.
-
-    Args:
-        hand: the hand's profile (capsules and palm in the TCP frame).
-    """
-    c = hand.palm_corners_m.mean(axis=0)
-    top = float(c[2] + hand.palm_edge_radius_m)
-    return HandMount((float(c[0]), float(c[1]), top + HAND_MOUNT_M))
 
 
 def mj_camera_axes(T_world_camera: F64) -> tuple[F64, F64]:
@@ -152,6 +131,26 @@ def _camera_xml(cam: CameraConfig, T_world_camera: F64) -> str:
         f'sensorsize="{_f(cam.width * pitch)} {_f(cam.height * pitch)}" '
         f'focalpixel="{_f(cam.fx)} {_f(cam.fy)}" principalpixel="{_f(-dx)} {_f(-dy)}"/>'
     )
+
+
+def _solid_xml(solid: Solid) -> str:
+    """One arm solid as MJCF: a capsule, or the cylinder on its axis (a joint housing along y)."""
+    a, b, r = np.asarray(solid.a_m), np.asarray(solid.b_m), solid.radius_m
+    if solid.kind == "capsule":
+        return f'<geom type="capsule" size="{_f(r)}" fromto="{_vec(a)} {_vec(b)}"/>'
+    half = float(np.linalg.norm(b - a)) / 2.0
+    if a[1] != b[1]:  # a housing across the link, on the joint's y axis
+        return (
+            f'<geom type="cylinder" size="{_f(r)} {_f(half)}" euler="1.5707963 0 0" '
+            'material="joint"/>'
+        )
+    mid = float(a[2] + b[2]) / 2.0
+    return f'<geom type="cylinder" size="{_f(r)} {_f(half)}" pos="0 0 {_f(mid)}"/>'
+
+
+def _link_xml(link: int, indent: str) -> str:
+    """The geoms of one arm link (``pinsa.station.arm.LINK_SOLIDS``)."""
+    return f"\n{indent}".join(_solid_xml(s) for s in LINK_SOLIDS if s.link == link)
 
 
 def _marker_half_m(marker: MarkerConfig, dictionary: str) -> float:
@@ -193,7 +192,7 @@ def _hand_xml(hand: HandProfile, mount: HandMount) -> str:
         np.array([*hand.palm_corners_m.mean(axis=0)[:2], mount.flange_m[2] - HAND_MOUNT_M])
     )
     parts.append(
-        f'<geom name="hand_mount" type="cylinder" size="0.03" '
+        f'<geom name="hand_mount" type="cylinder" size="{_f(MOUNT_RADIUS_M)}" '
         f'fromto="0 0 0 {_vec(palm_top)}" material="link"/>'
     )
     tcp = mount.to_flange(np.zeros(3))
@@ -313,24 +312,22 @@ def scene_xml(
     </body>
     <body name="link1" childclass="arm">
       <joint name="j1" axis="0 0 1" range="{lim[0]}"/>
-      <geom type="cylinder" size="0.075 {_f(o1 / 2 - 0.01)}" pos="0 0 {_f(o1 / 2 - 0.01)}"/>
+      {_link_xml(0, "      ")}
       <body name="link2" pos="0 0 {_f(o1)}">
         <joint name="j2" axis="0 1 0" range="{lim[1]}"/>
-        <geom type="cylinder" size="0.07 0.07" euler="1.5707963 0 0" material="joint"/>
-        <geom type="capsule" size="0.055" fromto="0 0 0.05 0 0 {_f(o2 - 0.05)}"/>
+        {_link_xml(1, "        ")}
         <body name="link3" pos="0 0 {_f(o2)}">
           <joint name="j3" axis="0 1 0" range="{lim[2]}"/>
-          <geom type="cylinder" size="0.06 0.06" euler="1.5707963 0 0" material="joint"/>
+          {_link_xml(2, "          ")}
           <body name="link4">
             <joint name="j4" axis="0 0 1" range="{lim[3]}"/>
-            <geom type="capsule" size="0.045" fromto="0 0 0.05 0 0 {_f(o3 - 0.05)}"/>
+            {_link_xml(3, "            ")}
             <body name="link5" pos="0 0 {_f(o3)}">
               <joint name="j5" axis="0 1 0" range="{lim[4]}"/>
-              <geom type="cylinder" size="0.05 0.05" euler="1.5707963 0 0" material="joint"/>
+              {_link_xml(4, "              ")}
               <body name="link6">
                 <joint name="j6" axis="0 0 1" range="{lim[5]}"/>
-                <geom type="cylinder" size="0.042 {_f(o4 / 2 - 0.025)}"
-                  pos="0 0 {_f(o4 / 2 + 0.025)}"/>
+                {_link_xml(5, "                ")}
                 <body name="hand" pos="0 0 {_f(o4)}">
               {_hand_xml(hand, mount)}
                 </body>

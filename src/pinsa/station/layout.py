@@ -25,6 +25,7 @@ Example:
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -38,6 +39,17 @@ F64 = NDArray[np.float64]
 #: The camera backends a station file may name (``pinsa.station.factory`` opens them): the
 #: simulated camera, an Azure Kinect DK through pyk4a, and a recording made by ``pinsa record``.
 CAMERA_BACKENDS = ("sim", "kinect", "replay")
+#: The largest depth image of the Azure Kinect (WFOV unbinned, 1024 x 1024): a ``[camera]``
+#: larger than it is no Kinect's, and the simulated camera renders (and allocates) every pixel.
+MAX_IMAGE_PX = 1024
+#: Widest field of view a ``[camera]`` may have, either axis (the Kinect's widest is 120 deg).
+MAX_FOV_DEG = 150.0
+#: Narrowest field of view (a camera ~0.9 m above the board sees under 16 cm of it below this).
+MIN_FOV_DEG = 10.0
+#: Fastest frame rate (the Kinect runs at 5, 15 or 30 fps).
+MAX_FPS = 30.0
+#: Largest board side: nothing beyond twice the arm's reach (0.85 m) can be pressed.
+MAX_BOARD_SIDE_M = 1.7
 #: The Azure Kinect depth modes pinsa reads (``[camera.kinect] depth_mode``), as pyk4a names them.
 KINECT_DEPTH_MODES = ("NFOV_UNBINNED", "NFOV_2X2BINNED", "WFOV_2X2BINNED", "WFOV_UNBINNED")
 
@@ -103,7 +115,12 @@ class BoardConfig:
     yaw_deg: float = 0.0
 
     def validate(self) -> None:
-        """Check the workspace lies on the board."""
+        """Check the board's size and that the workspace lies on it."""
+        if not all(0.0 < v <= MAX_BOARD_SIDE_M for v in self.size_m):
+            raise ValueError(
+                f"size_m {self.size_m} must be in (0, {MAX_BOARD_SIDE_M}] m a side "
+                "(the arm reaches 0.85 m from its base: nothing farther can be pressed)"
+            )
         x0, x1, y0, y1 = self.workspace_m
         if not (x0 < x1 and y0 < y1):
             raise ValueError("workspace_m must be (xmin, xmax, ymin, ymax) with min < max")
@@ -173,11 +190,26 @@ class CameraConfig:
     kinect: KinectConfig = KinectConfig()
 
     def validate(self) -> None:
-        """Check the intrinsics are sane and a replay names its recording."""
+        """Check the image size, intrinsics and frame rate are a depth camera's; a replay's file."""
         if self.width <= 0 or self.height <= 0 or self.fx <= 0 or self.fy <= 0:
             raise ValueError("width, height, fx and fy must be positive")
+        if self.width > MAX_IMAGE_PX or self.height > MAX_IMAGE_PX:
+            raise ValueError(
+                f"the image {self.width}x{self.height} is larger than the Azure Kinect's largest "
+                f"depth image ({MAX_IMAGE_PX}x{MAX_IMAGE_PX}, WFOV unbinned); NFOV unbinned is "
+                "640x576"
+            )
+        for f, n, axis in ((self.fx, self.width, "fx"), (self.fy, self.height, "fy")):
+            fov = math.degrees(2.0 * math.atan(n / (2.0 * f)))
+            if not MIN_FOV_DEG <= fov <= MAX_FOV_DEG:
+                raise ValueError(
+                    f"{axis} = {f:g} px gives a {fov:.1f} deg field of view over {n} px; it must "
+                    f"be {MIN_FOV_DEG:g} to {MAX_FOV_DEG:g} deg (NFOV unbinned: fx = fy = 504)"
+                )
         if not (0 <= self.cx < self.width and 0 <= self.cy < self.height):
             raise ValueError("the principal point (cx, cy) must lie inside the image")
+        if not 0.0 < self.fps <= MAX_FPS:
+            raise ValueError(f"fps {self.fps} must be in (0, {MAX_FPS:g}] (the Kinect: 5, 15, 30)")
         if self.position_world_m[2] <= 0.05:
             raise ValueError("the camera must be above the board (position_world_m z > 0.05 m)")
         if self.backend not in CAMERA_BACKENDS:

@@ -10,6 +10,7 @@ import numpy as np
 from pinsa.config import StationConfig
 from pinsa.errors import SafetyError
 from pinsa.geometry import apply, invert
+from pinsa.station.arm import MIN_REACH_M, REACH_M
 
 
 @dataclass(frozen=True)
@@ -29,8 +30,8 @@ class SafetyEnvelope:
     approach_height_m: float = 0.10
     max_height_m: float = 0.40
     below_board_tol_m: float = 0.002
-    reach_m: float = 0.85
-    min_reach_m: float = 0.15
+    reach_m: float = REACH_M
+    min_reach_m: float = MIN_REACH_M
 
     def check_press_xy(self, x_m: float, y_m: float, yaw_rad: float) -> None:
         """Check a board-frame press point.

@@ -2,6 +2,7 @@
 
 Every verb builds a job dataclass and calls a function that tests and notebooks can call directly.
 A ``PinsaError`` becomes one line on stderr and a non-zero exit; only a bug shows a traceback.
+``pinsa run`` exits with its episode's outcome code (``pinsa.loop.OUTCOME_EXIT_CODES``).
 """
 
 from __future__ import annotations
@@ -9,25 +10,94 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import signal
 import sys
 from collections.abc import Callable, Sequence
+from typing import TYPE_CHECKING, Any
 
-from pinsa.errors import InputError, PinsaError
+from pinsa.errors import BROKEN_PIPE_EXIT_CODE, INTERRUPTED_EXIT_CODE, InputError, PinsaError
+from pinsa.strategies import known_strategies, strategies_taking_model
+
+if TYPE_CHECKING:
+    from _typeshed import SupportsWrite
+
+#: The most doughs one ``pinsa bench`` takes: each episode costs seconds of CPU, so 10 000 doughs
+#: of the four paper strategies are already days of it (and every row is held in memory).
+MAX_BENCH_SEEDS = 10_000
 
 
-def _floats(n: int, name: str) -> Callable[[str], tuple[float, ...]]:
+def _floats(n: int) -> Callable[[str], tuple[float, ...]]:
+    # argparse names the option ("argument --roi: ..."): the message does not repeat it
     def parse(text: str) -> tuple[float, ...]:
         try:
             values = tuple(float(v) for v in text.split(","))
         except ValueError:
-            raise argparse.ArgumentTypeError(
-                f"{name}: expected {n} comma-separated numbers"
-            ) from None
+            raise argparse.ArgumentTypeError(f"expected {n} comma-separated numbers") from None
         if len(values) != n:
-            raise argparse.ArgumentTypeError(f"{name}: expected {n} values, got {len(values)}")
+            raise argparse.ArgumentTypeError(f"expected {n} values, got {len(values)}")
         return values
 
     return parse
+
+
+def _stdout_to_devnull() -> None:
+    """Point stdout's descriptor at /dev/null, so the interpreter's flush at exit cannot fail."""
+    try:
+        fd = sys.stdout.fileno()
+    except (AttributeError, OSError, ValueError):
+        return  # stdout is not a file (redirected in-process): nothing is flushed at exit
+    devnull = os.open(os.devnull, os.O_WRONLY)
+    os.dup2(devnull, fd)
+    os.close(devnull)
+
+
+def _stdout_error(exc: OSError) -> PinsaError:
+    _stdout_to_devnull()
+    return PinsaError(f"cannot write to stdout ({exc.strerror or exc})")
+
+
+def _write_stdout(text: str) -> None:
+    """Write ``text`` to stdout; a stdout that cannot take it (a full disk) is a one-line error.
+
+    Raises:
+        PinsaError: stdout cannot be written (``BrokenPipeError`` is left to ``main``).
+    """
+    try:
+        sys.stdout.write(text)
+        sys.stdout.flush()
+    except BrokenPipeError:
+        raise
+    except OSError as exc:
+        raise _stdout_error(exc) from None
+
+
+def _say(text: str) -> None:
+    """``print(text)`` through ``_write_stdout``."""
+    _write_stdout(text + "\n")
+
+
+def _settle_stdout() -> None:
+    """After an error, flush stdout or silence it: its failure must not hide the error.
+
+    (Left to the interpreter, a failed flush at exit prints its own traceback and exits 120.)
+    """
+    try:
+        if sys.stdout is not None:
+            sys.stdout.flush()
+    except (OSError, ValueError):
+        _stdout_to_devnull()
+
+
+def _flush_stdout() -> None:
+    """Write what stdout still holds now, not at the exit; a failure is a one-line error."""
+    if sys.stdout is None:
+        return
+    try:
+        sys.stdout.flush()
+    except BrokenPipeError:
+        raise
+    except OSError as exc:
+        raise _stdout_error(exc) from None
 
 
 def _cmd_segment(args: argparse.Namespace) -> int:
@@ -38,7 +108,7 @@ def _cmd_segment(args: argparse.Namespace) -> int:
             cloud_path=args.cloud, extrinsics_path=args.extrinsics, roi_m=args.roi, seed=args.seed
         )
     )
-    print(json.dumps(report))
+    _say(json.dumps(report))
     return 0
 
 
@@ -50,19 +120,37 @@ def _with_faults(station: str | None, spec: str | None, out_dir: str) -> str | N
     """
     if spec is None:
         return station
-    from pinsa.atomic import write_bytes_atomic
+    from pinsa.atomic import check_output_path, write_bytes_atomic
     from pinsa.config import load_station, parse_faults, to_toml
 
     config = load_station(station)
     config = config.replace(faults=parse_faults(spec, base=config.faults))
+    check_output_path(out_dir, folder=True)  # before anything lands in it
     path = os.path.join(out_dir, "station.toml")
     write_bytes_atomic(path, to_toml(config).encode())
     return path
 
 
+def _refuse_unused_model(model: str | None, strategies: Sequence[str]) -> None:
+    """``--model`` for strategies none of which reads a model: refuse, rather than ignore it."""
+    if model is None:
+        return
+    takers = strategies_taking_model()
+    known = [s for s in strategies if s in known_strategies()]
+    # an unknown name is the job's to report, with the known ones
+    if known and len(known) == len(strategies) and not set(known) & set(takers):
+        verb = "takes" if len(known) == 1 else "take"
+        raise InputError(
+            f"--model {model}: {', '.join(known)} {verb} no model; the strategies that take one: "
+            f"{', '.join(takers)} (drop --model, or choose one of them)"
+        )
+
+
 def _cmd_run(args: argparse.Namespace) -> int:
+    from pinsa.loop import OUTCOME_EXIT_CODES
     from pinsa.run import RunJob, run_flattening
 
+    _refuse_unused_model(args.model, [args.strategy])
     result = run_flattening(
         RunJob(
             strategy=args.strategy,
@@ -76,8 +164,19 @@ def _cmd_run(args: argparse.Namespace) -> int:
             confirm=args.confirm,
         )
     )
-    print(result.summary())
-    return 0
+    # episode.json and episode.png are written by now, whatever the outcome
+    _say(result.summary())
+    episode = result.episode
+    code = OUTCOME_EXIT_CODES[episode.outcome]
+    if code != 0:
+        # the one error line every failed command gives, though the episode and its files exist
+        where = f"; {result.out_dir / 'episode.json'} has the log" if result.out_dir else ""
+        print(
+            f"pinsa: error: the episode ended {episode.outcome}: {episode.reason} "
+            f"(exit {code}{where})",
+            file=sys.stderr,
+        )
+    return code
 
 
 def _cmd_collect(args: argparse.Namespace) -> int:
@@ -91,9 +190,10 @@ def _cmd_collect(args: argparse.Namespace) -> int:
             resume=args.resume,
             station_path=args.station,
             progress=not args.quiet,
+            force=args.force,
         )
     )
-    print(result.summary())
+    _say(result.summary())
     return 0
 
 
@@ -101,7 +201,7 @@ def _cmd_analyze(args: argparse.Namespace) -> int:
     from pinsa.learning.analysis import AnalyzeJob, run_analyze
 
     result = run_analyze(AnalyzeJob(dataset_path=args.dataset, out_dir=args.out))
-    print(result.summary())
+    _say(result.summary())
     return 0
 
 
@@ -120,13 +220,39 @@ def _cmd_train(args: argparse.Namespace) -> int:
             progress=not args.quiet,
         )
     )
-    print(result.summary())
+    _say(result.summary())
     return 0
+
+
+def _usable_cores() -> int:
+    """The cores this process may run on (its CPU affinity, where the OS has one)."""
+    if hasattr(os, "sched_getaffinity"):
+        return max(1, len(os.sched_getaffinity(0)))
+    return os.cpu_count() or 1
 
 
 def _cmd_bench(args: argparse.Namespace) -> int:
     from pinsa.bench.table1 import BenchJob, run_bench
 
+    strategies = tuple(s for s in args.strategies.split(",") if s)
+    twice = sorted({s for s in strategies if strategies.count(s) > 1})
+    if twice:
+        # refused, not deduplicated: a repeated name is most likely a typo for another strategy
+        raise InputError(
+            f"--strategies: {', '.join(twice)} named more than once; name each strategy once "
+            "(Table 1 has one row per strategy)"
+        )
+    _refuse_unused_model(args.model, strategies)
+    workers = args.workers
+    cores = _usable_cores()
+    if workers is not None and workers > cores:
+        print(
+            f"pinsa bench: --workers {workers} is more than the {cores} cores here: using {cores} "
+            "(more processes than cores are no faster, and they inflate the processing time "
+            "that --timing measured charges)",
+            file=sys.stderr,
+        )
+        workers = cores
     faults = None
     if args.faults is not None:
         from pinsa.config import load_station, parse_faults
@@ -135,10 +261,10 @@ def _cmd_bench(args: argparse.Namespace) -> int:
 
     result = run_bench(
         BenchJob(
-            strategies=tuple(s for s in args.strategies.split(",") if s),
+            strategies=strategies,
             seeds=args.seeds,
             timing=args.timing,
-            workers=args.workers,
+            workers=workers,
             out_dir=args.out,
             station_path=args.station,
             model_path=args.model,
@@ -147,25 +273,27 @@ def _cmd_bench(args: argparse.Namespace) -> int:
             resume=args.resume,
         )
     )
-    print(result.summary())
+    _say(result.summary())
     return 0
 
 
 def _cmd_station(args: argparse.Namespace) -> int:
-    from pinsa.atomic import write_bytes_atomic
+    from pinsa.atomic import check_output_path, write_bytes_atomic
     from pinsa.config import load_station, to_toml
 
+    if args.out is not None:  # a folder, say, is refused before the station is even read
+        check_output_path(args.out, example="station.toml")
     if args.check:
         from pinsa.hardware import CheckJob, check_station
 
-        print(check_station(CheckJob(config=load_station(args.station))).summary())
+        _say(check_station(CheckJob(config=load_station(args.station))).summary())
         return 0
     text = to_toml(load_station(args.station))
     if args.out is None:
-        print(text)
+        _say(text)
     else:
         write_bytes_atomic(args.out, text.encode())
-        print(f"wrote {args.out}")
+        _say(f"wrote {args.out}")
     return 0
 
 
@@ -174,7 +302,7 @@ def _cmd_capture(args: argparse.Namespace) -> int:
     from pinsa.hardware import CaptureJob, capture_cloud
 
     job = CaptureJob(load_station(args.station), args.out, args.ir, seed=args.seed)
-    print(capture_cloud(job).summary())
+    _say(capture_cloud(job).summary())
     return 0
 
 
@@ -183,7 +311,7 @@ def _cmd_calibrate(args: argparse.Namespace) -> int:
     from pinsa.hardware import CalibrateJob, calibrate_station
 
     job = CalibrateJob(load_station(args.station), args.out, seed=args.seed)
-    print(calibrate_station(job).summary())
+    _say(calibrate_station(job).summary())
     return 0
 
 
@@ -192,7 +320,7 @@ def _cmd_record(args: argparse.Namespace) -> int:
     from pinsa.hardware import RecordJob, record_station
 
     job = RecordJob(load_station(args.station), args.out, args.frames, seed=args.seed)
-    print(record_station(job).summary())
+    _say(record_station(job).summary())
     return 0
 
 
@@ -203,6 +331,16 @@ def _positive_int(text: str) -> int:
         raise argparse.ArgumentTypeError(f"expected a positive integer, got {text!r}") from None
     if value < 1:
         raise argparse.ArgumentTypeError(f"expected a positive integer, got {value}")
+    return value
+
+
+def _bench_seeds(text: str) -> int:
+    value = _positive_int(text)
+    if value > MAX_BENCH_SEEDS:
+        raise argparse.ArgumentTypeError(
+            f"at most {MAX_BENCH_SEEDS} doughs, got {value}: each episode takes seconds of CPU, "
+            f"so {MAX_BENCH_SEEDS} doughs of four strategies are already days of it"
+        )
     return value
 
 
@@ -247,12 +385,44 @@ class _Parser(argparse.ArgumentParser):
     """argparse that reports a usage mistake in one line (exit 2), like every other error."""
 
     def error(self, message: str) -> None:  # type: ignore[override]
-        raise InputError(f"{self.prog}: {message} (see '{self.prog} --help')")
+        # main() adds the one "pinsa: error:" prefix; the verb is named in the hint
+        raise InputError(f"{message} (see '{self.prog} --help')")
+
+    def print_help(self, file: SupportsWrite[str] | None = None) -> None:
+        """Print the help; a failed write to stdout is an error here, where argparse ignores it."""
+        if file is None or file is sys.stdout:
+            _write_stdout(self.format_help())
+        else:
+            super().print_help(file)
+
+
+def _version() -> str:
+    from importlib.metadata import PackageNotFoundError, version
+
+    try:
+        return version("pinsa")
+    except PackageNotFoundError:
+        return "unknown (not installed)"
+
+
+class _VersionAction(argparse.Action):
+    """``pinsa --version``: the installed package's version, read only when asked for."""
+
+    def __init__(self, option_strings: Sequence[str], dest: str, **kwargs: Any) -> None:
+        kwargs.setdefault("help", "print the version and exit")
+        super().__init__(option_strings, dest, nargs=0, default=argparse.SUPPRESS, **kwargs)
+
+    def __call__(self, parser: argparse.ArgumentParser, *_: Any, **__: Any) -> None:
+        _say(f"pinsa {_version()}")
+        parser.exit()
 
 
 def build_parser() -> argparse.ArgumentParser:
     """The ``pinsa`` argument parser with one sub-command per verb."""
     parser = _Parser(prog="pinsa", description=__doc__.splitlines()[0])
+    parser.add_argument("--version", action=_VersionAction, dest=argparse.SUPPRESS)
+    strategies = ", ".join(known_strategies())
+    takers = ", ".join(strategies_taking_model())
     sub = parser.add_subparsers(dest="verb", required=True, parser_class=_Parser)
 
     p = sub.add_parser("segment", help="segment a camera-frame cloud and print the dough state")
@@ -260,7 +430,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--extrinsics", required=True, help='JSON {"T_board_camera": 4x4}')
     p.add_argument(
         "--roi",
-        type=_floats(6, "--roi"),
+        type=_floats(6),
         default=None,
         help="XMIN,XMAX,YMIN,YMAX,ZMIN,ZMAX board-frame metres (use --roi=-0.2,...)",
     )
@@ -299,12 +469,20 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(func=_cmd_record)
 
     p = sub.add_parser("run", help="one flattening episode: summary, episode.json/png")
-    p.add_argument("--strategy", default="greedy", help="press-point strategy (default greedy)")
+    p.add_argument(
+        "--strategy",
+        default="greedy",
+        help=f"press-point strategy: {strategies} (default greedy; {takers} needs --model)",
+    )
     p.add_argument("--seed", type=_seed, default=0, help="seed of the dough and all noise")
     _timing(p)
     p.add_argument("--out", default="out/run", help="output folder (default out/run)")
     _station(p)
-    p.add_argument("--model", default=None, help="predictor for nn-greedy (from 'pinsa train')")
+    p.add_argument(
+        "--model",
+        default=None,
+        help=f"predictor for {takers} (from 'pinsa train'); refused for the other strategies",
+    )
     p.add_argument("--max-presses", type=_positive_int, default=None, help="press budget")
     p.add_argument(
         "--confirm",
@@ -320,6 +498,11 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--presses", type=_positive_int, default=2000, help="presses to record")
     p.add_argument("--seed", type=_seed, default=0, help="seed of the doughs and the press choice")
     p.add_argument("--resume", action="store_true", help="continue an interrupted collection")
+    p.add_argument(
+        "--force",
+        action="store_true",
+        help="replace a dataset at --out that holds more presses (refused without it)",
+    )
     _station(p)
     _quiet(p)
     p.set_defaults(func=_cmd_collect)
@@ -358,19 +541,24 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument(
         "--strategies",
         default="greedy,nn-greedy,human-like,greedy-random",
-        help="comma-separated strategy names",
+        help=f"comma-separated strategy names, each once, of: {strategies}",
     )
-    p.add_argument("--seeds", type=_positive_int, default=20, help="number of doughs")
+    p.add_argument(
+        "--seeds",
+        type=_bench_seeds,
+        default=20,
+        help=f"number of doughs (at most {MAX_BENCH_SEEDS})",
+    )
     _timing(p)
     p.add_argument(
         "--workers",
         type=_positive_int,
         default=None,
-        help="parallel processes (default: the machine's cores)",
+        help="parallel processes (default: the machine's cores; no more than those)",
     )
     p.add_argument("--out", default="out/bench", help="output folder (default out/bench)")
     _station(p)
-    p.add_argument("--model", default=None, help="predictor for nn-greedy (default: train one)")
+    p.add_argument("--model", default=None, help=f"predictor for {takers} (default: train one)")
     _faults(p)
     p.add_argument(
         "--resume",
@@ -387,18 +575,29 @@ def main(argv: Sequence[str] | None = None) -> int:
     # headless rendering for the simulated camera, set before anything imports mujoco
     os.environ.setdefault("MUJOCO_GL", "egl")
     try:
-        args = build_parser().parse_args(argv)
-        return int(args.func(args))
+        try:
+            args = build_parser().parse_args(argv)
+            code = int(args.func(args))
+        except SystemExit:
+            _flush_stdout()  # --help, --version: what they wrote reaches stdout, or an error says
+            raise
+        # a write that bypassed _say is reported here, not by the interpreter's flush at exit
+        _flush_stdout()
+        return code
     except PinsaError as exc:
+        _settle_stdout()
         print(f"pinsa: error: {exc}", file=sys.stderr)
         return exc.exit_code
     except KeyboardInterrupt:
+        # one Ctrl-C was enough: another during the way out must not end it with a traceback
+        signal.signal(signal.SIGINT, signal.SIG_IGN)
+        _settle_stdout()
         print("pinsa: interrupted", file=sys.stderr)
-        return 130
+        return INTERRUPTED_EXIT_CODE
     except BrokenPipeError:
         # the reader went away (`pinsa bench | head`): not an error of ours; silence the flush
-        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
-        return 141
+        _stdout_to_devnull()
+        return BROKEN_PIPE_EXIT_CODE
 
 
 if __name__ == "__main__":

@@ -1,5 +1,11 @@
 """The errors pinsa raises; the CLI turns each into one line on stderr and a non-zero exit."""
 
+#: Exit status of a ``pinsa`` command stopped by Ctrl-C (128 + SIGINT, as a shell reports it).
+INTERRUPTED_EXIT_CODE = 130
+
+#: Exit status when stdout's reader went away (``pinsa bench | head``): 128 + SIGPIPE.
+BROKEN_PIPE_EXIT_CODE = 141
+
 
 class PinsaError(Exception):
     """Base of every error that is meant for a user, not a traceback."""

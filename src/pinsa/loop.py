@@ -18,8 +18,9 @@ an explicit outcome.
 from __future__ import annotations
 
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field, replace
+from types import MappingProxyType
 
 import numpy as np
 
@@ -40,6 +41,22 @@ from pinsa.task import TASK_OUTCOMES, Task
 from pinsa.types import Calibration, DoughState, Frame, PressPoint
 
 OUTCOMES = (*TASK_OUTCOMES, "perception_failed", "aborted", "dry_run")
+
+#: ``pinsa run``'s exit status per outcome. 0 where the episode did what it was asked: flattened
+#: the dough, used up its press budget, or (a dry run) scanned, planned and checked the plan
+#: against the envelope. Otherwise one code per outcome, apart from the error codes of
+#: ``pinsa.errors`` (1-5, 130, 141), so a script can tell an episode that ended badly from a
+#: command that never ran one.
+OUTCOME_EXIT_CODES: Mapping[str, int] = MappingProxyType(
+    {
+        "flat": 0,
+        "max_presses": 0,
+        "stalled": 10,
+        "perception_failed": 11,
+        "aborted": 12,
+        "dry_run": 0,
+    }
+)
 
 #: Asked before the first press of an episode with the state and the plan; False declines it.
 Confirm = Callable[[DoughState, list[PressPoint]], bool]

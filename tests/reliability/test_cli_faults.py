@@ -14,7 +14,7 @@ def test_run_with_faults_logs_them_and_keeps_the_station_it_ran(tmp_path, need_g
     rc = main(
         ["run", "--faults", "press_stop=1", "--max-presses", "2", "--out", str(out), "--quiet"]
     )
-    assert rc == 0
+    assert rc == 12  # aborted
     doc = json.loads((out / "episode.json").read_text())
     kinds = [e["kind"] for e in doc["events"]]
     assert doc["outcome"] == "aborted" and "fault:press_stop" in kinds and "press_failed" in kinds

@@ -93,7 +93,7 @@ def test_a_hardware_fault_ends_the_run_aborted_with_the_reason_and_nothing_after
         assert rc == 5 and reason in out and "Traceback" not in out
         assert services == ["system/get_robot_state"] and doc == {}
         return
-    assert rc == 0, out
+    assert rc == 12, out  # aborted: a script can tell
     assert doc["outcome"] == "aborted" and reason in doc["reason"]
     assert "motion/move_stop" in services
     stop = services.index("motion/move_stop")

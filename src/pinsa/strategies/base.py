@@ -6,12 +6,16 @@ import abc
 import importlib
 from dataclasses import dataclass, replace
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
-from pinsa.dough import DoughParams, HandParams
 from pinsa.errors import InputError
 from pinsa.types import DoughState, PressPoint
+
+if TYPE_CHECKING:
+    # only annotations here: `pinsa --help` lists the strategies without loading the dough model
+    from pinsa.dough import DoughParams, HandParams
 
 
 @dataclass(frozen=True)
@@ -81,10 +85,18 @@ _REGISTRY: dict[str, str] = {
     "twin-search": "pinsa.strategies.twin:TwinSearch",
 }
 
+# the strategies that read StrategyContext.model_path; `pinsa run --model` refuses the others
+_TAKES_MODEL = frozenset({"nn-greedy"})
+
 
 def known_strategies() -> list[str]:
     """Names accepted by ``make_strategy``."""
     return list(_REGISTRY)
+
+
+def strategies_taking_model() -> list[str]:
+    """Names of the strategies that read ``StrategyContext.model_path`` (a predictor file)."""
+    return [name for name in _REGISTRY if name in _TAKES_MODEL]
 
 
 def make_strategy(name: str, context: StrategyContext) -> Strategy:

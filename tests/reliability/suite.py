@@ -1060,15 +1060,31 @@ def main(argv: list[str] | None = None) -> int:
         t = time.perf_counter()
         hw = {"doosan": hardware.doosan_faults(folder), "kinect": hardware.kinect_faults()}
         timings["hardware faults"] = time.perf_counter() - t
+
+        import disk_full  # section 6
+        import interrupts
+
+        t = time.perf_counter()
+        hw["disk full"] = disk_full.disk_full_cases(folder / "disk_full")
+        hw["ctrl-c"] = interrupts.interrupt_cases(folder / "interrupts")
+        timings["disk full and Ctrl-C"] = time.perf_counter() - t
         print(
             "hardware: " + ", ".join(f"{k} {v[1]}/{v[2]} held" for k, v in hw.items()),
             file=sys.stderr,
         )
 
     total = time.perf_counter() - t_start
-    report = _report(
+    main_part, not_covered = _report(
         args, sweep_lines, sweep, inputs, bench, collect, envelope, loop_targets, timings, total
-    ) + _hardware_report(hw)
+    ).split("## Not covered", 1)
+    report = (
+        main_part
+        + _hardware_report(hw)
+        + "\n"
+        + _full_and_interrupt_report(hw)
+        + "\n## Not covered"
+        + not_covered
+    )
     Path(args.out).write_text(report, encoding="utf-8")
     print(f"wrote {args.out} ({total:.0f} s)", file=sys.stderr)
     bad = (
@@ -1083,6 +1099,40 @@ def main(argv: list[str] | None = None) -> int:
         or any(held != n for _, held, n in hw.values())
     )
     return 1 if bad else 0
+
+
+def _full_and_interrupt_report(hw: dict[str, tuple[list[str], int, int]]) -> str:
+    """Section 6: a full disk under every verb, and Ctrl-C in ``bench``."""
+    import interrupts
+
+    full, f_held, f_n = hw["disk full"]
+    ctrl, c_held, c_n = hw["ctrl-c"]
+    lines = [
+        "## 6. A full disk and Ctrl-C",
+        "",
+        "Every writing verb run on a 1 MiB tmpfs filled to leave a little free "
+        "(`tests/reliability/disk_full.py`; where no tmpfs can be mounted, an injected ENOSPC "
+        "instead, as the row says). *Held*: exit 2 with one line naming the file and what to do, "
+        "no temporary left, an older file at the target unchanged.",
+        "",
+        "| command | what happened | exit | leftovers | held |",
+        "|---|---|---|---|---|",
+        *full,
+        "",
+        f"**{f_held} of {f_n} disk-full rows held.**",
+        "",
+        "Ctrl-C (SIGINT to the process group, as a terminal sends it) in a running `pinsa bench` "
+        "(`tests/reliability/interrupts.py`). *Held*: exit 130 within seconds of the signal, "
+        "the finished episodes saved, the resume command printed (one Ctrl-C), no process of the "
+        "run left, and `--resume` ends with the rows of an uninterrupted run.",
+        "",
+        interrupts.TABLE_HEADER,
+        *ctrl,
+        "",
+        f"**{c_held} of {c_n} Ctrl-C rows held.**",
+        "",
+    ]
+    return "\n".join(lines)
 
 
 def _hardware_report(hw: dict[str, tuple[list[str], int, int]]) -> str:
@@ -1320,7 +1370,7 @@ def _report(
         "not at all, so simulated stops happen before contact or after the full press.",
         "- A kept calibration is checked against the board plane seen in the depth every scan: "
         "a camera tilted or raised since is caught, one shifted within the board's plane is not.",
-        "- Hardware faults: see section 5 (against fakes of the devices, not the devices).",
+        "- Hardware faults against the devices themselves: section 5 runs them against fakes.",
         "",
     ]
     return "\n".join(lines)

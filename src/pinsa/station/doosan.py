@@ -560,7 +560,7 @@ class DoosanRobot(Robot):
                 self._call("motion/move_stop", {"stop_mode": STOP_QUICK})
                 height_mm = 1000.0 * self._height_m(bottom_world, up)
                 return (
-                    f"contact force {force:.0f} N passed the {limit:.0f} N limit; the hand "
+                    f"contact force {force:.1f} N passed the {limit:.0f} N limit; the hand "
                     f"stopped {height_mm:.1f} mm above the board: the dough is stiffer than "
                     "expected (the descent was stopped and the hand cleared)"
                 )

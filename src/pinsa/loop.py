@@ -330,7 +330,7 @@ class _Run:
                 self.confirm = None
             presses, failure = self.press_all(plan, measured_after)
             self.scans[-1] = replace(record, presses=presses)
-            if not moves:
+            if not moves and presses:
                 return "dry_run", (
                     f"dry run: {len(presses)} of {len(plan)} planned presses passed the safety "
                     "envelope; nothing moved" + (f" ({failure})" if failure else "")

@@ -135,3 +135,22 @@ def test_ctrl_c_during_a_press_propagates_and_moves_nothing_more():
             perception=ScriptedPerception(robot),
         )
     assert len(homes) == 1  # the Home before the first scan, none after the interrupt
+
+
+class _AllOffBoard(_OffBoard):
+    def plan(self, state, rng):
+        return [PressPoint((0.5, 0.0), 0.0)]
+
+
+def test_a_dry_run_whose_every_target_is_refused_ends_aborted_as_a_real_run_would():
+    station, _, robot = fake_station()
+    station.robot = DryRunRobot(robot.envelope)
+    with station:
+        ep = run_episode(
+            station,
+            _AllOffBoard(CTX),
+            StationConfig(),
+            np.random.default_rng(0),
+            perception=ScriptedPerception(robot),
+        )
+    assert ep.outcome == "aborted" and "refused by the safety envelope" in ep.reason

@@ -161,7 +161,13 @@ def interrupt(
         RuntimeError: the command ended (or never got ready) before the first signal.
     """
     with tempfile.TemporaryFile() as err:
-        proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=err, start_new_session=True)
+        proc = subprocess.Popen(
+            cmd,
+            stdout=subprocess.DEVNULL,
+            stderr=err,
+            start_new_session=True,
+            preexec_fn=_sigint_as_at_a_terminal,
+        )
         try:
             t0 = time.monotonic()
             while not ready():
@@ -197,6 +203,15 @@ def interrupt(
     return Trial(
         signals, exit_s, proc.returncode if exit_s != float("inf") else None, text, left, n_saved
     )
+
+
+def _sigint_as_at_a_terminal() -> None:
+    """In the child: SIGINT handled, as in a terminal's foreground job.
+
+    A shell starts background jobs (``make reliability &``, some CI runners) with SIGINT
+    ignored, and a child inherits that; Python then installs no Ctrl-C handler at all.
+    """
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
 
 
 def _kill_session(proc: subprocess.Popen[bytes]) -> None:

@@ -2,9 +2,7 @@
 
 from __future__ import annotations
 
-import importlib
 import json
-import sys
 import zipfile
 from dataclasses import replace
 from pathlib import Path
@@ -26,23 +24,14 @@ from pinsa.station.recording import (
 )
 from pinsa.types import Frame, Intrinsics
 
-FAKE_ROOT = Path(__file__).parent / "fake_pyk4a"
-_FAKE: list = []
 LENS = Intrinsics(8, 6, 5.0, 5.5, 3.6, 2.4, (0.1, -0.01, 0.0, 0.0, 0.0))
 
 
 @pytest.fixture
-def k4a(monkeypatch):
-    """The fake pyk4a as ``pyk4a``, one noisy device plugged in."""
-    if not _FAKE:
-        monkeypatch.syspath_prepend(str(FAKE_ROOT))
-        monkeypatch.delitem(sys.modules, "pyk4a", raising=False)
-        _FAKE.append(importlib.import_module("pyk4a"))
-    fake = _FAKE[0]
-    monkeypatch.setitem(sys.modules, "pyk4a", fake)
-    fake.DEVICES[:] = [fake.FakeDevice(noise_m=0.002, seed=5)]
-    fake.INSTANCES.clear()
-    return fake
+def k4a(k4a):
+    """The shared fake pyk4a (conftest), with one noisy device plugged in."""
+    k4a.DEVICES[:] = [k4a.FakeDevice(noise_m=0.002, seed=5)]
+    return k4a
 
 
 class Tap(Camera):

@@ -162,6 +162,8 @@ def _cmd_run(args: argparse.Namespace) -> int:
             max_presses=args.max_presses,
             progress=not args.quiet,
             confirm=args.confirm,
+            world=args.world,
+            dough_model=args.dough_model,
         )
     )
     # episode.json and episode.png are written by now, whatever the outcome
@@ -191,6 +193,7 @@ def _cmd_collect(args: argparse.Namespace) -> int:
             station_path=args.station,
             progress=not args.quiet,
             force=args.force,
+            world=args.world,
         )
     )
     _say(result.summary())
@@ -271,9 +274,41 @@ def _cmd_bench(args: argparse.Namespace) -> int:
             progress=not args.quiet,
             faults=faults,
             resume=args.resume,
+            world=args.world,
+            dough_model=args.dough_model,
         )
     )
     _say(result.summary())
+    return 0
+
+
+def _cmd_worlds(args: argparse.Namespace) -> int:
+    from pinsa.world import WORLDS
+
+    width = max(len(n) for n in WORLDS)
+    _say("\n".join(f"{v.name:<{width}}  {v.summary}" for v in WORLDS.values()))
+    return 0
+
+
+def _cmd_fit(args: argparse.Namespace) -> int:
+    from pinsa.learning.fit_job import FitJob, run_fit
+
+    say = None if args.quiet else (lambda line: print(line, file=sys.stderr, flush=True))
+    report = run_fit(
+        FitJob(
+            dataset_path=args.dataset,
+            out_path=args.out,
+            kind=args.kind,
+            split_seed=args.split_seed,
+            max_evaluations=args.max_evaluations,
+            learning_curve=args.learning_curve,
+            base_path=args.base,
+            learned_path=args.learned,
+            seed=args.seed,
+        ),
+        say=say,
+    )
+    _say(report.summary())
     return 0
 
 
@@ -374,6 +409,22 @@ def _faults(p: argparse.ArgumentParser) -> None:
         metavar="SPEC",
         help="inject faults into the simulated station, e.g. camera_timeout=0.1,press_stop=0.05 "
         "(rates per capture/press; updates the station file's [faults])",
+    )
+
+
+def _world(p: argparse.ArgumentParser) -> None:
+    p.add_argument(
+        "--world",
+        default=None,
+        help="a named simulated world ('pinsa worlds'; default: the station file's [world])",
+    )
+
+
+def _dough_model(p: argparse.ArgumentParser) -> None:
+    p.add_argument(
+        "--dough-model",
+        default=None,
+        help="dough model for the twin planners: 'pinsa fit' output (.toml or .pt)",
     )
 
 
@@ -490,6 +541,8 @@ def build_parser() -> argparse.ArgumentParser:
         help="show the first plan and ask on the terminal before anything is pressed",
     )
     _faults(p)
+    _world(p)
+    _dough_model(p)
     _quiet(p)
     p.set_defaults(func=_cmd_run)
 
@@ -504,8 +557,41 @@ def build_parser() -> argparse.ArgumentParser:
         help="replace a dataset at --out that holds more presses (refused without it)",
     )
     _station(p)
+    _world(p)
     _quiet(p)
     p.set_defaults(func=_cmd_collect)
+
+    p = sub.add_parser("fit", help="identify the dough model from a dataset's presses")
+    p.add_argument("dataset", help="dataset file from 'pinsa collect'")
+    p.add_argument(
+        "--out", required=True, help="model file (.toml physical, .pt learned); OUT.json beside"
+    )
+    p.add_argument(
+        "--kind",
+        default="physical",
+        choices=("physical", "learned"),
+        help="physical: the physics' values; learned: a network's correction over them",
+    )
+    p.add_argument("--split-seed", type=_seed, default=0, help="draws the held-out doughs")
+    p.add_argument(
+        "--max-evaluations",
+        type=_positive_int,
+        default=200,
+        help="most model evaluations of the physical fit (default 200)",
+    )
+    p.add_argument(
+        "--learning-curve",
+        action="store_true",
+        help="also fit on the first 25, 100 and 400 training presses and report each",
+    )
+    p.add_argument("--base", default=None, help="--kind learned: the physical model to correct")
+    p.add_argument("--learned", default=None, help="also report this learned model's errors")
+    p.add_argument("--seed", type=_seed, default=0, help="the learned model's training seed")
+    _quiet(p)
+    p.set_defaults(func=_cmd_fit)
+
+    p = sub.add_parser("worlds", help="the named simulated worlds '--world' takes")
+    p.set_defaults(func=_cmd_worlds)
 
     p = sub.add_parser("analyze", help="the paper's press-effect analysis (Fig. 3)")
     p.add_argument("dataset", help="dataset file from 'pinsa collect'")
@@ -560,6 +646,8 @@ def build_parser() -> argparse.ArgumentParser:
     _station(p)
     p.add_argument("--model", default=None, help=f"predictor for {takers} (default: train one)")
     _faults(p)
+    _world(p)
+    _dough_model(p)
     p.add_argument(
         "--resume",
         action="store_true",

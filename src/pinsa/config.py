@@ -39,6 +39,7 @@ from pinsa.station.layout import (
     marker_corners_m,
     nominal_T_world_camera,
 )
+from pinsa.world import WorldConfig, world_variant
 
 T = TypeVar("T")
 
@@ -582,12 +583,29 @@ def parse_faults(spec: str, base: FaultConfig | None = None) -> FaultConfig:
 
 
 @dataclass(frozen=True)
+class ModelConfig:
+    """The ``[model]`` section: the dough model the twin planners press.
+
+    Attributes:
+        dough_model: a model file: ``pinsa fit``'s ``dough_model.toml`` (the physics with the
+            values identified from this station's presses) or a learned model (``pinsa fit
+            --kind learned``); empty: the ``[dough]`` and ``[hand]`` sections.
+    """
+
+    dough_model: str = ""
+
+    def validate(self) -> None:
+        """Nothing to check before the file is opened (``load_dough_model`` checks it)."""
+
+
+@dataclass(frozen=True)
 class StationConfig:
     """The whole station: layout, perception, task, robot, camera noise, dough model, hand, faults.
 
-    ``noise`` and ``faults`` are read by the simulated station only (``faults`` all 0 by default:
-    a healthy station); ``dough`` and ``hand`` are the model the twin planners and the predictor
-    simulate presses with, and in simulation also the simulated dough itself.
+    ``noise``, ``faults`` and ``world`` are read by the simulated station only (``faults`` all 0
+    by default: a healthy station; ``world`` all off: the simulated dough is the model);
+    ``dough`` and ``hand`` are the model the twin planners and the predictor simulate presses
+    with, and in simulation the simulated dough's nominal values, which ``world`` varies.
     """
 
     board: BoardConfig = field(default_factory=BoardConfig)
@@ -600,6 +618,8 @@ class StationConfig:
     dough: DoughParams = field(default_factory=DoughParams)
     hand: HandParams = field(default_factory=HandParams)
     faults: FaultConfig = field(default_factory=FaultConfig)
+    world: WorldConfig = field(default_factory=WorldConfig)
+    model: ModelConfig = field(default_factory=ModelConfig)
 
     def replace(self, **changes: Any) -> StationConfig:
         """A copy with whole sections replaced."""
@@ -749,6 +769,21 @@ def load_station(path: str | Path | None = None) -> StationConfig:
         parts[name] = from_table(sections[name], table, f"{path} [{name}]")
     cfg = StationConfig(**parts)
     _validate_all(cfg, str(path))
+    return cfg
+
+
+def with_options(
+    cfg: StationConfig, world: str | None = None, dough_model: str | Path | None = None
+) -> StationConfig:
+    """``cfg`` with a named world (``--world``) and a dough model file (``--dough-model``).
+
+    Raises:
+        InputError: unknown world (the message lists the known ones).
+    """
+    if world is not None:
+        cfg = cfg.replace(world=world_variant(world).config)
+    if dough_model is not None:
+        cfg = cfg.replace(model=ModelConfig(dough_model=str(dough_model)))
     return cfg
 
 
@@ -1033,14 +1068,17 @@ __all__ = [
     "HandParams",
     "MarkerConfig",
     "MarkersConfig",
+    "ModelConfig",
     "PerceptionConfig",
     "RobotConfig",
     "StationConfig",
     "TaskConfig",
+    "WorldConfig",
     "check_station_file",
     "from_table",
     "load_station",
     "parse_faults",
     "roi_problem",
     "to_toml",
+    "with_options",
 ]

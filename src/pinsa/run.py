@@ -18,7 +18,7 @@ from typing import Any
 import numpy as np
 
 from pinsa.atomic import check_output_path, json_bytes, write_files_atomic
-from pinsa.config import StationConfig, load_station
+from pinsa.config import StationConfig, load_station, with_options
 from pinsa.dough import DoughParams
 from pinsa.errors import ConfigError, InputError
 from pinsa.loop import Confirm, Episode, ScanRecord, run_episode
@@ -54,6 +54,8 @@ class RunJob:
         max_presses: overrides the station file's press budget.
         progress: show a live line per scan on stderr.
         confirm: ask on the terminal before the first press reaches the robot.
+        world: a named simulated world (``pinsa worlds``; None: the station file's ``[world]``).
+        dough_model: a dough model file for the twin planners (None: ``[model] dough_model``).
     """
 
     strategy: str = "greedy"
@@ -65,6 +67,8 @@ class RunJob:
     max_presses: int | None = None
     progress: bool = False
     confirm: bool = False
+    world: str | None = None
+    dough_model: str | Path | None = None
 
 
 @dataclass(frozen=True, eq=False)
@@ -103,8 +107,10 @@ class RunResult:
         ep = self.episode
         sim = self.sim
         timing = sim.timing if isinstance(sim, SimEpisode) else f"{sim.timing} ({sim.station})"
+        world = f", world {self.job.world}" if self.job.world is not None else ""
         lines = [
-            f"pinsa run: strategy {self.job.strategy}, seed {self.job.seed}, timing {timing}",
+            f"pinsa run: strategy {self.job.strategy}, seed {self.job.seed}, timing {timing}"
+            + world,
             f"  outcome        {ep.outcome} ({ep.reason})",
             f"  presses N_a    {ep.presses}"
             + (" planned, none made" if ep.outcome == "dry_run" else ""),
@@ -209,12 +215,20 @@ def _press_line(k: int, p: PressPoint) -> str:
 
 
 def _context(config: StationConfig, model_path: str | Path | None) -> StrategyContext:
+    dough_model = None
+    if config.model.dough_model:
+        from pinsa.dough.model import check_same_grid
+        from pinsa.learning.dough_models import load_dough_model
+
+        dough_model = load_dough_model(config.model.dough_model)
+        check_same_grid(dough_model, config.dough, f"dough model {config.model.dough_model}")
     return StrategyContext(
         workspace_m=config.board.workspace_m,
         height_threshold_m=config.task.height_threshold_m,
         model_path=Path(model_path) if model_path is not None else None,
         dough=config.dough,
         hand=config.hand,
+        dough_model=dough_model,
     )
 
 
@@ -268,7 +282,7 @@ def run_flattening(job: RunJob) -> RunResult:
     out_dir = Path(job.out_dir) if job.out_dir is not None else None
     if out_dir is not None:
         check_output_path(out_dir, folder=True, needs_bytes=MIN_OUTPUT_BYTES)
-    config = load_station(job.station_path)
+    config = with_options(load_station(job.station_path), job.world, job.dough_model)
     if job.max_presses is not None:
         config = config.replace(task=replace(config.task, max_presses=job.max_presses))
     if job.confirm and not sys.stdin.isatty():

@@ -30,7 +30,7 @@ import numpy as np
 
 from pinsa.atomic import check_output_path, json_bytes, write_bytes_atomic, write_files_atomic
 from pinsa.bench.executor import Interrupted, make_executor
-from pinsa.config import StationConfig, load_station
+from pinsa.config import StationConfig, load_station, with_options
 from pinsa.errors import InputError
 from pinsa.strategies import known_strategies
 from pinsa.types import DoughState
@@ -76,6 +76,9 @@ class BenchJob:
         faults: faults injected into every episode (None: the station file's ``[faults]``).
         resume: keep the rows ``out_dir/episodes.jsonl`` already holds (from a run with the
             same settings) and run only the missing episodes; False starts a new journal.
+        world: a named simulated world for every episode (``pinsa worlds``; None: the station
+            file's ``[world]``); nn-greedy's predictor, when made, is trained in it too.
+        dough_model: a dough model file for the twin planners (None: ``[model]``).
     """
 
     strategies: tuple[str, ...] = ("greedy", "nn-greedy", "human-like", "greedy-random")
@@ -89,6 +92,8 @@ class BenchJob:
     first_seed: int = 0
     faults: Any = None
     resume: bool = False
+    world: str | None = None
+    dough_model: str | None = None
 
 
 @dataclass(frozen=True)
@@ -102,6 +107,8 @@ class EpisodeSpec:
     model_path: str | None
     picture_dir: str | None
     faults: Any = None
+    world: str | None = None
+    dough_model: str | None = None
 
 
 @dataclass(frozen=True)
@@ -127,7 +134,7 @@ def run_spec(spec: EpisodeSpec) -> EpisodeRow:
     from pinsa.run import episode_png, simulate_episode
 
     t0 = time.perf_counter()
-    config = load_station(spec.station_path)
+    config = with_options(load_station(spec.station_path), spec.world, spec.dough_model)
     if spec.faults is not None:
         config = config.replace(faults=spec.faults)
     sim = simulate_episode(config, spec.strategy, spec.seed, spec.timing, spec.model_path)
@@ -198,7 +205,7 @@ def run_bench(job: BenchJob) -> BenchResult:
         )
     if job.timing not in ("paper", "measured"):
         raise InputError(f"--timing {job.timing!r}: known profiles are paper, measured")
-    config = load_station(job.station_path)
+    config = with_options(load_station(job.station_path), job.world, job.dough_model)
     station_faults = config.faults
     if job.faults is not None:
         config = config.replace(faults=job.faults)
@@ -214,7 +221,9 @@ def run_bench(job: BenchJob) -> BenchResult:
     model_path = job.model_path
     if "nn-greedy" in job.strategies and model_path is None:
         try:
-            model_path = ensure_predictor(out_dir / "predictor", job.station_path, job.progress)
+            model_path = ensure_predictor(
+                out_dir / "predictor", job.station_path, job.progress, job.world
+            )
         except KeyboardInterrupt:
             print(
                 "pinsa bench: interrupted while preparing nn-greedy's predictor, before any "
@@ -239,6 +248,8 @@ def run_bench(job: BenchJob) -> BenchResult:
             model,
             str(out_dir) if seed == job.first_seed else None,
             job.faults,
+            job.world,
+            job.dough_model,
         )
         for seed in seeds
         for s in job.strategies
@@ -315,6 +326,10 @@ def resume_command(job: BenchJob, station_faults: Any) -> str:
         args += ["--station", str(job.station_path)]
     if job.model_path is not None:
         args += ["--model", str(job.model_path)]
+    if job.world is not None:
+        args += ["--world", job.world]
+    if job.dough_model is not None:
+        args += ["--dough-model", str(job.dough_model)]
     if job.faults is not None:
         changed = [
             f"{f.name}={getattr(job.faults, f.name)!r}"
@@ -342,17 +357,24 @@ def journal_settings(
 ) -> dict[str, Any]:
     """What an episode's row depends on besides (strategy, seed): rows are reused only if equal.
 
-    The station is compared by content (faults included), the predictor by its file's SHA-256.
+    The station is compared by content (faults and world included), the predictor and the
+    dough model by their files' SHA-256.
     """
     station = json.dumps(dataclasses.asdict(config), sort_keys=True, default=str)
-    model = None
-    if model_path is not None and Path(model_path).is_file():
-        model = hashlib.sha256(Path(model_path).read_bytes()).hexdigest()
-    return {
+
+    def sha(path: str | None) -> str | None:
+        if path is None or not Path(path).is_file():
+            return None
+        return hashlib.sha256(Path(path).read_bytes()).hexdigest()
+
+    settings = {
         "timing": job.timing,
         "station_sha256": hashlib.sha256(station.encode()).hexdigest(),
-        "model_sha256": model,
+        "model_sha256": sha(model_path),
     }
+    if config.model.dough_model:
+        settings["dough_model_sha256"] = sha(config.model.dough_model)
+    return settings
 
 
 def _row_json(row: EpisodeRow) -> dict[str, Any]:
@@ -464,7 +486,9 @@ class BenchJournal:
             os.fsync(f.fileno())
 
 
-def ensure_predictor(folder: Path, station_path: str | Path | None, progress: bool) -> Path:
+def ensure_predictor(
+    folder: Path, station_path: str | Path | None, progress: bool, world: str | None = None
+) -> Path:
     """Reuse ``folder/model.pt``, or collect a dataset (seed ``PREDICTOR_SEED``) and train it.
 
     Says first, on stderr, what it will do and roughly how long it takes; each phase (the
@@ -487,6 +511,7 @@ def ensure_predictor(folder: Path, station_path: str | Path | None, progress: bo
             resume=data.exists() or parts_dir_for(data).exists(),
             station_path=station_path,
             progress=progress,
+            world=world,
         )
     )
     run_train(TrainJob(dataset_path=data, model_path=model, seed=0, progress=progress))

@@ -366,12 +366,16 @@ class Dough:
         i0, i1 = _cell_range(ys.min(), ys.max(), self.y_m[0] - 0.5 * cell, cell, ny)
         return i0, i1, j0, j1
 
-    def press(self, xy_m: tuple[float, float] | ArrayLike, yaw_rad: float) -> PressEffect:
+    def press(
+        self, xy_m: tuple[float, float] | ArrayLike, yaw_rad: float, lift_m: float = 0.0
+    ) -> PressEffect:
         """Press the hand down until the TCP touches the board at ``xy_m``, then lift it.
 
         Args:
             xy_m: board-frame xy of the TCP (middle fingertip).
             yaw_rad: direction the fingers point, about board z.
+            lift_m: the TCP stops this far above the board instead (a force-limited press on
+                a stiff dough; ``pinsa.world``); 0: it touches the board.
 
         Returns:
             What the press did (see ``PressEffect``).
@@ -382,8 +386,8 @@ class Dough:
         """
         x, y = (float(v) for v in np.asarray(xy_m, dtype=float).reshape(2))
         yaw = float(yaw_rad)
-        if not all(math.isfinite(v) for v in (x, y, yaw)):
-            raise InputError(f"Dough.press: non-finite press ({x}, {y}) yaw {yaw}")
+        if not all(math.isfinite(v) for v in (x, y, yaw, lift_m)) or lift_m < 0.0:
+            raise InputError(f"Dough.press: non-finite press ({x}, {y}) yaw {yaw} lift {lift_m}")
         p = self.params
         cell = p.cell_m
         h0 = float(self.sample_height_m(x, y))
@@ -394,6 +398,8 @@ class Dough:
             return none
         hw = self.h_m[i0:i1, j0:j1]
         sw = self._hand_window((x, y), yaw, win)
+        if lift_m:
+            sw = sw + lift_m
         contact_w = hw > sw
         rows = np.flatnonzero(contact_w.any(axis=1))
         if rows.size == 0:

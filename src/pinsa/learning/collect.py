@@ -39,8 +39,8 @@ from typing import Any
 import numpy as np
 
 from pinsa import __version__
-from pinsa.config import StationConfig, load_station
-from pinsa.dough import Dough
+from pinsa.config import StationConfig, load_station, with_options
+from pinsa.dough.world import new_dough
 from pinsa.errors import InputError, PerceptionError
 from pinsa.learning.dataset import (
     FORMAT_VERSION,
@@ -86,6 +86,8 @@ class CollectJob:
         force: replace a dataset at ``out_path`` that holds more presses than ``presses`` (or
             is not a pinsa dataset); without it that is refused before any work. ``resume``
             never shrinks a dataset, with or without it.
+        world: a named simulated world (``pinsa worlds``; None: the station file's
+            ``[world]``); stored with the station in the dataset.
     """
 
     out_path: str | Path
@@ -99,6 +101,7 @@ class CollectJob:
     backend: str = "station"
     timing: str = "paper"
     force: bool = False
+    world: str | None = None
 
     def settings(self) -> dict[str, Any]:
         """What fixes the sample stream besides the station (stored as ``collection_json``)."""
@@ -288,7 +291,7 @@ def press_dough_on_model(
     """
     task = Task(dataclasses.replace(config.task, max_presses=job.max_presses_per_dough))
     rng = dough_rng(job.seed, dough_id)
-    dough = Dough.random(config.dough, rng, config.hand)
+    dough = new_dough(config.world, config.dough, rng, config.hand)
     strategy = _strategy(config, job)
     pressed = _Pressed()
     heights: list[float] = []
@@ -443,7 +446,7 @@ def run_collect(job: CollectJob) -> CollectResult:
     fresh_bytes = None if job.resume else 2 * job.presses * MIN_BYTES_PER_PRESS
     # the parts and the finished file are both on disk until the parts are removed: twice
     check_output_path(out, example="data.h5", needs_bytes=fresh_bytes)
-    config = load_station(job.station_path)
+    config = with_options(load_station(job.station_path), job.world)
     parts = parts_dir_for(out)
     meta = DatasetMeta(
         seed=job.seed,

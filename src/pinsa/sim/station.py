@@ -6,7 +6,7 @@ writes the scene, and wires ``SimCamera``, ``SimRobot`` and a ``SimClock`` into 
 
 ::
 
-    Dough.random(cfg.dough, rng) --h_m--> SimScene (MuJoCo: arm, hand, board, markers, hfield)
+    new_dough(cfg.world, ...) --h_m--> SimScene (MuJoCo: arm, hand, board, markers, hfield)
                                              |                 ^
                       SimCamera.capture() <--+  render         |  pose + hfield rewrite
                                                                |
@@ -28,6 +28,7 @@ from numpy.typing import NDArray
 
 from pinsa.config import FaultConfig, StationConfig
 from pinsa.dough import Dough, DoughParams, hand_profile
+from pinsa.dough.world import new_dough
 from pinsa.sim.camera import SimCamera
 from pinsa.sim.faults import FaultInjector, widen_for_faults
 from pinsa.sim.robot import PROFILES, SimRobot, timing_profile
@@ -119,10 +120,13 @@ def build_sim_station(
     )
     if dough_params is not cfg.dough:
         cfg = cfg.replace(dough=dough_params)
-    dough = Dough.random(cfg.dough, rng, cfg.hand)
+    # spawning does not advance rng: the dough below is drawn as if they were not there
     camera_rng = rng.spawn(1)[0]
     # spawned after the camera's, so the camera's noise is the same with or without faults
     fault_rng = rng.spawn(1)[0]
+    # and the world's after both: the same ball, camera noise and faults in every world
+    world_rng = rng.spawn(1)[0]
+    dough = new_dough(cfg.world, cfg.dough, rng, cfg.hand, world_rng)
     scene = SimScene(cfg, hand_profile(cfg.hand), dough, cfg.robot.joint_limits_deg)
     clock = SimClock(processing_s=profile.scan_latency_s)
     injector = FaultInjector(faults, fault_rng, clock) if inject_faults else None

@@ -16,6 +16,7 @@ from pinsa.types import DoughState, PressPoint
 if TYPE_CHECKING:
     # only annotations here: `pinsa --help` lists the strategies without loading the dough model
     from pinsa.dough import DoughParams, HandParams
+    from pinsa.dough.model import DoughModel
 
 
 @dataclass(frozen=True)
@@ -29,6 +30,8 @@ class StrategyContext:
         dough: the dough model the twin planners simulate presses with (the station's
             ``[dough]``; None: the shipped defaults).
         hand: the hand of that model (the station's ``[hand]``; None: the shipped hand).
+        dough_model: the model the twin planners press, when it is not the physics with
+            ``dough`` and ``hand`` (a fitted or learned model, ``[model] dough_model``).
     """
 
     workspace_m: tuple[float, float, float, float]
@@ -36,6 +39,7 @@ class StrategyContext:
     model_path: Path | None = None
     dough: DoughParams | None = None
     hand: HandParams | None = None
+    dough_model: DoughModel | None = None
 
 
 class Strategy(abc.ABC):
@@ -83,6 +87,7 @@ _REGISTRY: dict[str, str] = {
     # beyond the paper: several presses per scan planned on a dough model
     "twin-greedy": "pinsa.strategies.twin:TwinGreedy",
     "twin-search": "pinsa.strategies.twin:TwinSearch",
+    "twin-search-online": "pinsa.strategies.twin:TwinSearchOnline",
 }
 
 # the strategies that read StrategyContext.model_path; `pinsa run --model` refuses the others

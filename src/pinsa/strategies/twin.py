@@ -15,19 +15,25 @@ Two ways to choose each press on the twin:
   leaves the least dough volume above H_th (ties: the lower resulting peak). It looks one press
   ahead, where Greedy only looks at where the dough is tallest.
 
-Assumption, stated: the twin is the dough model of ``pinsa.dough`` with the station's ``[dough]``
-and ``[hand]`` (``StrategyContext.dough`` and ``.hand``; the shipped ones when None). In
-simulation that is the physics the simulator runs, seen only through the camera's noisy, partly
-occluded height map; on hardware the parameters must be fitted to press data (``pinsa
-collect``). The benchmark also runs the twin with deliberately wrong parameters to show what
-model error costs.
+Assumption, stated: the twin is the station's dough model (``StrategyContext.dough_model``: a
+fitted ``dough_model.toml`` or a learned model, ``[model] dough_model``), else the physics of
+``pinsa.dough`` with the station's ``[dough]`` and ``[hand]``. In the default simulated world
+that is the physics the simulator runs, seen only through the camera's noisy, partly occluded
+height map; in the other worlds (``pinsa worlds``) and on hardware it is not, and the values
+must be identified from the station's presses (``pinsa collect``, then ``pinsa fit``).
 """
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 import numpy as np
 
 from pinsa.dough import Dough, DoughParams, HandParams
+from pinsa.dough.model import DoughModel, PhysicalModel
+
+if TYPE_CHECKING:
+    from pinsa.learning.fit import ScanPair
 from pinsa.errors import InputError
 from pinsa.strategies.base import Strategy, StrategyContext
 from pinsa.types import DoughState, PressPoint
@@ -43,12 +49,13 @@ class TwinGreedy(Strategy):
 
     def __init__(self, context: StrategyContext) -> None:
         super().__init__(context)
-        self.params = context.dough or DoughParams()
-        self.hand = context.hand or HandParams()
+        self.model: DoughModel = context.dough_model or PhysicalModel(
+            context.dough or DoughParams(), context.hand or HandParams()
+        )
 
     def twin(self, state: DoughState) -> Dough:
         """A dough model built from the scan's height map on the model's own grid."""
-        return Dough.from_cloud(state.cloud.points_m, self.params, self.hand)
+        return self.model.from_cloud(state.cloud.points_m)
 
     def first(self, state: DoughState, twin: Dough) -> tuple[float, float] | None:
         """The scan's first press: the measured highest point, as Greedy would."""
@@ -125,3 +132,46 @@ class TwinSearch(TwinGreedy):
                 if len(picked) == self.candidates:
                     break
         return picked
+
+
+class TwinSearchOnline(TwinSearch):
+    """twin-search whose model is re-identified on this dough after every scan (online).
+
+    Each scan after a plan is a labelled pair: the map the plan was made on, the presses, and
+    the map now seen. Before planning, the physical model's spring-back, yield slope and flow
+    along the hand are refitted on the episode's last ``window`` pairs by a few Powell steps
+    (``pinsa.learning.fit.refit_online``), starting from the values in use, so the twin adapts
+    to the dough in front of it. Assumption, stated: the presses were made as planned (a press
+    that failed ends the episode by default, ``[task] max_press_failures = 1``).
+    """
+
+    name = "twin-search-online"
+    #: the most recent pairs the refit reads (older scans of a worked dough say less)
+    window = 4
+    max_evaluations = 24
+
+    def __init__(self, context: StrategyContext) -> None:
+        super().__init__(context)
+        if not isinstance(self.model, PhysicalModel):
+            raise InputError(
+                f"{self.name} refits a physical dough model; the station's is "
+                f"{type(self.model).__name__} (use twin-search with a learned model)"
+            )
+        self.physical: PhysicalModel = self.model
+        self._last: tuple[np.ndarray, list[PressPoint]] | None = None
+        self._pairs: list[ScanPair] = []
+
+    def safe_plan(self, state: DoughState, rng: np.random.Generator) -> list[PressPoint]:
+        """Refit on the last scan's pair, plan, and keep the plan (as sent) for the next pair."""
+        from pinsa.learning.fit import ScanPair, refit_online  # scipy, only when chosen
+
+        seen = self.physical.from_cloud(state.cloud.points_m).h_m
+        if self._last is not None:
+            before, presses = self._last
+            self._pairs.append(ScanPair(before, tuple((p.xy_m, p.yaw_rad) for p in presses), seen))
+            recent = self._pairs[-self.window :]
+            self.physical = refit_online(self.physical, recent, self.max_evaluations)
+            self.model = self.physical
+        plan = super().safe_plan(state, rng)
+        self._last = (seen, plan)
+        return plan

@@ -1,0 +1,208 @@
+"""The simulated world's dough: the model's physics, plus what the model does not contain.
+
+In simulation the dough the robot presses (the *world*) and the dough the planners simulate
+(the *model*, ``pinsa.dough``) were the same physics with the same parameters, so a planner's
+model was exact by construction. A real dough is not our height field. The ``[world]``
+section (``pinsa.world.WorldConfig``) makes the simulated dough differ from the model in ways
+a yeast dough plausibly does, each off by default (the default world is the model, bit for
+bit):
+
+- **Per-dough material.** Spring-back, yield slope, flow along the hand and bulge are drawn per
+  dough from ranges instead of taking the ``[dough]`` values: no two balls of dough have the
+  same hydration, proof and temperature, so their elasticity and flow differ.
+- **Creep.** After each press the dough keeps relaxing towards a lower yield slope
+  (``creep_slope``) for ``creep_sweeps`` sweeps over the whole dough: a yeast dough is
+  visco-elastic, its gluten network relaxes under its own weight for seconds after it was
+  worked, so the next scan sees more spreading (and a lower rim slope) than the press made.
+- **Adhesion.** As the hand lifts, a tacky dough sticks to it in a few spots and is pulled up
+  with it (``adhesion_m`` high, ``adhesion_spots`` spots drawn per press within the contact
+  patch), taking the volume from the rest of the patch: small peaks where the model has a flat
+  imprint.
+- **A hand that stops short.** A cobot presses under a force limit: on a tall, stiff dough the
+  descent ends before the fingertip reaches the board, ``stop_short_gain`` times the dough's
+  height at the press point (at most ``stop_short_max_m``); the model assumes it always does.
+
+Assumptions, stated: the world is still a single-valued height field with exact volume
+conservation; creep is a slope-limited relaxation (not a time-resolved visco-elastic law: it is
+charged per press, not per second); adhesion's spots are Gaussian bumps with their volume
+taken in proportion to the patch's heights; the hand's stop-short gap grows linearly with the
+local height (a linear-spring dough under a fixed force limit).
+
+Example:
+    >>> import numpy as np
+    >>> from pinsa.world import WORLDS
+    >>> rng = np.random.default_rng(0)
+    >>> d = WorldDough.random(WORLDS["creep"].config, DoughParams(), rng)
+    >>> v0 = d.volume_m3()
+    >>> _ = d.press(d.highest_xy_m(), 0.0)
+    >>> abs(d.volume_m3() - v0) < 1e-12
+    True
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numpy.typing import NDArray
+
+from pinsa.dough.hand import HandParams
+from pinsa.dough.heightfield import Dough, PressEffect, relax
+from pinsa.dough.params import DoughParams
+from pinsa.errors import InputError
+from pinsa.world import WorldConfig
+
+Array = NDArray[np.float64]
+
+
+class WorldDough(Dough):
+    """The simulated dough: ``Dough``'s press, then the world's mechanisms (module docstring).
+
+    Attributes:
+        world: the world's options.
+        rng: the generator adhesion's spots are drawn from (None: no adhesion).
+    """
+
+    def __init__(
+        self,
+        h_m: Array,
+        params: DoughParams,
+        hand: HandParams | None,
+        world: WorldConfig,
+        rng: np.random.Generator | None = None,
+    ) -> None:
+        super().__init__(h_m, params, hand)
+        self.world = world
+        self.rng = rng
+
+    @classmethod
+    def random(  # type: ignore[override]
+        cls,
+        world: WorldConfig,
+        params: DoughParams,
+        rng: np.random.Generator,
+        hand: HandParams | None = None,
+        world_rng: np.random.Generator | None = None,
+    ) -> WorldDough:
+        """A fresh dough of this world.
+
+        The ball is drawn from ``rng`` exactly as ``Dough.random`` draws it; the material and
+        adhesion's spots come from ``world_rng`` (None: one spawned from ``rng``, which does
+        not advance it), so the ball's shape is the same in every world.
+        """
+        own = world_rng if world_rng is not None else rng.spawn(1)[0]
+        material = world.draw_material(params, own)
+        shape = Dough.random(material, rng, hand)
+        return cls(shape.h_m, material, hand, world, own)
+
+    def copy(self) -> WorldDough:
+        """An independent copy (sharing the generator: a copy is for looking, not pressing)."""
+        return WorldDough(self.h_m, self.params, self.hand, self.world, self.rng)
+
+    def stop_short_m(self, xy_m: tuple[float, float]) -> float:
+        """How far above the board the hand stops on this dough at ``xy_m``."""
+        w = self.world
+        if w.stop_short_gain == 0.0:
+            return 0.0
+        h = float(self.sample_height_m(*xy_m))
+        return min(w.stop_short_gain * h, w.stop_short_max_m)
+
+    def press(
+        self, xy_m: tuple[float, float] | object, yaw_rad: float, lift_m: float = 0.0
+    ) -> PressEffect:
+        """Press as the model does, the hand stopping short where the world says; then stick.
+
+        Then the dough sticks to the lifting hand and creeps, where the world says so.
+
+        Raises:
+            InputError: as ``Dough.press``; the dough is left unchanged.
+        """
+        x, y = (float(v) for v in np.asarray(xy_m, dtype=float).reshape(2))
+        gap = self.stop_short_m((x, y)) + lift_m
+        before = self.h_m.copy()
+        effect = super().press((x, y), yaw_rad, lift_m=gap)
+        if effect.contact_area_m2 == 0.0:
+            return effect
+        try:
+            if self.world.adhesion_m > 0.0 and self.rng is not None:
+                self._adhere(before, (x, y), yaw_rad, gap)
+            if self.world.creep_slope > 0.0 and self.world.creep_sweeps > 0:
+                self._creep()
+        except InputError:
+            self.h_m[...] = before
+            raise
+        return effect
+
+    def _adhere(
+        self, before: Array, xy_m: tuple[float, float], yaw_rad: float, gap_m: float
+    ) -> None:
+        """Pull a few spots of the contact patch up with the hand; the patch pays the volume."""
+        assert self.rng is not None
+        w = self.world
+        surface = self.hand_surface_m(xy_m, yaw_rad) + gap_m
+        patch = before > surface
+        i, j = np.nonzero(patch)
+        if i.size == 0:
+            return
+        k = self.rng.integers(i.size, size=w.adhesion_spots)
+        sx = self.x_m[j[k]]
+        sy = self.y_m[i[k]]
+        amp = self.rng.uniform(0.3, 1.0, size=w.adhesion_spots) * w.adhesion_m
+        r = math.ceil(3 * w.adhesion_sigma_m / self.cell_m)
+        i0, i1 = max(int(i.min()) - r, 1), min(int(i.max()) + 1 + r, self.h_m.shape[0] - 1)
+        j0, j1 = max(int(j.min()) - r, 1), min(int(j.max()) + 1 + r, self.h_m.shape[1] - 1)
+        X, Y = np.meshgrid(self.x_m[j0:j1], self.y_m[i0:i1])
+        bump = np.zeros(X.shape)
+        for bx, by, a in zip(sx, sy, amp, strict=True):
+            bump += a * np.exp(-((X - bx) ** 2 + (Y - by) ** 2) / (2 * w.adhesion_sigma_m**2))
+        sub = self.h_m[i0:i1, j0:j1]
+        bump *= sub > 0.0  # dough sticks where there is dough
+        pay = patch[i0:i1, j0:j1] * sub
+        total, pool = float(bump.sum()), float(pay.sum())
+        if total <= 0.0 or pool <= 0.0:
+            return
+        scale = min(1.0, 0.5 * pool / total)  # never take more than half the patch
+        bump *= scale
+        sub += bump - pay * (float(bump.sum()) / pool)
+        np.maximum(sub, 0.0, out=sub)
+
+    def _creep(self) -> None:
+        """Relax the whole dough towards ``creep_slope`` (closed borders: volume kept)."""
+        w = self.world
+        rows = np.flatnonzero(self.h_m.any(axis=1))
+        cols = np.flatnonzero(self.h_m.any(axis=0))
+        m = 2 + w.creep_sweeps // 4
+        ny, nx = self.h_m.shape
+        i0, i1 = max(rows[0] - m, 1), min(rows[-1] + 1 + m, ny - 1)
+        j0, j1 = max(cols[0] - m, 1), min(cols[-1] + 1 + m, nx - 1)
+        sub = self.h_m[i0:i1, j0:j1]
+        relax(sub, w.creep_slope * self.cell_m, self.params.relax_rate, w.creep_sweeps)
+        if (i0 == 1 and sub[0].any()) or (i1 == ny - 1 and sub[-1].any()):
+            raise InputError(
+                "the dough crept off the simulation grid; enlarge [dough] grid_extent_m"
+            )
+        if (j0 == 1 and sub[:, 0].any()) or (j1 == nx - 1 and sub[:, -1].any()):
+            raise InputError(
+                "the dough crept off the simulation grid; enlarge [dough] grid_extent_m"
+            )
+
+
+def new_dough(
+    world: WorldConfig,
+    params: DoughParams,
+    rng: np.random.Generator,
+    hand: HandParams | None,
+    world_rng: np.random.Generator | None = None,
+) -> Dough:
+    """A fresh dough of ``world``: a plain ``Dough`` when the world is the model.
+
+    Args:
+        world: the ``[world]`` section.
+        params: the ``[dough]`` section (the model's values, which the world varies).
+        rng: draws the ball (as ``Dough.random``).
+        hand: the ``[hand]`` section.
+        world_rng: draws the world's material and adhesion (None: spawned from ``rng``).
+    """
+    if world.is_model:
+        return Dough.random(params, rng, hand)
+    return WorldDough.random(world, params, rng, hand, world_rng)

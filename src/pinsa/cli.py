@@ -221,6 +221,7 @@ def _cmd_train(args: argparse.Namespace) -> int:
             twin=not args.no_twin,
             threads=args.threads,
             progress=not args.quiet,
+            dough_model=args.dough_model,
         )
     )
     _say(result.summary())
@@ -620,6 +621,11 @@ def build_parser() -> argparse.ArgumentParser:
         "--seed", type=_seed, default=0, help="seed of the split and the initial weights"
     )
     p.add_argument("--threads", type=_positive_int, default=1, help="torch CPU threads")
+    p.add_argument(
+        "--dough-model",
+        default=None,
+        help="fitted physical model (.toml from 'pinsa fit') for the heat map's twin",
+    )
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=_cmd_train)
 

@@ -94,3 +94,19 @@ def test_cli_trains_either_model(tmp_path, model_dataset, capsys):
         p = Predictor.load(out)
         assert p.spec.model == model and p.spec.twin == (not extra)
         assert f"({model};" in capsys.readouterr().out
+
+
+def test_a_fitted_dough_model_becomes_the_heat_maps_twin(tmp_path, model_dataset):
+    import dataclasses
+
+    from pinsa.dough.model import PhysicalModel
+    from pinsa.learning.model_file import physical_model_toml
+    from pinsa.learning.predictor import Predictor
+
+    fitted = PhysicalModel(dataclasses.replace(PhysicalModel().dough, spring_back=0.31))
+    toml = tmp_path / "dough_model.toml"
+    toml.write_text(physical_model_toml(fitted))
+    job = TrainJob(model_dataset, tmp_path / "m.pt", epochs=2, seed=1, dough_model=toml)
+    run_train(job)
+    twin = Predictor.load(tmp_path / "m.pt").twin_params
+    assert twin is not None and twin.spring_back == 0.31

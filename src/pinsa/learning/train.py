@@ -89,6 +89,8 @@ class TrainJob:
         compare_plain: also train the plain network on the same split and report its error.
         threads: torch CPU threads during training.
         progress: a progress bar over epochs on stderr.
+        dough_model: a fitted physical model (``pinsa fit``'s ``.toml``) for the heat map's
+            twin; None: the ``[dough]`` and ``[hand]`` the dataset was collected with.
     """
 
     dataset_path: str | Path
@@ -111,6 +113,7 @@ class TrainJob:
     compare_plain: bool = True
     threads: int = 1
     progress: bool = False
+    dough_model: str | Path | None = None
 
 
 @dataclass(frozen=True, eq=False)
@@ -170,7 +173,12 @@ def twin_model_of(dataset: PressDataset) -> tuple[DoughParams, HandParams]:
     )
 
 
-def prepare(dataset: PressDataset, spec: FeatureSpec, progress: bool = False) -> PreparedData:
+def prepare(
+    dataset: PressDataset,
+    spec: FeatureSpec,
+    progress: bool = False,
+    twin_model: tuple[DoughParams, HandParams] | None = None,
+) -> PreparedData:
     """Measure every scan once and build the network's inputs and targets.
 
     Args:
@@ -179,6 +187,7 @@ def prepare(dataset: PressDataset, spec: FeatureSpec, progress: bool = False) ->
             with the dataset's own dough model as the twin).
         progress: a progress bar over the presses on stderr (the slow part before training:
             ~17 ms a press).
+        twin_model: the twin's dough and hand (None: the dataset's own).
 
     Returns:
         The prepared arrays (presses whose scans cannot be measured are dropped and counted).
@@ -194,7 +203,9 @@ def prepare(dataset: PressDataset, spec: FeatureSpec, progress: bool = False) ->
         return states[i]
 
     heat = spec.model == "heatmap"
-    twin_params, twin_hand = twin_model_of(dataset) if heat and spec.twin else (None, None)
+    twin_params, twin_hand = (
+        (twin_model or twin_model_of(dataset)) if heat and spec.twin else (None, None)
+    )
     rows: list[int] = []
     X, Y, tgt, cen, yaw, hb = [], [], [], [], [], []
     inputs, twin_xy = [], []
@@ -365,7 +376,13 @@ def run_train(job: TrainJob) -> TrainResult:
     # before any work: the model, its JSON and its loss curve go beside --out (>= 64 KiB)
     check_output_path(model_path, example="model.pt", needs_bytes=64 * 1024)
     dataset = load_dataset(job.dataset_path)
-    data = prepare(dataset, spec, progress=job.progress)
+    fitted = None
+    if job.dough_model is not None:
+        from pinsa.learning.model_file import load_physical_model
+
+        m = load_physical_model(job.dough_model)
+        fitted = (m.dough, m.hand)
+    data = prepare(dataset, spec, progress=job.progress, twin_model=fitted)
     if len(data.X) < 10:
         raise InputError(
             f"{job.dataset_path}: {len(data.X)} usable presses; training needs at least 10"
@@ -384,7 +401,7 @@ def run_train(job: TrainJob) -> TrainResult:
     use_prior = spec.model == "mlp" and spec.prior == "excluding"
     P = _encode_all(spec, excl_xy, data) if use_prior else np.zeros_like(data.Y)
     twin = spec.model == "heatmap" and spec.twin
-    twin_params, twin_hand = twin_model_of(dataset) if twin else (None, None)
+    twin_params, twin_hand = (fitted or twin_model_of(dataset)) if twin else (None, None)
     t_prepared = time.perf_counter()
 
     threads = torch.get_num_threads()
@@ -438,7 +455,9 @@ def run_train(job: TrainJob) -> TrainResult:
         "max_epochs": epochs,
         "best_epoch": best_epoch,
         "settings": {
-            k: v for k, v in asdict(job).items() if k not in ("dataset_path", "model_path")
+            k: (str(v) if isinstance(v, Path) else v)
+            for k, v in asdict(job).items()
+            if k not in ("dataset_path", "model_path")
         },
         "features": asdict(spec),
         "prepare_time_s": t_prepared - t_start,

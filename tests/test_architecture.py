@@ -107,6 +107,12 @@ def test_no_import_cycle_between_modules():
         ("pinsa.dough", "pinsa.perception"),
         ("pinsa.dough", "pinsa.strategies"),
         ("pinsa.dough", "pinsa.learning"),
+        # the model layer sits under the station file: config composes its types, not reverse
+        ("pinsa.dough", "pinsa.config"),
+        # the [world] section is plain data the simulator and the model backend both read
+        ("pinsa.world", "pinsa.sim"),
+        ("pinsa.world", "pinsa.perception"),
+        ("pinsa.world", "pinsa.learning"),
         ("pinsa.config", "pinsa.sim"),
         ("pinsa.config", "pinsa.perception"),
         ("pinsa.station.layout", "pinsa.perception"),

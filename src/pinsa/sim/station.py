@@ -30,6 +30,7 @@ from pinsa.config import FaultConfig, StationConfig
 from pinsa.dough import Dough, DoughParams, hand_profile
 from pinsa.dough.world import new_dough
 from pinsa.sim.camera import SimCamera
+from pinsa.sim.fastcam import FastSimCamera
 from pinsa.sim.faults import FaultInjector, widen_for_faults
 from pinsa.sim.robot import PROFILES, SimRobot, timing_profile
 from pinsa.sim.scene import SimScene
@@ -130,7 +131,8 @@ def build_sim_station(
     scene = SimScene(cfg, hand_profile(cfg.hand), dough, cfg.robot.joint_limits_deg)
     clock = SimClock(processing_s=profile.scan_latency_s)
     injector = FaultInjector(faults, fault_rng, clock) if inject_faults else None
-    camera = SimCamera(scene, cfg.camera, cfg.noise, clock, camera_rng, injector)
+    camera_cls = FastSimCamera if cfg.camera.renderer == "fast" else SimCamera
+    camera = camera_cls(scene, cfg.camera, cfg.noise, clock, camera_rng, injector)
     robot = SimRobot(scene, cfg.robot, profile, safety_envelope(cfg), clock, dough, injector)
     return SimStation(camera, robot, clock, dough, scene, timing, injector)
 

@@ -39,6 +39,9 @@ F64 = NDArray[np.float64]
 #: The camera backends a station file may name (``pinsa.station.factory`` opens them): the
 #: simulated camera, an Azure Kinect DK through pyk4a, and a recording made by ``pinsa record``.
 CAMERA_BACKENDS = ("sim", "kinect", "replay")
+#: How the simulated camera renders (``[camera] renderer``): every frame with MuJoCo, or the
+#: static scene once and the dough in numpy per frame (``pinsa.sim.fastcam``).
+CAMERA_RENDERERS = ("mujoco", "fast")
 #: The largest depth image of the Azure Kinect (WFOV unbinned, 1024 x 1024): a ``[camera]``
 #: larger than it is no Kinect's, and the simulated camera renders (and allocates) every pixel.
 MAX_IMAGE_PX = 1024
@@ -174,6 +177,7 @@ class CameraConfig:
         backend: which camera the station opens (``CAMERA_BACKENDS``).
         replay_path: for ``backend = "replay"``: a recording written by ``pinsa record``.
         kinect: the Azure Kinect's settings (``[camera.kinect]``).
+        renderer: how the simulated camera renders (``CAMERA_RENDERERS``).
     """
 
     width: int = 640
@@ -188,6 +192,7 @@ class CameraConfig:
     backend: str = "sim"
     replay_path: str = ""
     kinect: KinectConfig = KinectConfig()
+    renderer: str = "mujoco"
 
     def validate(self) -> None:
         """Check the image size, intrinsics and frame rate are a depth camera's; a replay's file."""
@@ -216,6 +221,10 @@ class CameraConfig:
             raise ValueError(
                 f"backend {self.backend!r} is not a camera backend; known: "
                 f"{', '.join(CAMERA_BACKENDS)}"
+            )
+        if self.renderer not in CAMERA_RENDERERS:
+            raise ValueError(
+                f"renderer {self.renderer!r} is not one of {', '.join(CAMERA_RENDERERS)}"
             )
         if self.backend == "replay" and not self.replay_path:
             raise ValueError(

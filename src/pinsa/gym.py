@@ -1,0 +1,725 @@
+"""Gymnasium environments: one press per ``step``, on the simulated station or on the dough model.
+
+Two environments, registered when this module is imported (Gymnasium is the optional ``gym``
+extra; ``import pinsa`` never needs it):
+
+- ``pinsa/DoughFlatten-v0`` (``DoughFlattenEnv``): the simulated station of ``open_station``,
+  stepped through the loop's own pieces (``pinsa.loop``): Home, marker calibration, capture,
+  segmentation, measurement, the press, its fault responses and the end rules, exactly as
+  ``run_episode`` runs them with a one-press plan per scan. ~0.3-0.7 s a step (a render and a
+  segmentation per scan).
+- ``pinsa/DoughFlattenModel-v0`` (``DoughFlattenModelEnv``): the dough model alone (no camera,
+  no arm), as ``press_dough_on_model`` presses it; the observation comes from the true height
+  field. A few hundred steps a second (one ``Dough.press``, ~2 ms, is most of a step).
+
+::
+
+    reset(seed) --> open_station / new_dough (same seed: same dough as ``pinsa run --seed``)
+                    calibrate (station), first scan --> obs, info
+    step(action) --> (x, y, yaw) = PressMapping.to_press(action) --> one press
+                     Home + scan (station) / true field (model) --> obs, reward = -dt, info
+                     Task end rules: flat -> terminated; max_presses, stalled -> truncated
+
+Spaces (both environments): the observation is a ``Dict`` of ``height_map_m`` (``map_cells`` x
+``map_cells`` float32 heights in metres over the board workspace, row = board y, column = board
+x, 0 where there is no dough; ``pinsa.perception.heightmap`` cells) and ``height_m`` (H, shape
+(1,)); the action is a ``Box([-1, 1]^3)``: x and y across ``[board] workspace_m``, yaw over
+``[-pi, pi]`` (``PressMapping``). The reward is minus the simulated time the press and the
+scan after it take: the station's clock (``DoughFlattenEnv``), or the ``paper`` timing profile's
+per-press and per-scan times (``pinsa.sim.robot.table1_fit``: 3.51 s and 4.39 s) on the model.
+
+``info`` (every step and reset): ``presses`` (N_a), ``scans``, ``time_s`` (T so far),
+``outcome`` and ``reason`` (``""`` until the episode ends; then one of ``pinsa.loop.OUTCOMES``),
+``height_m`` (H), ``highest_xy_m`` and ``yaw_rad`` (the measured state's robust highest point and
+spine yaw, which the height map alone cannot reproduce: ``GreedyPolicy`` reads them), and
+``seed`` (the episode's dough seed).
+
+Example:
+    >>> import gymnasium
+    >>> import pinsa.gym
+    >>> env = gymnasium.make("pinsa/DoughFlattenModel-v0")
+    >>> obs, info = env.reset(seed=0)
+    >>> obs["height_map_m"].shape, info["presses"]
+    ((64, 64), 0)
+    >>> policy = pinsa.gym.GreedyPolicy(env.unwrapped.mapping)
+    >>> obs, reward, terminated, truncated, info = env.step(policy(obs, info))
+    >>> round(float(reward), 2), info["presses"]
+    (-7.9, 1)
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from dataclasses import dataclass, replace
+from pathlib import Path
+from typing import Any, SupportsFloat
+
+import gymnasium
+import numpy as np
+from gymnasium import spaces
+from numpy.typing import ArrayLike, NDArray
+from scipy import sparse
+
+from pinsa.config import StationConfig, load_station, with_options
+from pinsa.dough import Dough
+from pinsa.dough.world import new_dough
+from pinsa.errors import ConfigError, HardwareError, InputError, PerceptionError
+from pinsa.loop import OUTCOMES, Episode, ScanRecord, _Run, _with_injected
+from pinsa.perception.heightmap import height_map
+from pinsa.perception.pipeline import CameraPerception
+from pinsa.perception.segment import ROI_EDGE_MARGIN_M, ROI_EDGE_POINTS
+from pinsa.station.base import Station
+from pinsa.station.factory import open_station
+from pinsa.strategies.base import Strategy, StrategyContext, clip_to_workspace
+from pinsa.task import Task
+from pinsa.types import DoughState, PressPoint
+
+F32 = NDArray[np.float32]
+F64 = NDArray[np.float64]
+Obs = dict[str, F32]
+
+STATION_ENV_ID = "pinsa/DoughFlatten-v0"
+MODEL_ENV_ID = "pinsa/DoughFlattenModel-v0"
+#: Outcomes that cut an episode short of a terminal state (``truncated``); the others terminate.
+TRUNCATING = frozenset({"max_presses", "stalled"})
+#: The ``paper`` profile's time per press and per scan on the model (``table1_fit``, s).
+PAPER_PRESS_S = 3.51
+PAPER_SCAN_S = 4.39
+#: Pixels per height-map cell in ``render()``.
+RENDER_SCALE = 4
+
+
+@dataclass(frozen=True)
+class PressMapping:
+    """Actions in ``[-1, 1]^3`` to presses on the board, and the height map's cells.
+
+    x and y span the workspace linearly (-1: its min side, +1: its max side); yaw is ``pi``
+    times the third component. The height map is square, ``n_cells`` per side, centred on the
+    workspace and as wide as its longer side.
+
+    Attributes:
+        workspace_m: ``[board] workspace_m`` (xmin, xmax, ymin, ymax).
+        n_cells: height-map cells per side.
+    """
+
+    workspace_m: tuple[float, float, float, float]
+    n_cells: int = 64
+
+    @property
+    def centre_xy_m(self) -> tuple[float, float]:
+        """The board xy of the height map's centre (the workspace's)."""
+        x0, x1, y0, y1 = self.workspace_m
+        return (x0 + x1) / 2.0, (y0 + y1) / 2.0
+
+    @property
+    def cell_m(self) -> float:
+        """The height map's cell size."""
+        x0, x1, y0, y1 = self.workspace_m
+        return max(x1 - x0, y1 - y0) / self.n_cells
+
+    def to_press(self, action: ArrayLike) -> PressPoint:
+        """The press an action asks for (components outside [-1, 1] are clipped)."""
+        a = np.clip(np.asarray(action, dtype=np.float64).reshape(3), -1.0, 1.0)
+        x0, x1, y0, y1 = self.workspace_m
+        x = x0 + (a[0] + 1.0) / 2.0 * (x1 - x0)
+        y = y0 + (a[1] + 1.0) / 2.0 * (y1 - y0)
+        return PressPoint((float(x), float(y)), float(a[2] * math.pi), "action")
+
+    def to_action(self, xy_m: ArrayLike, yaw_rad: ArrayLike) -> F32:
+        """The action of a press (vectorised: ``xy_m`` (..., 2) and ``yaw_rad`` (...)).
+
+        A point outside the workspace is clipped onto it, as ``Strategy.safe_plan`` clips.
+        """
+        xy = np.asarray(xy_m, dtype=np.float64)
+        yaw = np.asarray(yaw_rad, dtype=np.float64)
+        x0, x1, y0, y1 = self.workspace_m
+        ax = 2.0 * (xy[..., 0] - x0) / (x1 - x0) - 1.0
+        ay = 2.0 * (xy[..., 1] - y0) / (y1 - y0) - 1.0
+        a = np.stack([ax, ay, yaw / math.pi], axis=-1)
+        return np.clip(a, -1.0, 1.0).astype(np.float32)
+
+
+class GreedyPolicy:
+    """Greedy (paper Alg. 2) as a policy: press ``info``'s highest point, fingers along the spine.
+
+    It reads ``info["highest_xy_m"]`` and ``info["yaw_rad"]`` (the measured ``DoughState``'s
+    robust highest point and ``yaw_rad``; on the model env, the true field's), not the
+    observation: the binned height map cannot reproduce the measurement's second-highest-per-cell
+    peak nor its footprint spine. Batched infos (a vector env) give batched actions.
+
+    Example:
+        >>> policy = GreedyPolicy(PressMapping((-0.19, 0.19, -0.19, 0.19)))
+        >>> policy({}, {"highest_xy_m": (0.0, 0.095), "yaw_rad": math.pi / 2}).tolist()
+        [0.0, 0.5, 0.5]
+    """
+
+    def __init__(self, mapping: PressMapping) -> None:
+        self.mapping = mapping
+
+    def __call__(self, observation: Any, info: dict[str, Any]) -> F32:
+        """The action pressing the highest point."""
+        return self.mapping.to_action(info["highest_xy_m"], info["yaw_rad"])
+
+
+def station_config(
+    station_path: str | Path | None = None,
+    world: str | None = None,
+    config: StationConfig | None = None,
+    max_presses: int | None = None,
+) -> StationConfig:
+    """The station the environments run: a file (or ``config``), a world, a press budget.
+
+    Raises:
+        ConfigError: a bad station file.
+        InputError: an unknown world, or a press budget below 1.
+    """
+    cfg = config if config is not None else load_station(station_path)
+    cfg = with_options(cfg, world)
+    if max_presses is not None:
+        if max_presses < 1:
+            raise InputError(f"max_presses must be >= 1, got {max_presses}")
+        cfg = cfg.replace(task=replace(cfg.task, max_presses=max_presses))
+    return cfg
+
+
+class _DoughEnv(gymnasium.Env[Obs, F32]):
+    """What both environments share: spaces, seeding, the info dict and ``render``."""
+
+    # Gymnasium reads it off the class (``make`` checks ``render_mode`` before building one)
+    metadata = {"render_modes": ["rgb_array"], "render_fps": 4}  # noqa: RUF012
+
+    def __init__(self, config: StationConfig, map_cells: int, render_mode: str | None) -> None:
+        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
+            raise InputError(f"render_mode {render_mode!r}: known: rgb_array")
+        if isinstance(map_cells, bool) or not isinstance(map_cells, int) or map_cells < 2:
+            raise InputError(f"map_cells must be an integer >= 2, got {map_cells!r}")
+        self.config = config
+        self.render_mode = render_mode
+        self.mapping = PressMapping(config.board.workspace_m, map_cells)
+        self.task = Task(config.task)
+        top = np.float32(config.perception.roi_m[5])
+        self._top = top
+        self.observation_space = spaces.Dict(
+            {
+                "height_map_m": spaces.Box(0.0, top, (map_cells, map_cells), np.float32),
+                "height_m": spaces.Box(0.0, top, (1,), np.float32),
+            }
+        )
+        self.action_space = spaces.Box(-1.0, 1.0, (3,), np.float32)
+        self._map: F32 = np.zeros((map_cells, map_cells), np.float32)
+        self._height_m = 0.0
+        self._highest_xy_m: tuple[float, float] = (0.0, 0.0)
+        self._yaw_rad = 0.0
+        self._last_press: PressPoint | None = None
+        self.outcome = ""
+        self.reason = ""
+        self.episode_seed = 0
+
+    def _seed(self, seed: int | None) -> int:
+        """The episode's dough seed: ``seed``, or the next draw of the env's generator."""
+        super().reset(seed=seed)
+        if seed is not None:
+            return int(seed)
+        return int(self.np_random.integers(2**32))
+
+    def _obs(self) -> Obs:
+        return {
+            "height_map_m": np.clip(self._map, 0.0, self._top),
+            "height_m": np.clip(np.array([self._height_m], np.float32), 0.0, self._top),
+        }
+
+    def _info(self, presses: int, scans: int, time_s: float) -> dict[str, Any]:
+        # Gymnasium's API carries info as a dict; its keys are the ones in the module docstring
+        return {
+            "presses": presses,
+            "scans": scans,
+            "time_s": time_s,
+            "outcome": self.outcome,
+            "reason": self.reason,
+            "height_m": self._height_m,
+            "highest_xy_m": np.array(self._highest_xy_m, dtype=np.float64),
+            "yaw_rad": self._yaw_rad,
+            "seed": self.episode_seed,
+        }
+
+    def _ends(self) -> tuple[bool, bool]:
+        """(terminated, truncated) for the current outcome."""
+        if not self.outcome:
+            return False, False
+        truncated = self.outcome in TRUNCATING
+        return not truncated, truncated
+
+    def render(self) -> NDArray[np.uint8] | None:
+        """The height map as an RGB image (viridis up to the tallest new dough; last press white).
+
+        Returns:
+            (``map_cells * 4``, ``map_cells * 4``, 3) uint8, row 0 at the board's -y (as the
+            map; flip it for a picture with y up), or None without ``render_mode``.
+        """
+        if self.render_mode is None:
+            return None
+        from matplotlib import colormaps
+
+        lut = (colormaps["viridis"](np.linspace(0.0, 1.0, 256))[:, :3] * 255).astype(np.uint8)
+        level = np.clip(self._map / self.config.dough.peak_m[1], 0.0, 1.0)
+        rgb = lut[(level * 255).astype(np.intp)]
+        rgb[self._map <= 0.0] = 40  # bare board: dark grey
+        if self._last_press is not None:
+            m = self.mapping
+            x, y = self._last_press.xy_m
+            j = int((x - m.centre_xy_m[0]) / m.cell_m + m.n_cells / 2)
+            i = int((y - m.centre_xy_m[1]) / m.cell_m + m.n_cells / 2)
+            if 0 <= i < m.n_cells and 0 <= j < m.n_cells:
+                rgb[i, j] = 255
+        image: NDArray[np.uint8] = np.repeat(
+            np.repeat(rgb, RENDER_SCALE, axis=0), RENDER_SCALE, axis=1
+        )
+        return image
+
+
+class _ActionStrategy(Strategy):
+    """The strategy's place in the loop's run: the env's actions plan, so ``plan`` is never used."""
+
+    name = "gym"
+
+    def plan(self, state: DoughState, rng: np.random.Generator) -> list[PressPoint]:
+        """Never called: each press comes from ``step``'s action."""
+        raise AssertionError("pinsa bug: the gym env plans through its actions")
+
+
+class DoughFlattenEnv(_DoughEnv):
+    """The simulated station as an environment, one press per ``step`` (module docstring).
+
+    Each ``step`` is one turn of ``run_episode``'s loop with the action as a one-press plan:
+    the press (a refused target or a failed press handled as the loop does), Home, the next
+    scan, the end rules. The loop's episode is kept in ``episode`` once the episode ends (the
+    same ``Episode`` as ``run_episode`` returns, strategy name ``gym``). With the ``paper``
+    profile the clock is the loop's to the bit; with ``measured`` the processing charged per
+    scan is the perception's alone (the policy's thinking is not the station's).
+
+    The station is closed when an episode ends, on the next ``reset`` and on ``close``. An
+    episode that ends before its first press (the calibration fails) returns its outcome from
+    the first ``step``, which then presses nothing.
+
+    Args:
+        station_path: a station TOML file (None: the shipped station).
+        world: a named simulated world (``pinsa worlds``; None: the station file's).
+        timing: ``paper`` or ``measured`` (``pinsa.sim.robot``).
+        config: a station config instead of ``station_path``.
+        max_presses: overrides ``[task] max_presses``.
+        map_cells: height-map cells per side.
+        render_mode: None or ``"rgb_array"``.
+
+    Raises:
+        ConfigError: not a simulated station (``[camera] backend = "sim"``), a bad station
+            file, or an unknown timing profile.
+        InputError: an unknown world or a bad option.
+    """
+
+    def __init__(
+        self,
+        station_path: str | Path | None = None,
+        world: str | None = None,
+        timing: str = "paper",
+        *,
+        config: StationConfig | None = None,
+        max_presses: int | None = None,
+        map_cells: int = 64,
+        render_mode: str | None = None,
+    ) -> None:
+        cfg = station_config(station_path, world, config, max_presses)
+        if cfg.camera.backend != "sim":
+            raise ConfigError(
+                f"{STATION_ENV_ID} runs the simulated station; [camera] backend is "
+                f"{cfg.camera.backend!r}, not 'sim'"
+            )
+        from pinsa.sim.robot import timing_profile
+
+        timing_profile(cfg.robot, timing)  # an unknown profile fails here, not at reset
+        super().__init__(cfg, map_cells, render_mode)
+        self.timing = timing
+        self.episode: Episode | None = None
+        self._station: Station | None = None
+        self._run: _Run | None = None
+        self._measured_after = 0
+
+    def reset(
+        self, *, seed: int | None = None, options: dict[str, Any] | None = None
+    ) -> tuple[Obs, dict[str, Any]]:
+        """Open the station for the seed's dough, go Home, calibrate, take the first scan."""
+        self.episode_seed = self._seed(seed)
+        self._close_station()
+        self.outcome = self.reason = ""
+        self.episode = None
+        self._last_press = None
+        self._map[...] = 0.0
+        self._height_m, self._highest_xy_m, self._yaw_rad = 0.0, (0.0, 0.0), 0.0
+        cfg = self.config
+        rng = np.random.default_rng(self.episode_seed)
+        station = open_station(cfg, rng, timing=self.timing)
+        station.__enter__()
+        self._station = station
+        context = StrategyContext(cfg.board.workspace_m, cfg.task.height_threshold_m)
+        run = _Run(station, _ActionStrategy(context), cfg, rng, None, CameraPerception(cfg))
+        self._run = run
+        self._guarded(self._begin)
+        return self._obs(), self._station_info()
+
+    def step(self, action: F32) -> tuple[Obs, SupportsFloat, bool, bool, dict[str, Any]]:
+        """Press where the action says, go Home and scan: the loop's turn with one press."""
+        if self._run is None:
+            raise InputError("step before reset")
+        t0 = self._run.station.clock.now_s()
+        if not self.outcome:
+            point = clip_to_workspace(self.mapping.to_press(action), self.mapping.workspace_m)
+            self._last_press = point
+            self._guarded(lambda: self._press(point))
+        reward = -(self._run.station.clock.now_s() - t0)
+        terminated, truncated = self._ends()
+        return self._obs(), reward, terminated, truncated, self._station_info()
+
+    def close(self) -> None:
+        """Close the station (the arm left at Home)."""
+        self._close_station()
+        super().close()
+
+    # --- the loop's pieces, in run_episode's order ------------------------------------------
+
+    def _guarded(self, part: Callable[[], None]) -> None:
+        """Run a part of the loop with ``run_episode``'s handling of what it raises."""
+        run = self._run
+        assert run is not None
+        try:
+            part()
+        except HardwareError as exc:
+            run.log("hardware_failed", str(exc))
+            self._end("aborted", f"hardware: {exc}")
+        except KeyboardInterrupt:
+            raise  # never start a motion on the way out (``run_episode``)
+        except BaseException:
+            run.ensure_home()
+            self._close_station()
+            raise
+
+    def _begin(self) -> None:
+        """``_Run.execute`` up to the loop: Home, calibration, the board frame, the first scan."""
+        run = self._run
+        assert run is not None
+        clock = run.station.clock
+        home_s = run.go_home()
+        t_cal = clock.now_s()
+        try:
+            run.calibration = run.calibrate()
+        except PerceptionError as exc:
+            run.calibration_s = clock.now_s() - t_cal
+            run.log("calibration_failed", str(exc))
+            self._end("perception_failed", f"calibration: {exc}")
+            return
+        run.calibration_s = clock.now_s() - t_cal
+        from pinsa.geometry import invert
+
+        cal = run.calibration
+        run.station.robot.set_board_frame(cal.T_world_camera @ invert(cal.T_board_camera))
+        self._look(home_s)
+
+    def _look(self, home_s: float) -> None:
+        """The loop's scan: Home first if needed, capture and measure, the end rules, the charge."""
+        run = self._run
+        assert run is not None
+        if not run.station.robot.at_home:
+            run.log("not_home", "the arm is not at Home before a scan: moving it there")
+            home_s += run.go_home()
+        try:
+            record, perception_s = run.scan(home_s)
+        except PerceptionError as exc:
+            run.log("perception_failed", str(exc))
+            self._end("perception_failed", str(exc))
+            return
+        self._measured_after = run.attempts
+        ended = run.ended(record)
+        charged = run.station.clock.charge_processing(perception_s)
+        record = replace(record, processing_s=charged)
+        run.scans.append(record)
+        self._observe(record)
+        if ended is not None:
+            self._end(*ended)
+
+    def _press(self, point: PressPoint) -> None:
+        """The loop's presses for a one-point plan, then Home and the next scan."""
+        run = self._run
+        assert run is not None
+        task = self.config.task
+        moves = run.station.robot.moves
+        presses, failure = run.press_all([point], self._measured_after)
+        run.scans[-1] = replace(run.scans[-1], presses=presses)
+        if not moves and presses:
+            self._end(
+                "dry_run",
+                f"dry run: {len(presses)} of 1 planned presses passed the safety envelope; "
+                "nothing moved" + (f" ({failure})" if failure else ""),
+            )
+            return
+        if failure is None:
+            self._look(run.go_home())
+            return
+        if not presses:
+            self._end("aborted", failure)
+            return
+        run.press_failures += 1
+        home_s = run.go_home()
+        run.log("press_recovered", f"arm moved Home after the failed press ({home_s:.1f} s)")
+        if run.press_failures >= task.max_press_failures:
+            self._end(
+                "aborted",
+                f"press failed ({run.press_failures} of {task.max_press_failures} allowed): "
+                f"{failure.removeprefix('press failed: ')}",
+            )
+            return
+        run.log(
+            "press_retry",
+            f"failure {run.press_failures} of {task.max_press_failures} allowed: the state "
+            "before it is stale, scanning afresh",
+        )
+        self._look(home_s)
+
+    def _observe(self, record: ScanRecord) -> None:
+        state = record.state
+        m = self.mapping
+        self._map = height_map(state.cloud.points_m, m.centre_xy_m, m.n_cells, m.cell_m).astype(
+            np.float32
+        )
+        self._height_m = state.height_m
+        self._highest_xy_m = state.highest_xy_m
+        self._yaw_rad = state.yaw_rad
+
+    def _end(self, outcome: str, reason: str) -> None:
+        """End the episode as ``run_episode`` does: Home, the ``Episode``; then shut the station."""
+        run = self._run
+        assert run is not None and outcome in OUTCOMES
+        self.outcome, self.reason = outcome, reason
+        run.ensure_home()
+        station = run.station
+        self.episode = Episode(
+            strategy=run.strategy.name,
+            outcome=outcome,
+            reason=reason,
+            scans=tuple(run.scans),
+            calibration=run.calibration,
+            duration_s=station.clock.now_s() - run.t0_s,
+            events=_with_injected(run.events, station),
+            calibration_s=run.calibration_s,
+            calibration_source=run.calibration_source,
+        )
+        self._close_station()
+
+    def _close_station(self) -> None:
+        if self._station is not None:
+            station, self._station = self._station, None
+            station.__exit__(None, None, None)
+
+    def _station_info(self) -> dict[str, Any]:
+        run = self._run
+        assert run is not None
+        return self._info(run.n_presses, len(run.scans), run.station.clock.now_s() - run.t0_s)
+
+
+class DoughFlattenModelEnv(_DoughEnv):
+    """The dough model alone as an environment: no camera, the true field observed.
+
+    ``reset(seed=s)`` draws the dough ``pinsa run --seed s`` presses (the station's generator
+    spawns, then ``new_dough``); ``[faults]`` are left out (a ``dough_pushed`` fault widens the
+    station's grid, so its doughs differ). Each ``step`` presses the model at the action's
+    point and yaw, then "scans": H is the true field's highest cell, the height map the mean of
+    the dough cells (taller than ``[perception] above_plane_m``) in each map cell, and
+    ``highest_xy_m`` / ``yaw_rad`` the highest cell and the footprint's principal axis (the
+    convention of ``DoughState.yaw_rad``). The end rules are ``pinsa.task.Task``'s, plus the
+    loop's ``aborted`` for a dough at the ROI's side or a press the grid cannot hold (that press
+    counts in N_a, as a failed press does in the loop).
+
+    Args:
+        station_path: a station TOML file (None: the shipped station).
+        world: a named simulated world (``pinsa worlds``; None: the station file's).
+        timing: ``paper`` (the only profile with fixed per-press and per-scan times).
+        config: a station config instead of ``station_path``.
+        max_presses: overrides ``[task] max_presses``.
+        map_cells: height-map cells per side.
+        render_mode: None or ``"rgb_array"``.
+        press_s: the time charged per press (default: the paper profile's 3.51 s).
+        scan_s: the time charged per scan (default: the paper profile's 4.39 s).
+
+    Raises:
+        ConfigError: an unknown timing profile or a bad station file.
+        InputError: an unknown world or a bad option.
+    """
+
+    def __init__(
+        self,
+        station_path: str | Path | None = None,
+        world: str | None = None,
+        timing: str = "paper",
+        *,
+        config: StationConfig | None = None,
+        max_presses: int | None = None,
+        map_cells: int = 64,
+        render_mode: str | None = None,
+        press_s: float = PAPER_PRESS_S,
+        scan_s: float = PAPER_SCAN_S,
+    ) -> None:
+        if timing != "paper":
+            raise ConfigError(
+                f"timing profile {timing!r}: the model env charges fixed times per press and "
+                "scan, which only the 'paper' profile has (pass press_s and scan_s to change them)"
+            )
+        if not (math.isfinite(press_s) and math.isfinite(scan_s) and press_s >= 0 and scan_s >= 0):
+            raise InputError(f"press_s and scan_s must be finite and >= 0, got {press_s}, {scan_s}")
+        super().__init__(
+            station_config(station_path, world, config, max_presses), map_cells, render_mode
+        )
+        self.timing = timing
+        self.press_s, self.scan_s = float(press_s), float(scan_s)
+        self.dough: Dough | None = None
+        self._heights: list[float] = []
+        self._presses = 0
+        self._time_s = 0.0
+        self._binning, self._edge = self._grids()
+
+    def _grids(self) -> tuple[sparse.csr_matrix, NDArray[np.bool_] | None]:
+        """The model's cells summed into map cells, and its cells near the ROI's sides."""
+        p = self.config.dough
+        ny, nx = p.grid_shape()
+        x0, _, y0, _ = p.grid_extent_m
+        x = x0 + (np.arange(nx) + 0.5) * p.cell_m
+        y = y0 + (np.arange(ny) + 0.5) * p.cell_m
+        m = self.mapping
+        half = m.n_cells * m.cell_m / 2.0
+        col = np.floor((x - (m.centre_xy_m[0] - half)) / m.cell_m).astype(np.intp)
+        row = np.floor((y - (m.centre_xy_m[1] - half)) / m.cell_m).astype(np.intp)
+        rows, cols = np.meshgrid(row, col, indexing="ij")
+        inside = ((rows >= 0) & (rows < m.n_cells) & (cols >= 0) & (cols < m.n_cells)).ravel()
+        fine = np.flatnonzero(inside)
+        coarse = (rows * m.n_cells + cols).ravel()[inside]
+        binning = sparse.csr_matrix(
+            (np.ones(fine.size), (coarse, fine)), shape=(m.n_cells**2, ny * nx)
+        )
+        rx0, rx1, ry0, ry1 = self.config.perception.roi_m[:4]
+        e = ROI_EDGE_MARGIN_M
+        gx, gy = np.meshgrid(x, y)
+        near = (gx <= rx0 + e) | (gx >= rx1 - e) | (gy <= ry0 + e) | (gy >= ry1 - e)
+        self._cell_x_m, self._cell_y_m = x, y
+        return binning, (near if near.any() else None)
+
+    def reset(
+        self, *, seed: int | None = None, options: dict[str, Any] | None = None
+    ) -> tuple[Obs, dict[str, Any]]:
+        """Draw the seed's dough and take the first (true) scan."""
+        self.episode_seed = self._seed(seed)
+        cfg = self.config
+        rng = np.random.default_rng(self.episode_seed)
+        # the station's spawns, in its order (camera, faults, world): the same dough
+        rng.spawn(1)
+        rng.spawn(1)
+        world_rng = rng.spawn(1)[0]
+        self.dough = new_dough(cfg.world, cfg.dough, rng, cfg.hand, world_rng)
+        self.outcome = self.reason = ""
+        self._last_press = None
+        self._heights = []
+        self._presses = 0
+        self._time_s = 0.0
+        self._scan()
+        return self._obs(), self._model_info()
+
+    def step(self, action: F32) -> tuple[Obs, SupportsFloat, bool, bool, dict[str, Any]]:
+        """Press the model where the action says, then scan the true field."""
+        dough = self.dough
+        if dough is None:
+            raise InputError("step before reset")
+        reward = 0.0
+        if not self.outcome:
+            point = clip_to_workspace(self.mapping.to_press(action), self.mapping.workspace_m)
+            self._last_press = point
+            self._presses += 1
+            self._time_s += self.press_s
+            reward -= self.press_s
+            try:
+                dough.press(point.xy_m, point.yaw_rad)
+            except InputError as exc:
+                self.outcome, self.reason = "aborted", f"press failed: {exc}"
+            else:
+                self._scan()
+                reward -= self.scan_s
+        terminated, truncated = self._ends()
+        return self._obs(), reward, terminated, truncated, self._model_info()
+
+    def _scan(self) -> None:
+        dough = self.dough
+        assert dough is not None
+        self._time_s += self.scan_s
+        min_z = self.config.perception.above_plane_m
+        h = dough.h_m.ravel()
+        on = (h > min_z).astype(np.float64)
+        sums = self._binning @ (h * on)
+        counts = self._binning @ on
+        n = self.mapping.n_cells
+        self._map = (
+            np.divide(sums, counts, out=np.zeros(n * n), where=counts > 0)
+            .reshape(n, n)
+            .astype(np.float32)
+        )
+        self._height_m = dough.height_m()
+        self._highest_xy_m = dough.highest_xy_m()
+        if self._height_m > min_z:
+            self._yaw_rad = self._spine_yaw_rad(on)
+        self._heights.append(self._height_m)
+        if self._edge is not None and np.count_nonzero(dough.h_m[self._edge] > min_z) >= (
+            ROI_EDGE_POINTS
+        ):
+            self.outcome = "aborted"
+            self.reason = "the dough reaches the ROI's side: part of it may lie beyond the crop"
+            return
+        ended = self.task.outcome(self._heights, self._presses)
+        if ended is not None:
+            self.outcome, self.reason = ended
+
+    def _spine_yaw_rad(self, on: F64) -> float:
+        """``principal_axis``'s yaw of the cells ``on`` (ny * nx), from their moments.
+
+        The moments come from the row and column sums (the grid is separable), and the major
+        axis of the 2x2 covariance in closed form: a tenth of ``principal_axis``'s time.
+        """
+        x, y = self._cell_x_m, self._cell_y_m
+        grid = on.reshape(y.size, x.size)
+        per_col, per_row = grid.sum(axis=0), grid.sum(axis=1)
+        n = float(per_col.sum())
+        cx, cy = float(per_col @ x) / n, float(per_row @ y) / n
+        sxx = float(per_col @ (x * x)) - n * cx * cx
+        syy = float(per_row @ (y * y)) - n * cy * cy
+        sxy = float(y @ grid @ x) - n * cx * cy
+        yaw = 0.5 * math.atan2(2.0 * sxy, sxx - syy)
+        # principal_axis's sign: the axis has x > 0 (y > 0 along y)
+        return yaw + math.pi if yaw <= -math.pi / 2 else yaw
+
+    def _model_info(self) -> dict[str, Any]:
+        return self._info(self._presses, len(self._heights), self._time_s)
+
+
+def register_envs() -> None:
+    """Register both environments with Gymnasium (done on import; a second call changes nothing)."""
+    if STATION_ENV_ID not in gymnasium.registry:
+        gymnasium.register(STATION_ENV_ID, entry_point="pinsa.gym:DoughFlattenEnv")
+    if MODEL_ENV_ID not in gymnasium.registry:
+        gymnasium.register(MODEL_ENV_ID, entry_point="pinsa.gym:DoughFlattenModelEnv")
+
+
+register_envs()
+
+__all__ = [
+    "MODEL_ENV_ID",
+    "STATION_ENV_ID",
+    "DoughFlattenEnv",
+    "DoughFlattenModelEnv",
+    "GreedyPolicy",
+    "PressMapping",
+    "register_envs",
+    "station_config",
+]

@@ -1,19 +1,34 @@
-"""Perception benchmark: time per frame and accuracy of segment + measure + 35x35 map, vs Open3D.
+"""Perception benchmark: segment + measure per frame on several scenes, against Open3D at its best.
 
-Frames come from ``pinsa.perception.synthetic``: the station's 640x576 camera (f = 504 px) about
-0.9 m from the board at ~50°, a ~5 cm lumpy dough dome at a random place and yaw, 1.5 mm depth
-noise at 1 m, 1 % dropouts, 0.1 % outliers, flying pixels at depth edges, and clutter outside the
-ROI (robot base, bowl, scraper). Both pipelines get extrinsics with a calibration-sized error
-(0.5° tilt, 4 mm offset), so the plane each one fits is scored against the true board.
+Frames come from ``pinsa.perception.synthetic``: the station's 640x576 camera (f = 504 px), a
+~5 cm lumpy dough dome at a random place and yaw (three per scene), 1.5 mm depth noise at 1 m,
+1 % dropouts, 0.1 % outliers, flying pixels at depth edges, clutter outside the ROI (robot
+base, bowl, scraper) on an endless table. Both pipelines get extrinsics with a
+calibration-sized error (0.5° tilt, 4 mm offset), so the plane each one fits is scored against
+the true board. Scenes (``SCENES``): the station's camera (~0.9 m, 41° off vertical); the same
+through the Azure Kinect's distorted lens; a full-view table seen from 1 m at 20°, 30° and 45°
+off vertical (the ROI is a sixth of the image or less); a shallow camera (60°); a dough
+reaching the ROI's side.
 
-- ours: ``segment_dough`` (numpy RANSAC, 64 hypotheses scored on 4000 points, least-squares
-  refit on all inliers) + ``measure`` + ``predictor_height_map`` (direct binning).
-- Open3D (the paper's recipe): transform, crop, ``segment_plane`` (3 mm, 1000 iterations),
-  dough = the RANSAC outliers, ``H = max z``, centroid and PCA of the points; the same 35x35
-  binning. Skipped, with a note, when ``import open3d`` fails (``make bench-open3d``).
+- ours: ``CameraPerception.measure`` as the loop calls it (frame checks, ``segment_dough`` on
+  the pixels that can see the ROI box, computed once per calibration, ``measure``), cache warm.
+  "whole frame" is ``segment_dough`` + ``measure`` on every pixel, as before the pixel mask:
+  the result is checked to be bit for bit the same.
+- Open3D at its best: crop first (the faster of cropping the camera-frame cloud with an
+  ``OrientedBoundingBox`` before transforming the crop, and transforming the cloud then
+  cropping an ``AxisAlignedBoundingBox``), then ``segment_plane`` (3 mm, 3 points) with the
+  fewest iterations that reach our plane accuracy on that frame: the plane's worst height
+  error over the ROI (offset error + half-diagonal x tan(angle error)), worst of
+  ``O3D_SEEDS`` seeds, within ``PLANE_TOL_MM`` of ours. Where no iteration count of
+  ``O3D_SWEEP`` gets there, the fewest iterations as accurate as 1000 (marked *). Then the
+  paper's measurement: dough = the RANSAC outliers, H = their highest distance above the
+  fitted plane, centroid and axis by PCA of their xy.
+- Open3D, paper recipe: the same with 1000 iterations.
 
-One thread for BLAS and OpenMP (set before numpy is imported when run as a script).
-Run: ``python benchmarks/bench_perception.py`` (about a minute).
+Times: median of ``REPEATS`` runs per frame (Open3D ``O3D_REPEATS``), then the median over the
+scene's frames; the fastest single run in brackets (the machine is shared). One thread
+(OMP/OpenBLAS = 1, set before numpy is imported when run as a script).
+Run: ``python benchmarks/bench_perception.py`` (a few minutes).
 """
 
 from __future__ import annotations
@@ -26,66 +41,113 @@ for _var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
 import statistics  # noqa: E402
 import time  # noqa: E402
 from collections.abc import Callable  # noqa: E402
-from dataclasses import dataclass  # noqa: E402
+from dataclasses import dataclass, field  # noqa: E402
 from typing import Any  # noqa: E402
 
 import numpy as np  # noqa: E402
 
-from pinsa.config import PerceptionConfig  # noqa: E402
-from pinsa.geometry import make_transform, rot_x, rot_y  # noqa: E402
-from pinsa.perception.heightmap import height_map, predictor_height_map  # noqa: E402
+from pinsa.config import StationConfig  # noqa: E402
+from pinsa.geometry import invert, make_transform, rot_x, rot_y  # noqa: E402
 from pinsa.perception.measure import measure, principal_axis  # noqa: E402
-from pinsa.perception.segment import segment_dough  # noqa: E402
+from pinsa.perception.pipeline import CameraPerception  # noqa: E402
+from pinsa.perception.pixels import roi_box_pixels  # noqa: E402
+from pinsa.perception.segment import roi_touched, segment_dough  # noqa: E402
 from pinsa.perception.synthetic import (  # noqa: E402
     board_plane_in,
     default_view,
     dome_heights,
     render_cloud,
+    view_from,
 )
+from pinsa.types import Calibration, DoughState, Frame, Intrinsics  # noqa: E402
 
-N_FRAMES = 6
-REPEATS = 15
+DOUGHS_PER_SCENE = 3
+REPEATS = 21
 O3D_REPEATS = 7
-O3D_ITERATIONS = 1000
-CFG = PerceptionConfig()
+O3D_SEEDS = 5
+O3D_SWEEP = (3, 4, 6, 8, 12, 16, 24, 32, 64, 128, 256, 1000)
+#: Open3D "reaches our plane accuracy" within this many mm of height anywhere in the ROI.
+PLANE_TOL_MM = 0.1
+CONFIG = StationConfig()
+CFG = CONFIG.perception
 GRID = np.arange(-0.2, 0.2001, 0.002)
+#: The dough grid of a scene whose dough reaches past the ROI's sides (x, y = +-0.22 m).
+WIDE_GRID = np.arange(-0.26, 0.2601, 0.002)
+_, STATION_K = default_view()
+#: One Azure Kinect DK's depth lens (NFOV unbinned), as the device reports it.
+KINECT_K = Intrinsics(
+    640, 576, 504.6, 504.7, 332.8, 348.8,
+    (0.548, -0.021, 0.0, 0.0, -0.0027, 0.890, 0.086, -0.0139),
+)  # fmt: skip
 
 
 @dataclass(frozen=True)
-class Frame:
+class Scene:
+    """A camera pose, a lens and where the doughs lie."""
+
+    name: str
+    T_board_camera: np.ndarray
+    intrinsics: Intrinsics
+    centre_range_m: tuple[tuple[float, float], tuple[float, float]] = ((-0.05, 0.05), (-0.05, 0.05))
+    grid: np.ndarray = field(default_factory=lambda: GRID)
+
+
+SCENES = (
+    Scene("station camera (today's)", default_view()[0], STATION_K),
+    Scene("station camera, Kinect lens", default_view()[0], KINECT_K),
+    Scene("full-view table, 20°", view_from(20.0, 1.0), STATION_K),
+    Scene("full-view table, 30°", view_from(30.0, 1.0), STATION_K),
+    Scene("full-view table, 45°", view_from(45.0, 1.0), STATION_K),
+    Scene("shallow camera, 60°", view_from(60.0, 0.9), STATION_K),
+    Scene(
+        "dough at the ROI's edge",
+        default_view()[0],
+        STATION_K,
+        ((0.165, 0.175), (-0.03, 0.03)),
+        WIDE_GRID,
+    ),
+)
+
+
+@dataclass(frozen=True)
+class Shot:
     """One rendered frame and its ground truth."""
 
-    cloud: np.ndarray
-    T_used: np.ndarray
+    frame: Frame
+    calibration: Calibration
     plane: np.ndarray  # true board plane in the T_used frame (n, offset)
-    heights: np.ndarray
+    peak_m: float
     truth_centroid: tuple[float, float]
     truth_axis: tuple[float, float]
 
 
-def _frames() -> list[Frame]:
-    T_true, K = default_view()
+def _shots(scene: Scene) -> list[Shot]:
+    T_true, K = scene.T_board_camera, scene.intrinsics
     error = make_transform(rot_x(np.radians(0.4)) @ rot_y(np.radians(-0.3)), [0.002, -0.001, 0.004])
     T_used = error @ T_true
-    X, Y = np.meshgrid(GRID, GRID)
-    frames = []
-    for seed in range(N_FRAMES):
+    grid = scene.grid
+    X, Y = np.meshgrid(grid, grid)
+    shots = []
+    for seed in range(DOUGHS_PER_SCENE):
         rng = np.random.default_rng(seed)
+        (x0, x1), (y0, y1) = scene.centre_range_m
         h = dome_heights(
-            GRID,
-            GRID,
-            center_xy_m=tuple(rng.uniform(-0.05, 0.05, 2)),
+            grid,
+            grid,
+            center_xy_m=(rng.uniform(x0, x1), rng.uniform(y0, y1)),
             semi_axes_m=(rng.uniform(0.075, 0.095), rng.uniform(0.045, 0.06)),
             yaw_rad=rng.uniform(0, np.pi),
             peak_m=rng.uniform(0.045, 0.055),
             lumps=4,
             rng=rng,
         )
-        cloud = render_cloud(h, GRID, GRID, T_true, K, rng)
+        cloud = render_cloud(h, grid, grid, T_true, K, rng)
+        frame = Frame(cloud[..., 2].copy(), cloud, np.zeros(cloud.shape[:2], np.uint8), K, 0.0)
         fp = h > CFG.above_plane_m
         c, a = principal_axis(np.column_stack([X[fp], Y[fp]]))
-        frames.append(Frame(cloud, T_used, board_plane_in(T_used, T_true), h, c, a))
-    return frames
+        cal = Calibration(T_used, T_used, 0.1, (0, 1))
+        shots.append(Shot(frame, cal, board_plane_in(T_used, T_true), float(h.max()), c, a))
+    return shots
 
 
 def _time_ms(fn: Callable[[], Any], repeats: int) -> tuple[float, float, Any]:
@@ -99,18 +161,22 @@ def _time_ms(fn: Callable[[], Any], repeats: int) -> tuple[float, float, Any]:
     return statistics.median(times) * 1e3, min(times) * 1e3, out
 
 
-def _median_ms(fn: Callable[[], Any], repeats: int) -> tuple[float, Any]:
-    median, _, out = _time_ms(fn, repeats)
-    return median, out
-
-
 def _plane_err(normal: np.ndarray, offset: float, truth: np.ndarray) -> tuple[float, float]:
-    n = normal / np.linalg.norm(normal)
+    """(angle error °, offset error mm) of a plane against the true board."""
+    n = np.asarray(normal, dtype=float)
+    norm = float(np.linalg.norm(n))
+    n, offset = n / norm, offset / norm
     if n[2] < 0:
         n, offset = -n, -offset
-    offset /= np.linalg.norm(normal)
     angle = float(np.degrees(np.arccos(np.clip(n @ truth[:3], -1.0, 1.0))))
     return angle, abs(offset - float(truth[3])) * 1e3
+
+
+def _plane_height_err_mm(angle_deg: float, offset_mm: float) -> float:
+    """Worst height error the plane makes anywhere in the ROI (at its corners)."""
+    x0, x1, y0, y1 = CFG.roi_m[:4]
+    half_diagonal_mm = 0.5 * float(np.hypot(x1 - x0, y1 - y0)) * 1e3
+    return offset_mm + half_diagonal_mm * float(np.tan(np.radians(angle_deg)))
 
 
 def _axis_err_deg(a: tuple[float, float], b: tuple[float, float]) -> float:
@@ -118,77 +184,137 @@ def _axis_err_deg(a: tuple[float, float], b: tuple[float, float]) -> float:
     return float(min(d, 180.0 - d))
 
 
-def _ours(f: Frame) -> dict[str, float]:
-    def seg() -> Any:
-        return segment_dough(f.cloud, f.T_used, CFG, np.random.default_rng(0))
-
-    def full() -> Any:
-        cloud = seg()
-        state = measure(cloud)
-        return cloud, state, predictor_height_map(cloud.points_m, state.centroid_xy_m)
-
-    t_all, best, (cloud, state, _) = _time_ms(full, REPEATS)
-    t_seg, _ = _median_ms(seg, REPEATS)
-    t_meas, _ = _median_ms(lambda: measure(cloud), REPEATS)
-    t_map, _ = _median_ms(
-        lambda: predictor_height_map(cloud.points_m, state.centroid_xy_m), REPEATS
-    )
-    t_del, _ = _median_ms(
-        lambda: height_map(cloud.points_m, state.centroid_xy_m, 35, 0.01, method="delaunay"), 3
-    )
-    angle, offset = _plane_err(np.array(cloud.plane.normal), cloud.plane.offset_m, f.plane)
+def _accuracy(
+    s: Shot, normal: Any, offset: float, H: float, centroid: Any, axis: Any
+) -> dict[str, float]:
+    angle, off = _plane_err(np.asarray(normal), offset, s.plane)
     return {
-        "total": t_all,
-        "best": best,
-        "segment": t_seg,
-        "measure": t_meas,
-        "map": t_map,
-        "delaunay": t_del,
         "angle": angle,
-        "offset": offset,
-        "dH": (state.height_m - float(f.heights.max())) * 1e3,
-        "dc": float(np.hypot(*np.subtract(state.centroid_xy_m, f.truth_centroid))) * 1e3,
-        "da": _axis_err_deg(state.axis_xy, f.truth_axis),
+        "offset": off,
+        "plane_h": _plane_height_err_mm(angle, off),
+        "dH": (H - s.peak_m) * 1e3,
+        "dc": float(np.hypot(*np.subtract(centroid, s.truth_centroid))) * 1e3,
+        "da": _axis_err_deg(axis, s.truth_axis),
     }
 
 
-def _open3d(f: Frame, o3d: Any, clean: bool) -> dict[str, float]:
-    x0, x1, y0, y1, z0, z1 = CFG.roi_m
-    box = o3d.geometry.AxisAlignedBoundingBox(np.array([x0, y0, z0]), np.array([x1, y1, z1]))
+def _ours(s: Shot) -> dict[str, Any]:
+    perception = CameraPerception(CONFIG)
+    T = s.calibration.T_board_camera
 
-    def seg() -> tuple[np.ndarray, np.ndarray]:
-        flat = f.cloud.reshape(-1, 3)
-        pcd = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(flat[flat[:, 2] > 0]))
-        pcd.transform(f.T_used)
-        roi = pcd.crop(box)
+    def scan() -> DoughState:
+        return perception.measure(s.frame, s.calibration, np.random.default_rng(0))
+
+    def whole() -> DoughState:
+        return measure(segment_dough(s.frame.points_m, T, CFG, np.random.default_rng(0)))
+
+    t_mask0 = time.perf_counter()
+    pixels = roi_box_pixels(s.frame.intrinsics, T, CFG.roi_m)
+    t_mask = (time.perf_counter() - t_mask0) * 1e3
+    t, best, state = _time_ms(scan, REPEATS)
+    t_whole, _, before = _time_ms(whole, REPEATS)
+    same = (
+        np.array_equal(state.cloud.points_m, before.cloud.points_m)
+        and state.cloud.plane == before.cloud.plane
+        and (state.height_m, state.highest_xy_m, state.centroid_xy_m, state.axis_xy)
+        == (before.height_m, before.highest_xy_m, before.centroid_xy_m, before.axis_xy)
+    )
+    plane = state.cloud.plane
+    acc = _accuracy(s, plane.normal, plane.offset_m, state.height_m, state.centroid_xy_m,
+                    state.axis_xy)  # fmt: skip
+    return {
+        "total": t,
+        "best": best,
+        "whole": t_whole,
+        "mask_ms": t_mask,
+        "pixels": int(pixels.index.size),
+        "roi_points": state.cloud.n_roi_points,
+        "valid": int(np.count_nonzero(s.frame.depth_m > 0)),
+        "same": same,
+        "clipped": bool(roi_touched(state.cloud, CFG.roi_m)),
+        **acc,
+    }
+
+
+def _o3d_crops(s: Shot, o3d: Any) -> dict[str, Callable[[], Any]]:
+    """The two ways of getting Open3D's board-frame ROI cloud, each from the raw frame."""
+    x0, x1, y0, y1, z0, z1 = CFG.roi_m
+    T = s.calibration.T_board_camera
+    lo, hi = np.array([x0, y0, z0]), np.array([x1, y1, z1])
+    aabb = o3d.geometry.AxisAlignedBoundingBox(lo, hi)
+    T_cam_board = invert(T)
+    obb = o3d.geometry.OrientedBoundingBox(
+        T_cam_board[:3, :3] @ (0.5 * (lo + hi)) + T_cam_board[:3, 3],
+        T_cam_board[:3, :3],
+        hi - lo,
+    )
+
+    def cloud() -> Any:
+        flat = s.frame.points_m.reshape(-1, 3)
+        valid = flat[flat[:, 2] > 0].astype(np.float64)
+        return o3d.geometry.PointCloud(o3d.utility.Vector3dVector(valid))
+
+    def transform_then_crop() -> Any:
+        pcd = cloud()
+        pcd.transform(T)
+        return pcd.crop(aabb)
+
+    def crop_then_transform() -> Any:
+        roi = cloud().crop(obb)
+        roi.transform(T)
+        return roi
+
+    return {"transform, crop": transform_then_crop, "crop (OBB), transform": crop_then_transform}
+
+
+def _o3d_run(s: Shot, o3d: Any, crop: Callable[[], Any], iterations: int) -> dict[str, Any]:
+    def full() -> tuple[np.ndarray, float, Any, Any]:
+        roi = crop()
         o3d.utility.random.seed(0)
         model, inliers = roi.segment_plane(
-            distance_threshold=CFG.ransac_inlier_m, ransac_n=3, num_iterations=O3D_ITERATIONS
+            distance_threshold=CFG.ransac_inlier_m, ransac_n=3, num_iterations=iterations
         )
-        dough = roi.select_by_index(inliers, invert=True)
-        if clean:
-            dough, _ = dough.remove_statistical_outlier(nb_neighbors=20, std_ratio=2.0)
-        return np.asarray(model), np.asarray(dough.points)
-
-    def full() -> tuple[np.ndarray, float, tuple, tuple, np.ndarray]:
-        model, pts = seg()
-        H = float(pts[:, 2].max())  # the paper's H = max z
+        pts = np.asarray(roi.select_by_index(inliers, invert=True).points)
+        model = np.asarray(model)
+        if model[2] < 0:  # Open3D's normal may point down; the dough lies above the board
+            model = -model
+        height = (pts @ model[:3] + model[3]) / np.linalg.norm(model[:3])
+        H = float(np.max(height))  # the paper's H = max z, above the fitted plane
         centroid, axis = principal_axis(pts[:, :2])
-        return model, H, centroid, axis, predictor_height_map(pts, centroid)
+        return model, H, centroid, axis
 
-    t_all, best, (model, H, centroid, axis, _) = _time_ms(full, O3D_REPEATS)
-    t_seg, _ = _median_ms(seg, O3D_REPEATS)
-    angle, offset = _plane_err(model[:3], float(model[3]), f.plane)
-    return {
-        "total": t_all,
-        "best": best,
-        "segment": t_seg,
-        "angle": angle,
-        "offset": offset,
-        "dH": (H - float(f.heights.max())) * 1e3,
-        "dc": float(np.hypot(*np.subtract(centroid, f.truth_centroid))) * 1e3,
-        "da": _axis_err_deg(axis, f.truth_axis),
-    }
+    t, best, (model, H, centroid, axis) = _time_ms(full, O3D_REPEATS)
+    return {"total": t, "best": best, **_accuracy(s, model[:3], float(model[3]), H, centroid, axis)}
+
+
+def _o3d_best_iterations(s: Shot, o3d: Any, roi: Any, target_mm: float) -> tuple[int, bool]:
+    """Fewest iterations whose worst plane (over seeds) is within the target, and whether any."""
+    worst = {}
+    for iterations in O3D_SWEEP:
+        errs = []
+        for seed in range(O3D_SEEDS):
+            o3d.utility.random.seed(seed)
+            model, _ = roi.segment_plane(CFG.ransac_inlier_m, 3, iterations)
+            model = np.asarray(model)
+            errs.append(_plane_height_err_mm(*_plane_err(model[:3], float(model[3]), s.plane)))
+        worst[iterations] = max(errs)
+    for iterations in O3D_SWEEP:
+        if worst[iterations] <= target_mm:
+            return iterations, True
+    fallback = worst[1000] + PLANE_TOL_MM
+    return next(i for i in O3D_SWEEP if worst[i] <= fallback), False
+
+
+def _open3d(s: Shot, o3d: Any, ours: dict[str, Any]) -> dict[str, dict[str, Any]]:
+    crops = _o3d_crops(s, o3d)
+    crop_ms = {name: _time_ms(fn, O3D_REPEATS)[0] for name, fn in crops.items()}
+    crop_name = min(crop_ms, key=lambda k: crop_ms[k])
+    crop = crops[crop_name]
+    iterations, reached = _o3d_best_iterations(s, o3d, crop(), ours["plane_h"] + PLANE_TOL_MM)
+    best = _o3d_run(s, o3d, crop, iterations)
+    paper = _o3d_run(s, o3d, crops["transform, crop"], 1000)
+    best |= {"iterations": iterations, "reached": reached, "crop": crop_name}
+    return {"best": best, "paper": paper}
 
 
 def _machine() -> str:
@@ -197,81 +323,118 @@ def _machine() -> str:
     return machine()
 
 
-def _med(rows: list[dict[str, float]], key: str) -> float:
-    return statistics.median(r[key] for r in rows)
+def _med(rows: list[dict[str, Any]], key: str) -> float:
+    return statistics.median(float(r[key]) for r in rows)
 
 
-def _worst(rows: list[dict[str, float]], key: str) -> float:
-    return max(abs(r[key]) for r in rows)
+def _worst(rows: list[dict[str, Any]], key: str) -> float:
+    return max(abs(float(r[key])) for r in rows)
+
+
+def _acc_cells(r: list[dict[str, Any]]) -> str:
+    return (
+        f" {_med(r, 'angle'):.3f} ({_worst(r, 'angle'):.3f}) |"
+        f" {_med(r, 'offset'):.2f} ({_worst(r, 'offset'):.2f}) |"
+        f" {_med(r, 'dH'):+.1f} ({_worst(r, 'dH'):.1f}) |"
+        f" {_med(r, 'dc'):.1f} ({_worst(r, 'dc'):.1f}) |"
+        f" {_med(r, 'da'):.1f} ({_worst(r, 'da'):.1f}) |"
+    )
 
 
 def run() -> str:
     """Markdown section with the figures."""
-    frames = _frames()
-    n_valid = int(np.median([np.count_nonzero(f.cloud[..., 2]) for f in frames]))
-    ours = [_ours(f) for f in frames]
+    o3d: Any = None
     try:
-        import open3d as o3d
+        import open3d
 
+        o3d = open3d
         o3d.utility.set_verbosity_level(o3d.utility.VerbosityLevel.Error)
-        theirs: list[dict[str, float]] | None = [_open3d(f, o3d, False) for f in frames]
-        cleaned = [_open3d(f, o3d, True) for f in frames]
         o3d_note = f"Open3D {o3d.__version__}"
     except ImportError as exc:
-        theirs = cleaned = None
         o3d_note = f"Open3D not installed ({exc}); run `make bench-open3d` to compare"
 
+    results = []
+    for scene in SCENES:
+        shots = _shots(scene)
+        ours = [_ours(s) for s in shots]
+        theirs = [_open3d(s, o3d, r) for s, r in zip(shots, ours, strict=True)] if o3d else None
+        results.append((scene, ours, theirs))
+
     lines = [
-        "## Perception: segment + measure + 35x35 height map per frame",
+        "## Perception: segment + measure per frame, on several scenes, against Open3D",
         "",
-        f"{N_FRAMES} rendered 640x576 frames ({n_valid} valid points each, median), ~5 cm dough,"
-        " 1.5 mm noise at 1 m, outliers, flying pixels, clutter; extrinsics off by 0.5° / 4 mm."
-        f" Times: median of {REPEATS} runs per frame (Open3D {O3D_REPEATS}), then the median over"
-        " frames, and the fastest single run in brackets (the machine is shared); one thread"
-        " (OMP/OpenBLAS = 1). Errors: median over frames (worst in brackets).",
+        f"{DOUGHS_PER_SCENE} rendered 640x576 frames per scene, ~5 cm lumpy dough, 1.5 mm noise"
+        " at 1 m, outliers, flying pixels, clutter; extrinsics off by 0.5° / 4 mm. Times:"
+        f" median of {REPEATS} runs per frame (Open3D {O3D_REPEATS}), median over the frames,"
+        " fastest single run in brackets; one core (OMP/OpenBLAS = 1). Ours is"
+        " `CameraPerception.measure` (frame checks + segment + measure on the pixels that can"
+        ' see the ROI box); "whole frame" is the same on every pixel, as before.',
         "",
-        "| pipeline | ms/frame (fastest) | segment ms | plane normal error ° |"
-        " plane offset error mm | H error mm | centroid error mm | axis error ° |",
+        "| scene | valid points / ROI points / pixels used | ours ms | ours, whole frame ms |"
+        " Open3D best ms (iterations; crop) | Open3D 1000 it. ms | Open3D best / ours |"
+        " same as whole frame |",
         "|---|---|---|---|---|---|---|---|",
     ]
-
-    def row(name: str, r: list[dict[str, float]]) -> str:
-        return (
-            f"| {name} | {_med(r, 'total'):.1f} ({min(x['best'] for x in r):.1f}) |"
-            f" {_med(r, 'segment'):.1f} |"
-            f" {_med(r, 'angle'):.3f} ({_worst(r, 'angle'):.3f}) |"
-            f" {_med(r, 'offset'):.2f} ({_worst(r, 'offset'):.2f}) |"
-            f" {_med(r, 'dH'):+.1f} ({_worst(r, 'dH'):.1f}) |"
-            f" {_med(r, 'dc'):.1f} ({_worst(r, 'dc'):.1f}) |"
-            f" {_med(r, 'da'):.1f} ({_worst(r, 'da'):.1f}) |"
+    for scene, ours, theirs in results:
+        cells = (
+            f"| {scene.name} | {_med(ours, 'valid'):.0f} / {_med(ours, 'roi_points'):.0f} /"
+            f" {_med(ours, 'pixels'):.0f} | {_med(ours, 'total'):.1f}"
+            f" ({min(r['best'] for r in ours):.1f}) | {_med(ours, 'whole'):.1f} |"
         )
-
-    lines.append(row("pinsa (numpy)", ours))
-    if theirs is not None and cleaned is not None:
-        lines.append(row(f"Open3D, paper recipe (segment_plane, {O3D_ITERATIONS} it.)", theirs))
-        lines.append(row("Open3D, same + remove_statistical_outlier(20, 2)", cleaned))
+        if theirs is None:
+            cells += " skipped | skipped | - |"
+        else:
+            best = [t["best"] for t in theirs]
+            paper = [t["paper"] for t in theirs]
+            its = ", ".join(f"{b['iterations']}{'' if b['reached'] else '*'}" for b in best)
+            crop = statistics.mode(b["crop"] for b in best)
+            cells += (
+                f" {_med(best, 'total'):.1f} ({min(b['best'] for b in best):.1f}; {its};"
+                f" {crop}) | {_med(paper, 'total'):.1f} |"
+                f" {_med(best, 'total') / _med(ours, 'total'):.1f}x |"
+            )
+        cells += f" {'yes' if all(r['same'] for r in ours) else 'NO'} |"
+        lines.append(cells)
     lines += [
         "",
-        f"Our steps: segment {_med(ours, 'segment'):.1f} ms, measure {_med(ours, 'measure'):.1f}"
-        f" ms, 35x35 map by binning {_med(ours, 'map'):.2f} ms (the paper's Delaunay path:"
-        f" {_med(ours, 'delaunay'):.0f} ms).",
+        "Accuracy against the truth, median over the frames (worst in brackets):",
+        "",
+        "| scene | pipeline | plane normal error ° | plane offset error mm | H error mm |"
+        " centroid error mm | axis error ° |",
+        "|---|---|---|---|---|---|---|",
     ]
-    if theirs is not None and cleaned is not None:
+    for scene, ours, theirs in results:
+        lines.append(f"| {scene.name} | ours |{_acc_cells(ours)}")
+        if theirs is not None:
+            lines.append(f"| | Open3D best |{_acc_cells([t['best'] for t in theirs])}")
+            lines.append(f"| | Open3D 1000 it. |{_acc_cells([t['paper'] for t in theirs])}")
+    all_ours = [r for _, ours, _ in results for r in ours]
+    lines += [
+        "",
+        f"Our pixel mask (`pinsa.perception.pixels.roi_box_pixels`) takes"
+        f" {_med(all_ours, 'mask_ms'):.0f} ms once per calibration. Ours is bit for bit the"
+        " whole-frame result on every frame (last column), so its accuracy is today's; the"
+        " dough at the ROI's edge is flagged as clipped by `roi_touched` on"
+        f" {sum(r['clipped'] for _, o, _ in results[-1:] for r in o)} of {DOUGHS_PER_SCENE}"
+        " frames (its footprint is cut there, hence its centroid error).",
+    ]
+    if o3d is not None:
         lines.append(
-            f"Open3D / ours, whole frame: {_med(theirs, 'total') / _med(ours, 'total'):.1f}x"
-            f" (with the outlier filter {_med(cleaned, 'total') / _med(ours, 'total'):.1f}x;"
-            f" {o3d_note}). The Open3D rows follow the paper: dough = the RANSAC outliers,"
-            " H = max z, centroid and axis from the raw points, so stray points in the ROI and"
-            " the camera's denser sampling of the near slope show up in their errors; ours are"
-            " the robust height and the occlusion-completed footprint"
-            " (`pinsa.perception.measure`)."
+            f"Open3D ({o3d_note}): the best configuration's iterations per frame are the fewest"
+            f" of {', '.join(map(str, O3D_SWEEP))} whose worst plane over {O3D_SEEDS} seeds"
+            f" stays within {PLANE_TOL_MM} mm of ours anywhere in the ROI; * where none does"
+            " (Open3D's one least-squares refit on 3 mm inliers stops short of our two), the"
+            " fewest as accurate as 1000. `segment_plane` stops early once it is confident, so"
+            " 1000 iterations cost little more than ~30. Open3D's rows follow the paper:"
+            " dough = the RANSAC outliers, H = their highest point above the plane, centroid"
+            " and axis by PCA of the raw points, so stray points and the camera's denser"
+            " sampling of the near slope show in their errors."
         )
     else:
         lines.append(f"Open3D comparison skipped: {o3d_note}.")
     lines += [
         "",
-        f"Machine: {_machine()}, numpy {np.__version__}. "
-        "Command: `python benchmarks/bench_perception.py`.",
+        f"Machine: {_machine()}. Command: `python benchmarks/bench_perception.py`.",
     ]
     return "\n".join(lines) + "\n"
 

@@ -54,13 +54,19 @@ class PerceptionConfig:
         ransac_inlier_m: RANSAC inlier distance for the board plane.
         ransac_iterations: plane hypotheses tried.
         ransac_sample: points subsampled for hypothesis scoring.
+        scan_frames: depth frames per scan, fused per pixel before segmentation
+            (``pinsa.perception.fusion``); 1 (the default) measures each scan's single frame.
     """
+
+    #: Most frames a scan may fuse: one second of the camera at 30 fps.
+    MAX_SCAN_FRAMES = 30
 
     roi_m: tuple[float, float, float, float, float, float] = (-0.22, 0.22, -0.22, 0.22, -0.03, 0.15)
     above_plane_m: float = 0.003
     ransac_inlier_m: float = 0.003
     ransac_iterations: int = 64
     ransac_sample: int = 4000
+    scan_frames: int = 1
 
     def validate(self) -> None:
         """Check the ROI is a crop of the board and the thresholds and RANSAC budget are sane."""
@@ -82,6 +88,11 @@ class PerceptionConfig:
                 f"{self.ransac_sample} = {work:.3g} is more than {MAX_RANSAC_WORK}: each plane "
                 "hypothesis is scored against every sampled point (at the limit 32 MB and a few "
                 "tenths of a second a scan); lower them (the defaults are 64 and 4000)"
+            )
+        if not 1 <= self.scan_frames <= self.MAX_SCAN_FRAMES:
+            raise ValueError(
+                f"scan_frames = {self.scan_frames} must be 1 to {self.MAX_SCAN_FRAMES} (frames "
+                "fused per scan; 1 is no fusion)"
             )
 
 

@@ -12,6 +12,7 @@ the thumb on the left (+v, a right hand palm down). The robot adds the board's y
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -109,6 +110,8 @@ class DoughState:
         axis_xy: unit principal axis of the footprint (the spine).
         n_points: number of dough points.
         cloud: the segmented cloud it was measured from.
+        height_se_m: standard error of ``height_m`` (from the fused frames of a burst, or from
+            the depth noise around the highest cell of one frame); NaN when unknown.
     """
 
     height_m: float
@@ -117,6 +120,7 @@ class DoughState:
     axis_xy: tuple[float, float]
     n_points: int
     cloud: DoughCloud
+    height_se_m: float = math.nan
 
     @property
     def yaw_rad(self) -> float:

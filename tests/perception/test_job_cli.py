@@ -41,6 +41,7 @@ def test_run_segment_reports_plain_numbers(files):
     report = run_segment(SegmentJob(d / "cloud.ply", d / "T.json"))
     assert set(report) == {
         "height_m",
+        "height_se_m",
         "centroid_m",
         "axis",
         "highest_m",
@@ -49,6 +50,8 @@ def test_run_segment_reports_plain_numbers(files):
     }
     assert report["clipped_by_roi"] == []  # the dough lies well inside the default ROI
     assert type(report["height_m"]) is float and type(report["n_points"]) is int
+    # H's standard error: the depth noise near the top (1.5 mm at 1 m), not zero, not cm
+    assert type(report["height_se_m"]) is float and 2e-4 < report["height_se_m"] < 3e-3
     assert all(type(v) is float for v in report["centroid_m"] + report["axis"])
     assert abs(report["height_m"] - s.peak_m) < 2.5e-3
     truth_c, _ = s.truth_footprint()

@@ -3,9 +3,12 @@
 ``segment_dough`` (board frame, ROI, RANSAC board plane, points above it) -> ``DoughCloud``;
 ``measure`` -> ``DoughState`` (robust height, highest point, footprint centroid and spine);
 ``height_map`` (direct binning or the paper's Delaunay path) for the press analysis and the
-predictor. ``synthetic`` renders test clouds; ``io`` reads and writes clouds and extrinsics.
+predictor. ``pixels`` finds the pixels of a fixed camera that can see the ROI (once per
+calibration); ``fusion`` fuses a scan's burst of frames per pixel. ``synthetic`` renders test
+clouds; ``io`` reads and writes clouds and extrinsics.
 """
 
+from pinsa.perception.fusion import FusedDepth, fuse_depths
 from pinsa.perception.heightmap import (
     PREDICTOR_GRID,
     PRESS_GRID,
@@ -16,16 +19,21 @@ from pinsa.perception.heightmap import (
     press_height_map,
 )
 from pinsa.perception.measure import measure
+from pinsa.perception.pixels import RoiPixels, roi_box_pixels
 from pinsa.perception.segment import segment_dough
 
 __all__ = [
     "PREDICTOR_GRID",
     "PRESS_GRID",
+    "FusedDepth",
     "GridSpec",
+    "RoiPixels",
     "cell_centers",
+    "fuse_depths",
     "height_map",
     "measure",
     "predictor_height_map",
     "press_height_map",
+    "roi_box_pixels",
     "segment_dough",
 ]

@@ -18,6 +18,7 @@ Example:
 from __future__ import annotations
 
 import dataclasses
+import math
 import sys
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -92,10 +93,12 @@ def run_segment(job: SegmentJob) -> dict[str, Any]:
     stderr.
 
     Returns:
-        ``{"height_m", "centroid_m": [x, y], "axis": [ux, uy], "highest_m": [x, y],
-        "n_points", "clipped_by_roi": [face, ...]}`` in the board frame, plain floats, ints
-        and strings (ready for JSON); the faces are ``x_min``, ``x_max``, ``y_min``,
-        ``y_max`` and ``top``, ``[]`` when the dough lies clear of them all.
+        ``{"height_m", "height_se_m", "centroid_m": [x, y], "axis": [ux, uy], "highest_m":
+        [x, y], "n_points", "clipped_by_roi": [face, ...]}`` in the board frame, plain floats,
+        ints and strings (ready for JSON); ``height_se_m`` is H's standard error from the depth
+        noise around the highest cell (``pinsa.perception.measure``), ``null`` when it cannot
+        be estimated; the faces are ``x_min``, ``x_max``, ``y_min``, ``y_max`` and ``top``,
+        ``[]`` when the dough lies clear of them all.
 
     Raises:
         InputError: a bad file, transform or ROI.
@@ -115,6 +118,8 @@ def run_segment(job: SegmentJob) -> dict[str, Any]:
         print(_clipping_warning(job.cloud_path, clipped, cfg.roi_m), file=sys.stderr)
     return {
         "height_m": state.height_m,
+        # JSON has no NaN: an unknown standard error is null
+        "height_se_m": state.height_se_m if math.isfinite(state.height_se_m) else None,
         "centroid_m": list(state.centroid_xy_m),
         "axis": list(state.axis_xy),
         "highest_m": list(state.highest_xy_m),

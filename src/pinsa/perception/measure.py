@@ -23,6 +23,11 @@ Two choices differ from the paper's plain formulas, on purpose:
   doughs, fresh and pressed, this leaves the centroid ~2-3 mm (worst 4 mm) and the axis ~1-2°
   (worst 7°) from the true footprint's. A far flank the camera sees whole casts its shadow
   inside the seen footprint, so nothing is added there.
+
+H comes with a standard error (``DoughState.height_se_m``): from one frame, the depth noise of
+the points in the 3x3 height cells around the highest one (residuals about a quadratic fit),
+times ``SE_GAIN``; a fused burst's comes from the burst's own per-pixel spread instead
+(``pinsa.perception.pipeline.burst_height_se``).
 """
 
 from __future__ import annotations
@@ -48,34 +53,52 @@ FOOTPRINT_CELL_M = 0.004
 HIDDEN_FILL = 0.5
 #: How far beyond the seen footprint a shadow is followed (a 6 cm dough at 45° casts ~6 cm).
 SHADOW_MARGIN_M = 0.08
+#: H's standard error per unit of the depth noise of the points it is made of: H is the
+#: second-highest point of the highest of several cells about as high, so it moves less than
+#: one point does. Measured on independent noisy frames of static doughs (synthetic, three
+#: views, 20-30 scans each): the spread of H was 0.29-0.65 (mostly 0.35-0.5) of that noise,
+#: one frame or fused bursts alike (``benchmarks/bench_fusion.py`` reports the ratio).
+SE_GAIN = 0.45
+#: Residuals beyond this many robust sigmas are left out of the noise estimate.
+SE_CLIP = 3.5
+#: Fewest points in the 3x3 cells around the highest one for a noise estimate.
+SE_MIN_POINTS = 12
 
 
 def _dilate3(m: NDArray[np.bool_]) -> NDArray[np.bool_]:
-    """3x3 binary dilation (outside the array counts as empty); slicing beats ndimage here."""
-    p = np.pad(m, 1)
-    out = p[1:-1, 1:-1].copy()
-    for di in range(3):
-        for dj in range(3):
-            out |= p[di : di + m.shape[0], dj : dj + m.shape[1]]
+    """3x3 binary dilation (outside the array counts as empty); slicing beats ndimage here.
+
+    Separable: along rows, then along columns (the 3x3 square is the product of the two).
+    """
+    rows = m.copy()
+    rows[1:] |= m[:-1]
+    rows[:-1] |= m[1:]
+    out = rows.copy()
+    out[:, 1:] |= rows[:, :-1]
+    out[:, :-1] |= rows[:, 1:]
     return out
 
 
 def _erode3(m: NDArray[np.bool_]) -> NDArray[np.bool_]:
-    """3x3 binary erosion (outside the array counts as empty)."""
-    p = np.pad(m, 1)
-    out = p[1:-1, 1:-1].copy()
-    for di in range(3):
-        for dj in range(3):
-            out &= p[di : di + m.shape[0], dj : dj + m.shape[1]]
+    """3x3 binary erosion (outside the array counts as empty): separable, as ``_dilate3``."""
+    rows = m.copy()
+    rows[1:] &= m[:-1]
+    rows[:-1] &= m[1:]
+    rows[0] = rows[-1] = False
+    out = rows.copy()
+    out[:, 1:] &= rows[:, :-1]
+    out[:, :-1] &= rows[:, 1:]
+    out[:, 0] = out[:, -1] = False
     return out
 
 
 def _solid(m: NDArray[np.bool_]) -> NDArray[np.bool_]:
     """Close ``m`` with a 3x3 square, then fill its holes (empty regions off the border)."""
     closed = _erode3(_dilate3(m)) | m
-    labels, _ = ndimage.label(~closed)
-    border = np.unique(np.concatenate([labels[0], labels[-1], labels[:, 0], labels[:, -1]]))
-    return closed | ~np.isin(labels, border)
+    labels, n_labels = ndimage.label(~closed)
+    border = np.zeros(n_labels + 1, dtype=bool)
+    border[labels[0]] = border[labels[-1]] = border[labels[:, 0]] = border[labels[:, -1]] = True
+    return closed | ~border[labels]
 
 
 @dataclass(frozen=True)
@@ -116,11 +139,17 @@ class _Grid:
 
 @dataclass(frozen=True)
 class _CellTops:
-    """Occupied height cells: mean xy of their points, second-highest height, point count."""
+    """Occupied height cells: mean xy of their points, second-highest height, point count.
+
+    ``cell`` is each cell's board cell index (i along x, j along y: the cell spans
+    ``[i, i + 1) * cell_m`` in x), ``of_point`` the row of ``xy`` each input point fell in.
+    """
 
     xy: NDArray[np.float64]
     top_m: NDArray[np.float64]
     count: NDArray[np.intp]
+    cell: NDArray[np.intp]
+    of_point: NDArray[np.intp]
 
 
 def _cell_tops(points_m: NDArray[np.float64], cell_m: float) -> _CellTops:
@@ -139,14 +168,50 @@ def _cell_tops(points_m: NDArray[np.float64], cell_m: float) -> _CellTops:
     top = z[order[starts + np.maximum(n - 2, 0)]]
     sx = np.bincount(flat, weights=xy[:, 0])[occupied] / n
     sy = np.bincount(flat, weights=xy[:, 1])[occupied] / n
-    return _CellTops(np.column_stack([sx, sy]), top, n)
+    cell = np.column_stack([occupied % grid.nx + grid.i0, occupied // grid.nx + grid.j0])
+    rank = np.zeros(counts.size, dtype=np.intp)
+    rank[occupied] = np.arange(occupied.size)
+    return _CellTops(np.column_stack([sx, sy]), top, n, cell, rank[flat])
+
+
+def _best_cell(tops: _CellTops, min_support: int) -> int:
+    support = min(min_support, int(tops.count.max()))
+    return int(np.argmax(np.where(tops.count >= support, tops.top_m, -np.inf)))
 
 
 def _height_from(tops: _CellTops, min_support: int) -> tuple[float, tuple[float, float]]:
-    support = min(min_support, int(tops.count.max()))
-    top = np.where(tops.count >= support, tops.top_m, -np.inf)
-    best = int(np.argmax(top))
-    return float(top[best]), (float(tops.xy[best, 0]), float(tops.xy[best, 1]))
+    best = _best_cell(tops, min_support)
+    return float(tops.top_m[best]), (float(tops.xy[best, 0]), float(tops.xy[best, 1]))
+
+
+def _height_se(points_m: NDArray[np.float64], tops: _CellTops, best: int) -> float:
+    """Standard error of H from the points of the cells around the highest one (one frame).
+
+    The points of the 3x3 height cells around the highest cell (15 mm across) are fitted with
+    a quadratic surface (the dough's top is smooth on that scale); the spread of the residuals,
+    clipped at ``SE_CLIP`` robust sigmas, is the depth noise there, ``sigma``. H is the
+    second-highest point of its cell, so it moves with that noise: its standard error is
+    ``SE_GAIN * sigma`` (``SE_GAIN`` measured on independent noisy frames of one dough, see
+    ``benchmarks/bench_fusion.py``). NaN when the cells hold too few points to fit.
+    """
+    near = np.all(np.abs(tops.cell[tops.of_point] - tops.cell[best]) <= 1, axis=1)
+    p = points_m[near]
+    if p.shape[0] < SE_MIN_POINTS:
+        return float("nan")
+    x = p[:, 0] - tops.xy[best, 0]
+    y = p[:, 1] - tops.xy[best, 1]
+    A = np.column_stack([np.ones_like(x), x, y, x * x, x * y, y * y])
+    try:  # the normal equations: a 6x6 solve is several times cheaper than lstsq's SVD here
+        coef = np.linalg.solve(A.T @ A, A.T @ p[:, 2])
+    except np.linalg.LinAlgError:  # the points lie on a line: no surface to fit
+        return float("nan")
+    r = p[:, 2] - A @ coef
+    robust = 1.4826 * float(np.median(np.abs(r - np.median(r))))
+    kept = r[np.abs(r) <= SE_CLIP * robust] if robust > 0 else r
+    dof = kept.size - A.shape[1]
+    if dof < 3:
+        return float("nan")
+    return SE_GAIN * float(np.sqrt(np.sum(kept * kept) / dof))
 
 
 def robust_height(
@@ -302,7 +367,9 @@ def measure(cloud: DoughCloud) -> DoughState:
         raise PerceptionError("measure: the dough cloud is empty")
     pts = pts.astype(np.float64, copy=False)
     tops = _cell_tops(pts, HEIGHT_CELL_M)
-    height_m, highest = _height_from(tops, MIN_CELL_SUPPORT)
+    best = _best_cell(tops, MIN_CELL_SUPPORT)
+    height_m = float(tops.top_m[best])
+    highest = (float(tops.xy[best, 0]), float(tops.xy[best, 1]))
     centroid, axis = principal_axis(
         _footprint(pts[:, :2], FOOTPRINT_CELL_M, cloud.viewpoint_m, tops)
     )
@@ -313,4 +380,5 @@ def measure(cloud: DoughCloud) -> DoughState:
         axis_xy=axis,
         n_points=int(pts.shape[0]),
         cloud=cloud,
+        height_se_m=_height_se(pts, tops, best),
     )

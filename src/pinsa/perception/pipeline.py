@@ -12,23 +12,29 @@ can stand in for ``CameraPerception`` without touching the loop.
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import math
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
 from datetime import UTC, datetime
 from pathlib import Path
 from typing import Any
 
 import numpy as np
+from numpy.typing import NDArray
 
 from pinsa.atomic import write_json_atomic
 from pinsa.config import StationConfig
 from pinsa.errors import InputError, PerceptionError
-from pinsa.geometry import check_transform
+from pinsa.geometry import check_transform, invert
+from pinsa.perception.fusion import check_burst, fuse_depths
 from pinsa.perception.markers import calibrate
-from pinsa.perception.measure import measure
-from pinsa.perception.segment import roi_touched, segment_dough
-from pinsa.station.lens import pixel_rays
-from pinsa.types import Calibration, DoughState, Frame
+from pinsa.perception.measure import HEIGHT_CELL_M, SE_GAIN, measure
+from pinsa.perception.pixels import RoiPixels, roi_box_pixels
+from pinsa.perception.segment import roi_touched, segment_dough, take_rows
+from pinsa.station.lens import pixel_rays, project
+from pinsa.types import Calibration, DoughState, Frame, Intrinsics
 
 #: Nothing can be seen this far under the board surface; points there are noise.
 BELOW_BOARD_M = 0.01
@@ -36,10 +42,32 @@ BELOW_BOARD_M = 0.01
 MAX_PLANE_TILT_DEG = 2.0
 #: ... and lie this far from z = 0 before the calibration is taken not to fit the scene.
 MAX_PLANE_OFFSET_M = 0.01
+#: A fused pixel counts towards H's standard error when its point lies this close to H ...
+SE_BAND_M = 0.005
+#: ... and within this many pixels of where the top of H's cell projects (a 5 mm cell is 2-5
+#: pixels across at 0.5-1 m).
+SE_WINDOW_PX = 8
 
 
 class FrameRejectedError(PerceptionError):
     """A frame the loop will not measure from (empty, partly dropped, too noisy)."""
+
+
+@dataclass(frozen=True, eq=False)
+class _View:
+    """What one calibration and one set of intrinsics fix about the pixels (cached).
+
+    ``box`` are the pixels that can see the ROI box (segmentation works on them only);
+    ``roi`` the pixels whose ray meets the board inside the ROI (the frame checks), and
+    ``roi_in_box`` where each of them sits in ``box.index``.
+    """
+
+    calibration: Calibration  # held, so its id cannot be reused while it is cached
+    intrinsics: Intrinsics
+    roi_m: tuple[float, ...]
+    box: RoiPixels
+    roi: NDArray[np.intp]
+    roi_in_box: NDArray[np.intp]
 
 
 class CameraPerception:
@@ -49,49 +77,123 @@ class CameraPerception:
     too little of the board ROI covered, or with points under the board is rejected, so a
     dropped or noisy frame cannot give a wrong state.
 
+    The camera stays fixed to the board between calibrations, so which pixels can see the ROI
+    box is worked out once per calibration (``pinsa.perception.pixels``) and only those are
+    transformed, cropped and fitted: the result is bit for bit that of the whole frame. A scan
+    of several frames (``[perception] scan_frames``, ``burst``) is fused per pixel first
+    (``pinsa.perception.fusion``) and H's standard error comes from the burst's spread.
     """
 
     def __init__(self, config: StationConfig) -> None:
         self.config = config
-        self._roi_pixels: tuple[int, np.ndarray] | None = None
+        self._view_cache: _View | None = None
 
     def calibrate(self, frame: Frame) -> Calibration:
         """Camera extrinsics from the two ArUco markers in the frame's image."""
         return calibrate(frame.image, frame.intrinsics, self.config.markers, self.config.board)
 
     def measure(
-        self, frame: Frame, calibration: Calibration, rng: np.random.Generator
+        self,
+        frame: Frame,
+        calibration: Calibration,
+        rng: np.random.Generator,
+        burst: Sequence[Frame] = (),
     ) -> DoughState:
         """Check the frame, then segment the dough out of its cloud and measure it.
 
+        Args:
+            frame: the scan's frame (its first, when ``burst`` is given).
+            calibration: the camera's extrinsics.
+            rng: the RANSAC sampler.
+            burst: the scan's other frames of the same static scene; when given, all of them
+                are fused per pixel (``fuse_depths``) before the check and the segmentation,
+                and ``height_se_m`` comes from their spread.
+
         Raises:
-            FrameRejectedError: the frame fails ``check_frame``.
+            FrameRejectedError: the frame (the fused frame) fails ``check_frame``.
             PerceptionError: no board plane or no dough in it.
+            InputError: frames of a burst from different cameras.
         """
-        self.check_frame(frame, calibration)
-        cloud = segment_dough(
-            frame.points_m, calibration.T_board_camera, self.config.perception, rng
+        if burst:
+            return self._measure_burst((frame, *burst), calibration, rng)
+        k = frame.intrinsics
+        points = np.asarray(frame.points_m)
+        depth = np.asarray(frame.depth_m).reshape(-1)
+        if (
+            points.shape != (k.height, k.width, 3)
+            or depth.size != k.height * k.width
+            or not np.issubdtype(points.dtype, np.floating)
+        ):
+            # not an organised cloud of this camera: the whole frame, as segment_dough takes it
+            self.check_frame(frame, calibration)
+            cloud = segment_dough(points, calibration.T_board_camera, self.config.perception, rng)
+            return measure(cloud)
+        view = self._view(k, calibration)
+        # the points of the pixels that can see the ROI box, gathered once for check and crop
+        seen = take_rows(points.reshape(-1, 3), view.box.index)
+        roi_depth = depth[view.roi]
+        self._check(
+            _any_depth(depth, roi_depth),
+            roi_depth,
+            lambda ok: take_rows(seen, view.roi_in_box[ok]),
+            calibration,
         )
+        cloud = segment_dough(seen, calibration.T_board_camera, self.config.perception, rng)
         return measure(cloud)
+
+    def _measure_burst(
+        self, frames: tuple[Frame, ...], calibration: Calibration, rng: np.random.Generator
+    ) -> DoughState:
+        """Fuse the burst over the pixels that can see the ROI box, then as ``measure``."""
+        check_burst(frames)
+        k = frames[0].intrinsics
+        if np.shape(frames[0].depth_m) != (k.height, k.width):
+            raise InputError(
+                f"a burst's depth images must be the intrinsics' {k.height}x{k.width}, got "
+                f"{np.shape(frames[0].depth_m)}"
+            )
+        view = self._view(k, calibration)
+        depths = np.stack(
+            [np.take(np.asarray(f.depth_m, dtype=np.float32), view.box.index) for f in frames]
+        )
+        fused = fuse_depths(depths)
+        points = view.box.rays * fused.depth_m[:, None]
+        self._check(
+            bool(np.any(fused.depth_m > 0)),
+            fused.depth_m[view.roi_in_box],
+            lambda ok: take_rows(points, view.roi_in_box[ok]),
+            calibration,
+        )
+        cloud = segment_dough(points, calibration.T_board_camera, self.config.perception, rng)
+        state = measure(cloud)
+        se = burst_height_se(state, points, fused.se_m, view.box, k, calibration)
+        return dataclasses.replace(state, height_se_m=se)
+
+    def _view(self, intrinsics: Intrinsics, calibration: Calibration) -> _View:
+        """The pixels this calibration and these intrinsics fix (cached for the last pair)."""
+        roi_m = tuple(self.config.perception.roi_m)
+        v = self._view_cache
+        if (
+            v is not None
+            and v.calibration is calibration
+            and v.intrinsics == intrinsics
+            and v.roi_m == roi_m
+        ):
+            return v
+        box = roi_box_pixels(intrinsics, calibration.T_board_camera, roi_m)
+        roi = _board_roi_pixels(intrinsics, calibration.T_board_camera, roi_m)
+        pos = np.searchsorted(box.index, roi)
+        pos = np.minimum(pos, max(box.index.size - 1, 0))
+        if roi.size and not np.array_equal(box.index[pos], roi):
+            # cannot happen (a ray that meets the board in the ROI passes through the box)
+            raise AssertionError("pinsa bug: an ROI pixel outside the ROI box's pixels")
+        v = _View(calibration, intrinsics, roi_m, box, roi, pos)
+        self._view_cache = v
+        return v
 
     def roi_pixels(self, frame: Frame, calibration: Calibration) -> np.ndarray:
         """Flat indices of the pixels whose ray meets the board inside the ROI (cached)."""
-        key = id(calibration)
-        if self._roi_pixels is not None and self._roi_pixels[0] == key:
-            return self._roi_pixels[1]
-        T = calibration.T_board_camera
-        rays = pixel_rays(frame.intrinsics).reshape(-1, 3).astype(np.float64)
-        d = rays @ T[:3, :3].T
-        t = T[:3, 3]
-        with np.errstate(divide="ignore", invalid="ignore"):
-            s = -t[2] / d[:, 2]
-        x = t[0] + s * d[:, 0]
-        y = t[1] + s * d[:, 1]
-        x0, x1, y0, y1 = self.config.perception.roi_m[:4]
-        hit = (s > 0) & (x >= x0) & (x <= x1) & (y >= y0) & (y <= y1)
-        idx = np.flatnonzero(hit)
-        self._roi_pixels = (key, idx)
-        return idx
+        return self._view(frame.intrinsics, calibration).roi
 
     def check_frame(self, frame: Frame, calibration: Calibration) -> None:
         """Reject a frame that is empty, partly dropped or too noisy to measure from.
@@ -99,25 +201,40 @@ class CameraPerception:
         Raises:
             FrameRejectedError: with the figure that failed and its limit.
         """
-        task = self.config.task
         depth = np.asarray(frame.depth_m).reshape(-1)
         if depth.size == 0 or not np.any(depth > 0):
             raise FrameRejectedError("frame rejected: no valid depth at all (an empty frame)")
         idx = self.roi_pixels(frame, calibration)
-        if idx.size == 0:
+        cloud = np.asarray(frame.points_m).reshape(-1, 3)
+        self._check(True, depth[idx], lambda ok: take_rows(cloud, idx[ok]), calibration)
+
+    def _check(
+        self,
+        any_depth: bool,
+        roi_depth: NDArray[np.floating],
+        roi_points: Callable[[NDArray[np.bool_]], NDArray[np.floating]],
+        calibration: Calibration,
+    ) -> None:
+        """``check_frame`` on the depth of the ROI pixels and a getter of their points."""
+        task = self.config.task
+        if not any_depth:
+            raise FrameRejectedError("frame rejected: no valid depth at all (an empty frame)")
+        if roi_depth.size == 0:
             raise FrameRejectedError(
                 "frame rejected: the calibration puts no pixel on the board ROI"
             )
-        ok = depth[idx] > 0
+        ok = roi_depth > 0
         fraction = float(ok.mean())
         if fraction < task.min_valid_fraction:
             raise FrameRejectedError(
                 f"frame rejected: only {fraction:.0%} of the board ROI has depth (need "
                 f"{task.min_valid_fraction:.0%}): part of the frame was dropped"
             )
-        pts = np.asarray(frame.points_m).reshape(-1, 3)[idx[ok]]
-        z = pts @ calibration.T_board_camera[2, :3] + calibration.T_board_camera[2, 3]
-        below = float(np.mean(z < -BELOW_BOARD_M))
+        pts = roi_points(ok)
+        # in the points' own precision: a fraction of points far below the board, not a value
+        T = calibration.T_board_camera
+        z = pts @ T[2, :3].astype(pts.dtype)
+        below = float(np.mean(z < -BELOW_BOARD_M - T[2, 3]))
         if below > task.max_below_board_fraction:
             raise FrameRejectedError(
                 f"frame rejected: {below:.1%} of the ROI points lie over "
@@ -125,6 +242,91 @@ class CameraPerception:
                 f"{task.max_below_board_fraction:.1%}): a noise burst or a calibration that "
                 "no longer fits"
             )
+
+
+def _any_depth(depth: NDArray[np.floating], roi_depth: NDArray[np.floating]) -> bool:
+    """Whether the frame has any valid depth (the ROI's pixels are looked at first)."""
+    return bool(np.any(roi_depth > 0)) or bool(depth.size and np.any(depth > 0))
+
+
+def _board_roi_pixels(
+    intrinsics: Intrinsics, T: NDArray[np.float64], roi_m: tuple[float, ...]
+) -> NDArray[np.intp]:
+    """Flat indices of the pixels whose ray meets the board plane z = 0 inside the ROI."""
+    rays = pixel_rays(intrinsics).reshape(-1, 3).astype(np.float64)
+    d = rays @ T[:3, :3].T
+    t = T[:3, 3]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        s = -t[2] / d[:, 2]
+    x = t[0] + s * d[:, 0]
+    y = t[1] + s * d[:, 1]
+    x0, x1, y0, y1 = roi_m[:4]
+    hit = (s > 0) & (x >= x0) & (x <= x1) & (y >= y0) & (y <= y1)
+    idx = np.flatnonzero(hit)
+    idx.setflags(write=False)
+    return idx
+
+
+def burst_height_se(
+    state: DoughState,
+    points_m: NDArray[np.floating],
+    depth_se_m: NDArray[np.floating],
+    box: RoiPixels,
+    intrinsics: Intrinsics,
+    calibration: Calibration,
+) -> float:
+    """Standard error of a fused scan's H, from the burst's per-pixel spread.
+
+    The fused pixels whose board point lies in H's height cell and within ``SE_BAND_M`` of H
+    are the ones H is made of (they are looked for in a window of ``SE_WINDOW_PX`` pixels
+    around where the cell's top projects). Each one's depth standard error
+    (``FusedDepth.se_m``) becomes a height error through how fast its point rises with depth
+    along its ray (the height of ``t + d R ray`` above the fitted plane changes by
+    ``n . R ray`` per metre of depth ``d``); H's is ``SE_GAIN`` times their RMS, as for one
+    frame (``pinsa.perception.measure``). NaN when fewer than two of them have a spread.
+
+    Args:
+        state: the fused scan's state (``measure`` of the fused cloud).
+        points_m: (K, 3) camera-frame points of the fused pixels ``box``.
+        depth_se_m: (K,) their depth standard errors.
+        box: the fused pixels.
+        intrinsics: the camera they belong to.
+        calibration: the extrinsics the cloud was segmented with.
+    """
+    T = calibration.T_board_camera
+    n = np.asarray(state.cloud.plane.normal, dtype=np.float64)
+    offset = float(state.cloud.plane.offset_m)
+    cell = np.floor(np.asarray(state.highest_xy_m) / HEIGHT_CELL_M)
+    # the top of H's cell: the plane's point under the cell's centre, raised H along its normal
+    centre = (cell + 0.5) * HEIGHT_CELL_M
+    on_plane = np.array([centre[0], centre[1], -(offset + n[:2] @ centre) / n[2]])
+    top = on_plane + state.height_m * n
+    cam = invert(T)
+    u, v = project(intrinsics, (cam[:3, :3] @ top + cam[:3, 3])[None])[0]
+    if not (np.isfinite(u) and np.isfinite(v)):
+        return float("nan")
+    w = SE_WINDOW_PX
+    rows = np.arange(max(int(v) - w, 0), min(int(v) + w + 1, intrinsics.height))
+    cols = np.arange(max(int(u) - w, 0), min(int(u) + w + 1, intrinsics.width))
+    flat = (rows[:, None] * intrinsics.width + cols[None, :]).ravel()
+    if flat.size == 0 or box.index.size == 0:
+        return float("nan")
+    pos = np.minimum(np.searchsorted(box.index, flat), box.index.size - 1)
+    pos = pos[box.index[pos] == flat]
+    p = np.asarray(points_m[pos], dtype=np.float64)
+    board = p @ T[:3, :3].T + T[:3, 3]
+    height = board @ n + offset
+    se_d = np.asarray(depth_se_m[pos], dtype=np.float64)
+    mine = (
+        np.all(np.floor(board[:, :2] / HEIGHT_CELL_M) == cell, axis=1)
+        & (np.abs(height - state.height_m) <= SE_BAND_M)
+        & np.isfinite(se_d)
+    )
+    if np.count_nonzero(mine) < 2:
+        return float("nan")
+    gain = np.abs(box.rays[pos[mine]].astype(np.float64) @ (T[:3, :3].T @ n))
+    se = gain * se_d[mine]
+    return SE_GAIN * float(np.sqrt(np.mean(se * se)))
 
 
 def _layout(config: StationConfig) -> dict[str, Any]:

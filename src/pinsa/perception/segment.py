@@ -2,10 +2,17 @@
 
 Pipeline, all vectorised numpy on one core::
 
-    camera cloud --T_board_camera--> board frame --ROI box--> roi points
+    camera cloud [--pixels that can see the ROI box--> their points]
+      --T_board_camera--> board frame --ROI box--> roi points
       --RANSAC on a subsample--> plane hypothesis --least squares on all inliers (x2)--> plane
       --height above plane > above_plane_m--> candidate dough
       --drop floating points and specks--> DoughCloud
+
+The cost grows with the points looked at (the crop), the ROI's points (the refits) and the
+dough's; RANSAC scores ``ransac_iterations`` hypotheses on ``ransac_sample`` points whatever the
+frame's size. A fixed camera knows which pixels can reach the ROI box
+(``pinsa.perception.pixels``): given as ``pixels``, only those are looked at, and the result is
+bit for bit the whole cloud's.
 
 Dough is what lies more than ``above_plane_m`` above the fitted plane, not "whatever RANSAC
 did not explain": the dough's rim lies within a few millimetres of the board, inside the inlier
@@ -13,6 +20,8 @@ band, and would be lost (the design notes measured ~19 % of the dough points the
 """
 
 from __future__ import annotations
+
+from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -44,6 +53,8 @@ MIN_BLOB_M2 = 4e-4
 #: touches it: the crop may cut it there, so its footprint or its height is incomplete.
 ROI_EDGE_MARGIN_M = 0.01
 ROI_EDGE_POINTS = 10
+#: Plane hypotheses scored together (``_score``): a (block, sample) matrix that fits in cache.
+SCORE_BLOCK = 16
 #: The faces of the ROI box ``roi_touched`` names, in its order.
 ROI_FACES = ("x_min", "x_max", "y_min", "y_max", "top")
 
@@ -61,6 +72,49 @@ def _as_points(points_m: ArrayLike) -> NDArray[np.floating]:
             f"segment_dough: points_m must have shape (N, 3) or (H, W, 3), got {points_m.shape}"
         )
     return points_m.reshape(-1, 3)
+
+
+def _rows(pts: NDArray[np.floating]) -> NDArray[Any] | None:
+    """A C-contiguous (N, 3) array as (N,) opaque rows, or None.
+
+    ``np.take`` on such rows is ~5x faster than fancy indexing of an (N, 3) array, and moves the
+    same bytes.
+    """
+    if pts.ndim != 2 or not pts.flags.c_contiguous:
+        return None
+    return pts.view(np.dtype((np.void, pts.dtype.itemsize * pts.shape[1]))).reshape(-1)
+
+
+def take_rows(pts: NDArray[np.floating], index: NDArray[np.intp]) -> NDArray[np.floating]:
+    """``pts[index]`` for (N, 3) points, bit for bit."""
+    rows = _rows(pts)
+    if rows is None:
+        return pts[index]
+    return np.take(rows, index).view(pts.dtype).reshape(-1, pts.shape[1])
+
+
+def _compress_rows(keep: NDArray[np.bool_], pts: NDArray[np.floating]) -> NDArray[np.floating]:
+    """``np.compress(keep, pts, axis=0)`` for (N, 3) points, bit for bit."""
+    rows = _rows(pts)
+    if rows is None:
+        return np.compress(keep, pts, axis=0)
+    return np.compress(keep, rows).view(pts.dtype).reshape(-1, pts.shape[1])
+
+
+def _bounds(lo: float, hi: float, dtype: np.dtype[Any]) -> tuple[Any, Any]:
+    """Bounds in ``dtype`` that select exactly the ``dtype`` values in [lo, hi].
+
+    A float32 value ``c`` is >= ``lo`` exactly when it is >= the least float32 >= ``lo``, and the
+    comparison then runs in float32 instead of promoting the whole array to float64.
+    """
+    if dtype != np.float32:
+        return lo, hi
+    a, b = np.float32(lo), np.float32(hi)
+    if float(a) < lo:
+        a = np.nextafter(a, np.float32(np.inf))
+    if float(b) > hi:
+        b = np.nextafter(b, np.float32(-np.inf))
+    return a, b
 
 
 def _crop(
@@ -85,11 +139,13 @@ def _crop(
     with np.errstate(invalid="ignore", over="ignore"):
         for axis, lo, hi in ((2, z0, z1), (0, x0, x1), (1, y0, y1)):
             c = pts @ R[axis]
-            keep &= c >= lo - t[axis]
-            keep &= c <= hi - t[axis]
-        # np.compress is several times faster than boolean indexing of rows.
-        board = np.compress(keep, pts, axis=0) @ R.T
-    board += t.astype(pts.dtype)
+            a, b = _bounds(lo - t[axis], hi - t[axis], c.dtype)
+            keep &= c >= a
+            keep &= c <= b
+        board = _compress_rows(keep, pts) @ R.T
+    shift = t.astype(pts.dtype)
+    for axis in range(3):  # column by column: a broadcast over rows of 3 is several times slower
+        board[:, axis] += shift[axis]
     return board, n_valid
 
 
@@ -103,7 +159,7 @@ def _ransac(
     the board with the board below it) from winning when the dough covers much of the ROI.
     """
     n = pts.shape[0]
-    sample = pts[rng.integers(0, n, min(cfg.ransac_sample, n))].astype(np.float64)
+    sample = take_rows(pts, rng.integers(0, n, min(cfg.ransac_sample, n))).astype(np.float64)
     # Guided sampling: the extrinsics put the board near z = 0, so half of the hypotheses are
     # drawn from points near it (most of them board), half from all points (in case the
     # extrinsics are off). With a dough covering much of the ROI, unguided triplets would
@@ -125,13 +181,35 @@ def _ransac(
     normals[normals[:, 2] < 0] *= -1.0  # every normal points up, so "above" means +distance
     ok &= normals[:, 2] >= np.cos(np.radians(MAX_TILT_DEG))
     offsets = -np.einsum("ij,ij->i", normals, tri[:, 0])
-    dist = sample @ normals.T + offsets  # (S, iterations)
-    thr = cfg.ransac_inlier_m
-    inliers = np.count_nonzero(np.abs(dist) < thr, axis=0)
-    below = np.count_nonzero(dist < -3.0 * thr, axis=0)
+    inliers, below = _score(sample, normals, offsets, cfg.ransac_inlier_m)
     score = np.where(ok, inliers - below, -1)
     best = int(np.argmax(score))  # first maximum: deterministic
     return normals[best], float(offsets[best]), max(float(score[best]), 0.0) / sample.shape[0]
+
+
+def _score(
+    sample: NDArray[np.float64],
+    normals: NDArray[np.float64],
+    offsets: NDArray[np.float64],
+    thr: float,
+) -> tuple[NDArray[np.intp], NDArray[np.intp]]:
+    """Per hypothesis: sampled points within ``thr`` of its plane, and points ``3 thr`` below.
+
+    Hypotheses are scored in blocks of ``SCORE_BLOCK`` against the sample laid out by
+    coordinate, so each block's (block, S) distance matrix stays in cache and its counts run
+    along rows; the counts are those of the whole (S, iterations) matrix at once.
+    """
+    coords = np.ascontiguousarray(sample.T)
+    inliers = np.empty(normals.shape[0], dtype=np.intp)
+    below = np.empty(normals.shape[0], dtype=np.intp)
+    for start in range(0, normals.shape[0], SCORE_BLOCK):
+        block = slice(start, start + SCORE_BLOCK)
+        dist = normals[block] @ coords
+        dist += offsets[block, None]
+        below[block] = np.count_nonzero(dist < -3.0 * thr, axis=1)
+        np.abs(dist, out=dist)
+        inliers[block] = np.count_nonzero(dist < thr, axis=1)
+    return inliers, below
 
 
 def _refit(
@@ -139,11 +217,12 @@ def _refit(
 ) -> tuple[NDArray[np.float64], float, int]:
     """Total-least-squares plane through the full cloud's inliers of (normal, offset)."""
     dist = pts @ normal.astype(pts.dtype) + pts.dtype.type(offset)
-    inl = np.compress(np.abs(dist) < thr, pts, axis=0).astype(np.float64)
+    inl = _compress_rows(np.abs(dist) < thr, pts).astype(np.float64)
     if inl.shape[0] < 3:
         return normal, offset, inl.shape[0]
     mean = np.ones(inl.shape[0]) @ inl / inl.shape[0]  # BLAS; axis reductions are slower here
-    inl -= mean
+    for axis in range(3):  # column by column: a broadcast over rows of 3 is several times slower
+        inl[:, axis] -= mean[axis]
     _, vecs = np.linalg.eigh(inl.T @ inl)
     n = vecs[:, 0]  # eigenvector of the smallest eigenvalue
     if n[2] < 0:
@@ -190,11 +269,28 @@ def _drop_specks(xy: NDArray[np.floating]) -> NDArray[np.bool_]:
     return big[labels.ravel()[flat]]
 
 
+def _check_pixels(pixels: NDArray[np.integer], n_points: int) -> NDArray[np.intp]:
+    """The pixel indices as intp, checked to be 1-D, integer and inside the cloud."""
+    idx = np.asarray(pixels)
+    if idx.ndim != 1 or not np.issubdtype(idx.dtype, np.integer):
+        raise InputError(
+            f"segment_dough: pixels must be a 1-D array of point indices, got dtype {idx.dtype} "
+            f"and shape {idx.shape}"
+        )
+    if idx.size and (int(idx.min()) < 0 or int(idx.max()) >= n_points):
+        raise InputError(
+            f"segment_dough: pixels index points {int(idx.min())}..{int(idx.max())}, but the "
+            f"cloud has {n_points} (pixels from another camera's intrinsics?)"
+        )
+    return idx.astype(np.intp, copy=False)
+
+
 def segment_dough(
     points_m: NDArray[np.floating],
     T_board_camera: NDArray[np.float64],
     cfg: PerceptionConfig,
     rng: np.random.Generator,
+    pixels: NDArray[np.integer] | None = None,
 ) -> DoughCloud:
     """Segment the dough from a camera-frame cloud.
 
@@ -219,6 +315,10 @@ def segment_dough(
         T_board_camera: 4x4 camera-to-board transform.
         cfg: ROI, thresholds and RANSAC settings.
         rng: the RANSAC sampler (same generator state, same result).
+        pixels: flat indices of the only points to look at, sorted (for an organised cloud
+            from a fixed camera: ``pinsa.perception.pixels.roi_box_pixels``, the pixels that
+            can see the ROI box). When they hold every point that can fall in the ROI, the
+            result is bit for bit that of the whole cloud, at the cost of these points only.
 
     Returns:
         The dough cloud, the fitted plane (board frame), the ROI point count and the camera
@@ -244,13 +344,18 @@ def segment_dough(
         cfg.validate()
     except ValueError as exc:
         raise ConfigError(f"segment_dough: bad perception settings: {exc}") from None
+    where = "the cloud has"
+    if pixels is not None:
+        pts = take_rows(pts, _check_pixels(pixels, pts.shape[0]))
+        where = "the pixels that can see the ROI have"
     roi, n_valid = _crop(pts, T, cfg.roi_m)
     if n_valid == 0:
-        raise PerceptionError("segment_dough: the cloud has no valid points (all zero or NaN)")
+        raise PerceptionError(f"segment_dough: {where} no valid points (all zero or NaN)")
     if roi.shape[0] < MIN_ROI_POINTS:
+        seen = "" if pixels is None else " seen by the pixels that can see it"
         raise PerceptionError(
-            f"segment_dough: only {roi.shape[0]} of {n_valid} valid points fall in the ROI "
-            f"{cfg.roi_m} (need {MIN_ROI_POINTS}); check the extrinsics and the ROI"
+            f"segment_dough: only {roi.shape[0]} of {n_valid} valid points{seen} fall in the "
+            f"ROI {cfg.roi_m} (need {MIN_ROI_POINTS}); check the extrinsics and the ROI"
         )
     normal, offset, fraction = _ransac(roi, cfg, rng)
     if fraction < MIN_PLANE_FRACTION:
@@ -267,7 +372,7 @@ def segment_dough(
             f"segment_dough: no dough on the board: nothing lies {cfg.above_plane_m * 1e3:.1f} mm "
             "above the fitted plane in the ROI"
         )
-    dough = np.compress(above, roi, axis=0).astype(np.float64)
+    dough = _compress_rows(above, roi).astype(np.float64)
     dough[:, 2] = np.compress(above, height)
     dough = np.compress(_drop_floaters(dough), dough, axis=0)
     keep = _drop_specks(dough[:, :2]) if dough.shape[0] else np.zeros(0, dtype=bool)

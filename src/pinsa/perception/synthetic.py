@@ -3,7 +3,8 @@
 Used by the perception tests, the benchmark and ``examples/segment_cloud.py``; it depends only on
 a plain height array, not on the dough physics. The model (stated assumptions, not a datasheet):
 
-- one ray per pixel through the pixel centre (pinhole, no lens distortion);
+- one ray per pixel through the pixel centre: a pinhole, or through the lens when the
+  intrinsics carry a distortion (``pinsa.station.lens.pixel_rays``);
 - surfaces: the board (a slab ``table_drop_m`` thick, top at z = 0) on an endless table,
   axis-aligned clutter boxes, and the dough height field (bilinear between cells, 0 outside
   the grid); rays that hit nothing within ``max_range_m`` are invalid;
@@ -34,6 +35,7 @@ from numpy.typing import ArrayLike, NDArray
 from pinsa.config import BoardConfig, CameraConfig
 from pinsa.errors import InputError
 from pinsa.geometry import check_transform, invert, look_at, make_transform, rot_z
+from pinsa.station.lens import pixel_rays
 from pinsa.types import Intrinsics
 
 F64 = NDArray[np.float64]
@@ -135,8 +137,52 @@ def dome_heights(
     return h
 
 
+def view_from(
+    tilt_deg: float,
+    distance_m: float,
+    *,
+    azimuth_deg: float = 0.0,
+    target_m: tuple[float, float, float] = (0.0, 0.0, 0.0),
+) -> F64:
+    """A board-frame camera pose ``distance_m`` from ``target_m``, ``tilt_deg`` off vertical.
+
+    The camera looks at ``target_m`` from the side ``azimuth_deg`` about board z from +x (0: the
+    camera stands over board +x, as the station's does), with board z up in the image.
+
+    Args:
+        tilt_deg: angle of the optical axis from straight down, degrees (0 < tilt < 90).
+        distance_m: distance from the target along the optical axis.
+        azimuth_deg: which side the camera stands on.
+        target_m: the board-frame point the optical axis goes through.
+
+    Returns:
+        ``T_board_camera``.
+
+    Raises:
+        InputError: a tilt outside (0, 90) degrees or a distance that is not positive.
+
+    Example:
+        >>> T = view_from(30.0, 1.0)
+        >>> [round(float(v), 3) for v in T[:3, 3]]
+        [0.5, 0.0, 0.866]
+    """
+    if not (0.0 < tilt_deg < 90.0 and distance_m > 0.0):
+        raise InputError(
+            f"view_from: need 0 < tilt_deg < 90 and distance_m > 0, got {tilt_deg}, {distance_m}"
+        )
+    t, a = np.radians(tilt_deg), np.radians(azimuth_deg)
+    offset = distance_m * np.array([np.sin(t) * np.cos(a), np.sin(t) * np.sin(a), np.cos(t)])
+    return look_at(np.asarray(target_m, dtype=float) + offset, target_m)
+
+
 def _rays(intrinsics: Intrinsics) -> F64:
-    """(H, W, 3) camera-frame ray directions with unit z through every pixel centre."""
+    """(H, W, 3) camera-frame ray directions with unit z through every pixel centre.
+
+    Through the lens (``pinsa.station.lens.pixel_rays``) when the intrinsics carry a
+    distortion; a pinhole's rays are computed here, exactly as before lenses were modelled.
+    """
+    if intrinsics.distorted:
+        return pixel_rays(intrinsics).astype(np.float64)
     u = (np.arange(intrinsics.width) - intrinsics.cx) / intrinsics.fx
     v = (np.arange(intrinsics.height) - intrinsics.cy) / intrinsics.fy
     rays = np.ones((intrinsics.height, intrinsics.width, 3))
@@ -323,6 +369,49 @@ def _add_flying(depth: F64, fraction: float, rng: np.random.Generator) -> None:
     depth[pick] = depth[pick] + mix * (nb[pick] - depth[pick])
 
 
+def sensor_depth(
+    depth_m: ArrayLike,
+    rng: np.random.Generator,
+    noise_m: float = 0.0015,
+    outliers: Artifacts | None = None,
+) -> F64:
+    """One noisy frame of an exact depth image (``render_depth``): what the sensor reports.
+
+    Flying pixels, then Gaussian noise along the ray, outliers and dropouts (module docstring);
+    each call draws fresh noise, so calls on one exact depth give a burst of a static scene.
+
+    Args:
+        depth_m: (H, W) exact depth, 0 where nothing is hit; not modified.
+        rng: the only source of randomness.
+        noise_m: depth noise sigma at 1 m; it scales with depth.
+        outliers: sensor artefacts; ``Artifacts()`` when None, ``Artifacts(0, 0, 0)`` for none.
+
+    Returns:
+        (H, W) float64 depth, 0 where invalid.
+    """
+    art = outliers if outliers is not None else Artifacts()
+    depth = np.array(depth_m, dtype=np.float64)
+    _add_flying(depth, art.flying, rng)
+    valid = depth > 0
+    depth = np.where(valid, depth + rng.normal(0.0, 1.0, depth.shape) * noise_m * depth, 0.0)
+    n_out = round(art.outliers * depth.size)
+    if n_out:
+        flat = depth.reshape(-1)
+        cand = np.flatnonzero(flat > 0)
+        pick = cand[rng.integers(0, cand.size, n_out)] if cand.size else cand
+        near = np.maximum(0.3, 0.3 * flat[pick])
+        flat[pick] = near + rng.random(pick.size) * (flat[pick] - near)
+    if art.dropout > 0:
+        depth[rng.random(depth.shape) < art.dropout] = 0.0
+    return depth
+
+
+def cloud_from_depth(depth_m: ArrayLike, intrinsics: Intrinsics) -> NDArray[np.float32]:
+    """(H, W, 3) float32 camera-frame points of a depth image, 0 where the depth is 0."""
+    depth = np.asarray(depth_m, dtype=np.float64)
+    return (_rays(intrinsics) * depth[..., None]).astype(np.float32)
+
+
 def render_cloud(
     heights_m: ArrayLike,
     x_m: ArrayLike,
@@ -336,12 +425,14 @@ def render_cloud(
 ) -> NDArray[np.float32]:
     """Render an organised camera-frame point cloud of the board, the dough and the clutter.
 
+    ``render_depth``, then ``sensor_depth``, then ``cloud_from_depth``.
+
     Args:
         heights_m: (ny, nx) dough heights above the board, row = y and column = x.
         x_m: (nx,) evenly spaced cell-centre x coordinates, board frame.
         y_m: (ny,) cell-centre y coordinates, the same spacing.
         T_board_camera: the camera pose in the board frame (ground truth).
-        intrinsics: the depth camera.
+        intrinsics: the depth camera (a lens distortion bends every pixel's ray).
         rng: the only source of randomness (same seed, same cloud).
         noise_m: depth noise sigma at 1 m; it scales with depth.
         outliers: sensor artefacts; ``Artifacts()`` when None, ``Artifacts(0, 0, 0)`` for none.
@@ -351,22 +442,8 @@ def render_cloud(
         (H, W, 3) float32 points in the camera frame (OpenCV: x right, y down, z forward),
         metres; invalid pixels are (0, 0, 0).
     """
-    art = outliers if outliers is not None else Artifacts()
     depth = render_depth(heights_m, x_m, y_m, T_board_camera, intrinsics, clutter=clutter)
-    _add_flying(depth, art.flying, rng)
-    valid = depth > 0
-    depth = np.where(valid, depth + rng.normal(0.0, 1.0, depth.shape) * noise_m * depth, 0.0)
-    n_out = round(art.outliers * depth.size)
-    if n_out:
-        flat = depth.reshape(-1)
-        cand = np.flatnonzero(flat > 0)
-        pick = cand[rng.integers(0, cand.size, n_out)] if cand.size else cand
-        near = np.maximum(0.3, 0.3 * flat[pick])
-        flat[pick] = near + rng.random(pick.size) * (flat[pick] - near)
-    if art.dropout > 0:
-        depth[rng.random(depth.shape) < art.dropout] = 0.0
-    cloud = _rays(intrinsics) * depth[..., None]
-    return cloud.astype(np.float32)
+    return cloud_from_depth(sensor_depth(depth, rng, noise_m, outliers), intrinsics)
 
 
 def board_plane_in(T_board_camera_used: ArrayLike, T_board_camera_true: ArrayLike) -> F64:

@@ -164,6 +164,8 @@ def _cmd_run(args: argparse.Namespace) -> int:
             confirm=args.confirm,
             world=args.world,
             dough_model=args.dough_model,
+            rerun=args.rerun,
+            rerun_serve=args.rerun_serve,
         )
     )
     # episode.json and episode.png are written by now, whatever the outcome
@@ -249,7 +251,8 @@ def _cmd_bench(args: argparse.Namespace) -> int:
     _refuse_unused_model(args.model, strategies)
     workers = args.workers
     cores = _usable_cores()
-    if workers is not None and workers > cores:
+    # on Ray, --workers caps the tasks in flight on the cluster, not processes here
+    if workers is not None and workers > cores and args.executor == "local":
         print(
             f"pinsa bench: --workers {workers} is more than the {cores} cores here: using {cores} "
             "(more processes than cores are no faster, and they inflate the processing time "
@@ -277,6 +280,9 @@ def _cmd_bench(args: argparse.Namespace) -> int:
             resume=args.resume,
             world=args.world,
             dough_model=args.dough_model,
+            executor=args.executor,
+            address=args.address,
+            rerun_dir=args.rerun,
         )
     )
     _say(result.summary())
@@ -544,6 +550,18 @@ def build_parser() -> argparse.ArgumentParser:
     _faults(p)
     _world(p)
     _dough_model(p)
+    p.add_argument(
+        "--rerun",
+        default=None,
+        metavar="FILE.rrd",
+        help="record the episode for the rerun viewer: clouds, height maps, plans, TCP paths, "
+        "H and time per scan (needs pinsa[viz])",
+    )
+    p.add_argument(
+        "--rerun-serve",
+        action="store_true",
+        help="serve the same recording live to a web viewer (the URL is printed; pinsa[viz])",
+    )
     _quiet(p)
     p.set_defaults(func=_cmd_run)
 
@@ -658,6 +676,25 @@ def build_parser() -> argparse.ArgumentParser:
         "--resume",
         action="store_true",
         help="keep the episodes OUT/episodes.jsonl already holds and run only the rest",
+    )
+    p.add_argument(
+        "--executor",
+        choices=("local", "ray"),
+        default="local",
+        help="where the episodes run: local processes (default) or a Ray cluster "
+        "(pinsa[distributed]); the rows are the same",
+    )
+    p.add_argument(
+        "--address",
+        default=None,
+        help="the Ray cluster for --executor ray: 'auto' (one started with 'ray start'), "
+        "ray://HEAD:10001; default: RAY_ADDRESS, else a local Ray instance",
+    )
+    p.add_argument(
+        "--rerun",
+        default=None,
+        metavar="DIR",
+        help="record every episode for rerun into DIR/STRATEGY_seedSEED.rrd (pinsa[viz])",
     )
     _quiet(p)
     p.set_defaults(func=_cmd_bench)

@@ -10,6 +10,9 @@
           |                                                   |
           +---------- robot.press(p) for p in plan <----------+
 
+A scan is one frame, or a burst of ``[perception] scan_frames`` frames fused per pixel before
+segmentation (``pinsa.perception.fusion``).
+
 The loop decides only from what the camera sees (through the marker calibration); the simulator's
 ground truth is never read here. Whatever happens, the robot ends at Home and the episode carries
 an explicit outcome.
@@ -88,6 +91,8 @@ class ScanRecord:
         capture_s: capture time (including retries).
         processing_s: perception and planning time charged to the episode.
         presses: the presses made from this scan.
+        plan: the presses planned from this scan, in order, before any reaches the robot (the
+            recorder and the live view draw them; ``presses`` says what became of them).
     """
 
     index: int
@@ -98,6 +103,7 @@ class ScanRecord:
     capture_s: float
     processing_s: float
     presses: tuple[PressRecord, ...] = ()
+    plan: tuple[PressPoint, ...] = ()
 
 
 @dataclass(frozen=True)
@@ -314,7 +320,7 @@ class _Run:
             charged = self.station.clock.charge_processing(
                 perception_s + time.perf_counter() - t_plan
             )
-            record = replace(record, processing_s=charged)
+            record = replace(record, processing_s=charged, plan=tuple(plan))
             self.scans.append(record)
             if self.on_scan is not None:
                 self.on_scan(record, self.n_presses)
@@ -443,10 +449,15 @@ class _Run:
         last_error: PerceptionError | None = None
         for attempt in range(retries + 1):
             frame = self.capture()
+            # a scan of [perception] scan_frames frames: the rest of the burst, fused with it
+            burst = tuple(self.capture() for _ in range(self.config.perception.scan_frames - 1))
             capture_s = clock.now_s() - t_scan
             t_proc = time.perf_counter()
             try:
-                state = self.perception.measure(frame, self.calibration, self.rng)
+                if burst:
+                    state = self.perception.measure(frame, self.calibration, self.rng, burst)
+                else:
+                    state = self.perception.measure(frame, self.calibration, self.rng)
                 check_state(state)
             except PerceptionError as exc:
                 last_error = exc

@@ -13,7 +13,7 @@ import sys
 from collections.abc import Callable
 from dataclasses import dataclass, replace
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -25,6 +25,9 @@ from pinsa.loop import Confirm, Episode, ScanRecord, run_episode
 from pinsa.station.factory import open_station
 from pinsa.strategies import StrategyContext, make_strategy
 from pinsa.types import DoughState, PressPoint
+
+if TYPE_CHECKING:
+    from pinsa.viz import RerunRecorder
 
 EPISODE_FORMAT_VERSION = 1
 #: A low estimate of what ``--out`` receives (episode.png alone is 100-200 KiB), checked first.
@@ -56,6 +59,8 @@ class RunJob:
         confirm: ask on the terminal before the first press reaches the robot.
         world: a named simulated world (``pinsa worlds``; None: the station file's ``[world]``).
         dough_model: a dough model file for the twin planners (None: ``[model] dough_model``).
+        rerun: record the episode for the rerun viewer into this .rrd file (``pinsa[viz]``).
+        rerun_serve: serve the recording live to a web viewer (the URL is printed on stderr).
     """
 
     strategy: str = "greedy"
@@ -69,6 +74,8 @@ class RunJob:
     confirm: bool = False
     world: str | None = None
     dough_model: str | Path | None = None
+    rerun: str | Path | None = None
+    rerun_serve: bool = False
 
 
 @dataclass(frozen=True, eq=False)
@@ -162,6 +169,7 @@ def simulate_episode(
     model_path: str | Path | None = None,
     on_scan: Callable[[ScanRecord, int], None] | None = None,
     dough_model: DoughParams | None = None,
+    recorder: RerunRecorder | None = None,
 ) -> SimEpisode:
     """Open the station for ``seed`` (``open_station``) and flatten its dough with a strategy.
 
@@ -170,7 +178,8 @@ def simulate_episode(
     time is measured, so T varies with the machine's load; presses and heights do not).
 
     ``dough_model`` gives the twin planners other dough parameters than the simulator's (a model
-    error study); the simulated dough always follows ``config.dough``.
+    error study); the simulated dough always follows ``config.dough``. ``recorder`` logs the
+    episode for rerun (``pinsa.viz``) without changing it.
 
     Raises:
         InputError: unknown strategy or timing profile, or a missing model for nn-greedy.
@@ -189,8 +198,17 @@ def simulate_episode(
             f"(camera {config.camera.backend!r}, robot {config.robot.backend!r}) has not"
         )
     volume_start = float(dough.volume_m3())
+    perception = None
+    if recorder is not None:
+        recorder.attach(station)
+        perception = recorder.perception()
+        on_scan = chain_on_scan(on_scan, recorder.on_scan)
     with station:
-        episode = run_episode(station, strategy, config, rng, on_scan=on_scan)
+        episode = run_episode(
+            station, strategy, config, rng, on_scan=on_scan, perception=perception
+        )
+    if recorder is not None:
+        recorder.finish(episode)
     return SimEpisode(
         episode=episode,
         seed=seed,
@@ -239,6 +257,7 @@ def run_on_station(
     model_path: str | Path | None = None,
     on_scan: Callable[[ScanRecord, int], None] | None = None,
     confirm: Confirm | None = None,
+    recorder: RerunRecorder | None = None,
 ) -> StationEpisode:
     """One episode on a hardware station (or a replayed recording), on the wall clock.
 
@@ -249,8 +268,17 @@ def run_on_station(
     strategy = make_strategy(strategy_name, _context(config, model_path))
     rng = np.random.default_rng(seed)
     station = open_station(config, rng)
+    perception = None
+    if recorder is not None:
+        recorder.attach(station)
+        perception = recorder.perception()
+        on_scan = chain_on_scan(on_scan, recorder.on_scan)
     with station:
-        episode = run_episode(station, strategy, config, rng, on_scan=on_scan, confirm=confirm)
+        episode = run_episode(
+            station, strategy, config, rng, on_scan=on_scan, confirm=confirm, perception=perception
+        )
+    if recorder is not None:
+        recorder.finish(episode)
     name = f"camera {config.camera.backend}, robot {config.robot.backend}"
     return StationEpisode(episode=episode, seed=seed, timing="wall clock", station=name)
 
@@ -288,20 +316,34 @@ def run_flattening(job: RunJob) -> RunResult:
     if job.confirm and not sys.stdin.isatty():
         raise InputError("--confirm asks on the terminal, and stdin is not one; run it in one")
     on_scan = _progress(config) if job.progress else None
+    recorder = _rerun_recorder(job, config)
     sim: SimEpisode | StationEpisode
-    if config.camera.backend == "sim":
-        sim = simulate_episode(
-            config, job.strategy, job.seed, job.timing, job.model_path, on_scan=on_scan
-        )
-    else:
-        sim = run_on_station(
-            config,
-            job.strategy,
-            job.seed,
-            job.model_path,
-            on_scan=on_scan,
-            confirm=ask_on_terminal if job.confirm else None,
-        )
+    try:
+        if config.camera.backend == "sim":
+            sim = simulate_episode(
+                config,
+                job.strategy,
+                job.seed,
+                job.timing,
+                job.model_path,
+                on_scan=on_scan,
+                recorder=recorder,
+            )
+        else:
+            sim = run_on_station(
+                config,
+                job.strategy,
+                job.seed,
+                job.model_path,
+                on_scan=on_scan,
+                confirm=ask_on_terminal if job.confirm else None,
+                recorder=recorder,
+            )
+        if recorder is not None:
+            recorder.linger()
+    finally:
+        if recorder is not None:
+            recorder.close()
     if job.progress:
         print(file=sys.stderr)
     result = RunResult(job=job, sim=sim, out_dir=out_dir)
@@ -310,6 +352,42 @@ def run_flattening(job: RunJob) -> RunResult:
         picture = episode_png(sim.episode, config)
         write_files_atomic({out_dir / "episode.json": log, out_dir / "episode.png": picture})
     return result
+
+
+def _rerun_recorder(job: RunJob, config: StationConfig) -> RerunRecorder | None:
+    """The recorder ``--rerun``/``--rerun-serve`` ask for (checked before the episode), or None."""
+    if job.rerun is None and not job.rerun_serve:
+        return None
+    from pinsa.viz import RerunRecorder
+
+    if job.rerun is not None:
+        check_output_path(job.rerun, flag="--rerun", example="episode.rrd")
+    recorder = RerunRecorder(
+        config,
+        path=job.rerun,
+        serve=job.rerun_serve,
+        name=f"pinsa run: {job.strategy}, seed {job.seed}",
+    )
+    if recorder.web_url is not None:
+        print(f"pinsa run: live view at {recorder.web_url}", file=sys.stderr, flush=True)
+    return recorder
+
+
+def chain_on_scan(
+    *callbacks: Callable[[ScanRecord, int], None] | None,
+) -> Callable[[ScanRecord, int], None] | None:
+    """One ``on_scan`` callback calling each given one in turn (None: there are none)."""
+    given = [c for c in callbacks if c is not None]
+    if not given:
+        return None
+    if len(given) == 1:
+        return given[0]
+
+    def each(record: ScanRecord, presses: int) -> None:
+        for callback in given:
+            callback(record, presses)
+
+    return each
 
 
 def _progress(config: StationConfig) -> Callable[[ScanRecord, int], None]:

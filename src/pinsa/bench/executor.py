@@ -17,7 +17,8 @@ arrives (``pinsa bench``'s journal) loses only the abandoned items. In this proc
 (``SerialExecutor``) the first Ctrl-C abandons the running item at once: nothing else could
 finish it.
 
-A distributed engine (e.g. Ray) plugs in by implementing ``Executor.imap_unordered``.
+A distributed engine plugs in by implementing ``Executor.imap_unordered``: Ray does, in
+``pinsa.bench.ray_executor`` (``RayExecutor``; ``pinsa bench --executor ray``).
 """
 
 from __future__ import annotations

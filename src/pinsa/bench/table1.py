@@ -29,7 +29,7 @@ from typing import Any
 import numpy as np
 
 from pinsa.atomic import check_output_path, json_bytes, write_bytes_atomic, write_files_atomic
-from pinsa.bench.executor import Interrupted, make_executor
+from pinsa.bench.executor import Executor, Interrupted, make_executor
 from pinsa.config import StationConfig, load_station, with_options
 from pinsa.errors import InputError
 from pinsa.strategies import known_strategies
@@ -79,6 +79,12 @@ class BenchJob:
         world: a named simulated world for every episode (``pinsa worlds``; None: the station
             file's ``[world]``); nn-greedy's predictor, when made, is trained in it too.
         dough_model: a dough model file for the twin planners (None: ``[model]``).
+        executor: where the episodes run: ``local`` (this machine's processes, ``workers``) or
+            ``ray`` (a Ray cluster, ``pinsa.bench.ray_executor``; ``workers`` caps the tasks
+            submitted at once). The rows are the same either way.
+        address: the Ray cluster (``ray`` only): None, ``auto`` or ``ray://HEAD:10001``.
+        rerun_dir: record every episode for rerun into ``rerun_dir/STRATEGY_seedSEED.rrd``
+            (``pinsa[viz]``; None: no recordings).
     """
 
     strategies: tuple[str, ...] = ("greedy", "nn-greedy", "human-like", "greedy-random")
@@ -94,6 +100,13 @@ class BenchJob:
     resume: bool = False
     world: str | None = None
     dough_model: str | None = None
+    executor: str = "local"
+    address: str | None = None
+    rerun_dir: str | Path | None = None
+
+
+#: Where ``pinsa bench --executor`` runs the episodes.
+EXECUTORS = ("local", "ray")
 
 
 @dataclass(frozen=True)
@@ -109,6 +122,7 @@ class EpisodeSpec:
     faults: Any = None
     world: str | None = None
     dough_model: str | None = None
+    rerun_path: str | None = None
 
 
 @dataclass(frozen=True)
@@ -137,7 +151,19 @@ def run_spec(spec: EpisodeSpec) -> EpisodeRow:
     config = with_options(load_station(spec.station_path), spec.world, spec.dough_model)
     if spec.faults is not None:
         config = config.replace(faults=spec.faults)
-    sim = simulate_episode(config, spec.strategy, spec.seed, spec.timing, spec.model_path)
+    recorder = None
+    if spec.rerun_path is not None:
+        from pinsa.viz import RerunRecorder
+
+        name = f"pinsa bench: {spec.strategy}, seed {spec.seed}"
+        recorder = RerunRecorder(config, path=spec.rerun_path, name=name)
+    try:
+        sim = simulate_episode(
+            config, spec.strategy, spec.seed, spec.timing, spec.model_path, recorder=recorder
+        )
+    finally:
+        if recorder is not None:
+            recorder.close()
     ep = sim.episode
     if spec.picture_dir is not None:
         folder = Path(spec.picture_dir)
@@ -205,6 +231,7 @@ def run_bench(job: BenchJob) -> BenchResult:
         )
     if job.timing not in ("paper", "measured"):
         raise InputError(f"--timing {job.timing!r}: known profiles are paper, measured")
+    _check_executor(job)
     config = with_options(load_station(job.station_path), job.world, job.dough_model)
     station_faults = config.faults
     if job.faults is not None:
@@ -217,6 +244,7 @@ def run_bench(job: BenchJob) -> BenchResult:
         out_dir.mkdir(parents=True, exist_ok=True)
     except OSError as exc:
         raise InputError(f"--out {out_dir}: cannot create the folder ({exc.strerror})") from None
+    rerun_dir = _rerun_dir(job)
     t0 = time.perf_counter()
     model_path = job.model_path
     if "nn-greedy" in job.strategies and model_path is None:
@@ -250,6 +278,7 @@ def run_bench(job: BenchJob) -> BenchResult:
             job.faults,
             job.world,
             job.dough_model,
+            str(rerun_dir / f"{s}_seed{seed}.rrd") if rerun_dir is not None else None,
         )
         for seed in seeds
         for s in job.strategies
@@ -257,7 +286,7 @@ def run_bench(job: BenchJob) -> BenchResult:
     ]
     bar = _bar(len(wanted), job.progress)
     bar.update(len(rows))
-    episodes = make_executor(job.workers).imap_unordered(run_spec, specs)
+    episodes = _executor(job).imap_unordered(run_spec, specs)
     try:
         # Ctrl-C: the executor's policy (pinsa.bench.executor); every row yielded is journaled
         for row in episodes:
@@ -309,6 +338,42 @@ def run_bench(job: BenchJob) -> BenchResult:
     return result
 
 
+def _check_executor(job: BenchJob) -> None:
+    """Refuse an unknown executor, or an address for the local one; Ray must be installed."""
+    if job.executor not in EXECUTORS:
+        raise InputError(f"--executor {job.executor!r}: known executors are {', '.join(EXECUTORS)}")
+    if job.executor == "ray":
+        from pinsa.bench.ray_executor import import_ray
+
+        import_ray()
+    elif job.address is not None:
+        raise InputError("--address names a Ray cluster: use it with --executor ray")
+
+
+def _executor(job: BenchJob) -> Executor:
+    """The executor the job asks for (``make_executor``'s pool, or Ray)."""
+    if job.executor == "ray":
+        from pinsa.bench.ray_executor import RayExecutor
+
+        return RayExecutor(job.address, max_in_flight=job.workers)
+    return make_executor(job.workers)
+
+
+def _rerun_dir(job: BenchJob) -> Path | None:
+    """``--rerun DIR``, checked and created (rerun-sdk must be installed), or None."""
+    if job.rerun_dir is None:
+        return None
+    from pinsa.viz import import_rerun
+
+    import_rerun("--rerun")
+    folder = check_output_path(job.rerun_dir, folder=True, flag="--rerun")
+    try:
+        folder.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise InputError(f"--rerun {folder}: cannot create the folder ({exc.strerror})") from None
+    return folder
+
+
 def resume_command(job: BenchJob, station_faults: Any) -> str:
     """The ``pinsa bench`` command line that continues ``job`` (``--resume``).
 
@@ -330,6 +395,12 @@ def resume_command(job: BenchJob, station_faults: Any) -> str:
         args += ["--world", job.world]
     if job.dough_model is not None:
         args += ["--dough-model", str(job.dough_model)]
+    if job.executor != "local":
+        args += ["--executor", job.executor]
+    if job.address is not None:
+        args += ["--address", job.address]
+    if job.rerun_dir is not None:
+        args += ["--rerun", str(job.rerun_dir)]
     if job.faults is not None:
         changed = [
             f"{f.name}={getattr(job.faults, f.name)!r}"

@@ -23,6 +23,7 @@ and models are kept in ``out/bench_dynamics/`` and reused.
 
 from __future__ import annotations
 
+import dataclasses
 import os
 import statistics
 import time
@@ -36,8 +37,9 @@ OUT = Path("out/bench_dynamics")
 PRESSES = 640
 COLLECT_SEED = 11  # doughs disjoint from the episodes' seeds 0..
 CURVE = (25, 100, 400)
-EVALUATIONS = 100
-EPISODE_SEEDS = 8
+EVALUATIONS = 60
+EPISODE_SEEDS = 6
+LEARN_EPOCHS = 12
 K_MAX = 5
 
 
@@ -62,15 +64,16 @@ def _world_models(world: str) -> dict[str, Any]:
     OUT.mkdir(parents=True, exist_ok=True)
     data = OUT / f"{world}.h5"
     t0 = time.perf_counter()
-    run_collect(
-        CollectJob(
-            out_path=data,
-            presses=PRESSES,
-            seed=COLLECT_SEED,
-            world=world,
-            resume=data.exists() or parts_dir_for(data).exists(),
+    if not data.exists():  # a finished dataset is kept (it records the station it came from)
+        run_collect(
+            CollectJob(
+                out_path=data,
+                presses=PRESSES,
+                seed=COLLECT_SEED,
+                world=world,
+                resume=parts_dir_for(data).exists(),
+            )
         )
-    )
     collect_s = time.perf_counter() - t0
     dataset = load_dataset(data)
     default = dataset_model(dataset, str(data))
@@ -104,13 +107,13 @@ def _world_models(world: str) -> dict[str, Any]:
     except ImportError:
         return out
     t0 = time.perf_counter()
-    learned = train_learned(train, fitted.model, seed=0)
+    learned = train_learned(train, fitted.model, seed=0, epochs=LEARN_EPOCHS)
     out["learn_s"] = time.perf_counter() - t0
     out["curves"]["learned"] = k_step_curve(learned, held, K_MAX)
     learned_path = OUT / f"{world}_learned.pt"
     learned.save(learned_path, {"world": world})
     out["learned_path"] = str(learned_path)
-    plain = train_learned(train, fitted.model, residual=False, seed=0)
+    plain = train_learned(train, fitted.model, residual=False, seed=0, epochs=LEARN_EPOCHS)
     out["curves"]["learned, no physics"] = k_step_curve(plain, held, K_MAX)
     return out
 
@@ -121,6 +124,8 @@ def _episode(task: tuple[str, str, str | None, int]) -> tuple[str, str, int, int
 
     world, strategy, model, seed = task
     config = with_options(load_station(None), world, model)
+    # the fast renderer: the same frames as MuJoCo's to within 4 um (bench_fastcam), 2.5x faster
+    config = config.replace(camera=dataclasses.replace(config.camera, renderer="fast"))
     ep = simulate_episode(config, strategy, seed).episode
     label = strategy if model is None else f"{strategy} ({Path(model).stem.split('_')[-1]})"
     return world, label, seed, ep.presses, ep.duration_s, ep.outcome
@@ -164,12 +169,21 @@ def run(workers: int | None = None) -> str:
         "over the fitted physics; `learned, no physics`: the same network predicting the map "
         "alone.",
         "",
+        "The floor: in the default world the default model *is* the simulator's physics, so its "
+        "error there (first rows) is the measurement's own (depth noise, the segmentation's "
+        "3 mm cut at the rim, binning, the flank the camera cannot see), the error an exact "
+        "model has. *Excess*: a model's 3-ahead error less that floor, as a share of the "
+        "default model's excess in the same world.",
+        "",
         "### After-press map error on held-out doughs, MAE [mm] (p95)",
         "",
-        "| world | model | k = 1 | k = 2 | k = 3 | k = 4 | k = 5 | 3-ahead / default |",
-        "|---|---|---|---|---|---|---|---|",
+        "| world | model | k = 1 | k = 2 | k = 3 | k = 4 | k = 5 | 3-ahead / default "
+        "| excess 3-ahead / default's |",
+        "|---|---|---|---|---|---|---|---|---|",
     ]
     held_target: list[str] = []
+    floor3 = results["default"]["curves"]["default"][2]
+    floor_mae = floor3.mae_m if floor3 is not None else 0.0
     for w in worlds:
         r = results[w]
         base3 = r["curves"]["default"][2]
@@ -180,16 +194,22 @@ def run(workers: int | None = None) -> str:
                 if curve[2] is not None and base3 is not None
                 else "-"
             )
-            lines.append(f"| {w} | {name} | " + " | ".join(cells) + f" | {ratio} |")
+            excess = "-"
+            if curve[2] is not None and base3 is not None and base3.mae_m > floor_mae:
+                excess = f"{(curve[2].mae_m - floor_mae) / (base3.mae_m - floor_mae):.2f}"
+            lines.append(f"| {w} | {name} | " + " | ".join(cells) + f" | {ratio} | {excess} |")
         best = min(
             (c[2].mae_m for n, c in r["curves"].items() if n != "default" and c[2] is not None),
             default=None,
         )
         if best is not None and base3 is not None:
             ok = best <= 0.5 * base3.mae_m
+            over = base3.mae_m - floor_mae
+            excess = f"{(best - floor_mae) / over:.2f}" if over > 0 else "-"
             held_target.append(
                 f"{w}: best 3-ahead {_mm(best)} mm vs default {_mm(base3.mae_m)} mm, ratio "
-                f"{best / base3.mae_m:.2f}: {'holds' if ok else 'does not hold'}"
+                f"{best / base3.mae_m:.2f}: {'holds' if ok else 'does not hold'} (excess over "
+                f"the floor: {excess} of the default's)"
             )
     data = ", ".join(
         f"{w} {results[w]['n_train']} training / {results[w]['n_held']} held-out presses"
@@ -249,8 +269,14 @@ def run(workers: int | None = None) -> str:
                 f"{statistics.mean(runs[s][1] for s in seeds):.0f} | {na:.2f} | {tt:.2f} | "
                 f"{flat}/{len(seeds)} |"
             )
+
+    def collected(r: dict[str, Any]) -> str:
+        if r["collect_s"] < 1.0:
+            return "dataset reused from out/bench_dynamics"
+        return f"collect {r['collect_s']:.0f} s"
+
     timing = ", ".join(
-        f"{w}: collect {results[w]['collect_s']:.0f} s, fits {results[w]['fit_s']:.0f} s"
+        f"{w}: {collected(results[w])}, fits {results[w]['fit_s']:.0f} s"
         + (f", learned {results[w]['learn_s']:.0f} s" if "learn_s" in results[w] else "")
         for w in worlds
     )

@@ -40,9 +40,7 @@ def stiff_data(tmp_path_factory):
     station = folder / "station.toml"
     station.write_text("[world]\nspring_back_range = [0.4, 0.4]\n")
     out = folder / "stiff.h5"
-    run_collect(
-        CollectJob(out_path=out, presses=60, seed=3, backend="model", station_path=station)
-    )
+    run_collect(CollectJob(out_path=out, presses=60, seed=3, backend="model", station_path=station))
     return out
 
 
@@ -63,7 +61,7 @@ def test_maps_keep_every_press_and_chain_consecutive_scans(stiff_maps):
 
 def test_split_is_by_dough_and_seeded(stiff_maps):
     a_train, a_held = split_doughs(stiff_maps, 0.25, 0)
-    b_train, b_held = split_doughs(stiff_maps, 0.25, 0)
+    _, b_held = split_doughs(stiff_maps, 0.25, 0)
     assert [d.dough_id for d in a_held] == [d.dough_id for d in b_held]
     ids = {d.dough_id for d in a_train} | {d.dough_id for d in a_held}
     assert len(ids) == len(stiff_maps) and not {d.dough_id for d in a_train} & {
@@ -86,9 +84,7 @@ def test_errors_grow_with_the_presses_ahead_and_fall_with_the_right_values(stiff
 
 def test_the_fit_moves_spring_back_towards_the_world_and_lowers_held_out_error(stiff_maps):
     train, held = split_doughs(stiff_maps, 0.25, 0)
-    fit = fit_physical(
-        train, max_evaluations=25, parameters=(("dough", "spring_back", 0.0, 0.6),)
-    )
+    fit = fit_physical(train, max_evaluations=25, parameters=(("dough", "spring_back", 0.0, 0.6),))
     assert fit.objective_m < fit.start_objective_m
     assert abs(fit.values["dough.spring_back"] - 0.4) < abs(0.15 - 0.4)
     assert k_step_error(fit.model, held, 1).mae_m < k_step_error(PhysicalModel(), held, 1).mae_m
@@ -160,7 +156,8 @@ def test_pinsa_fit_refuses_bad_flags_in_one_line(stiff_data, tmp_path, capsys, a
 
 def test_a_fitted_model_drives_the_twin_planner(stiff_data, tmp_path):
     out = tmp_path / "m.toml"
-    assert main(["fit", str(stiff_data), "--out", str(out), "--max-evaluations", "4", "--quiet"]) == 0
+    args = ["fit", str(stiff_data), "--out", str(out), "--max-evaluations", "4", "--quiet"]
+    assert main(args) == 0
     from pinsa.config import load_station, with_options
     from pinsa.run import _context
     from pinsa.strategies.base import make_strategy

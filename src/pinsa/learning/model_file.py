@@ -119,4 +119,3 @@ def load_physical_model(path: str | Path) -> PhysicalModel:
     except (OSError, UnicodeDecodeError) as exc:
         raise ConfigError(f"{p}: cannot read dough model file ({exc})") from None
     return parse_physical_model(text, str(p))
-

@@ -95,6 +95,7 @@ from pinsa.dough.model import DoughModel, PhysicalModel
 from pinsa.dough.params import DoughParams
 from pinsa.errors import InputError
 from pinsa.learning.fit import FOOTPRINT_M, DoughPresses, k_step_error
+from pinsa.learning.predictor import weights_checksum
 
 FORMAT_VERSION = 1
 MODEL_KIND = "pinsa-learned-dough-model"
@@ -221,18 +222,6 @@ def _network_class() -> Any:
 def build_network(spec: DynamicsSpec) -> Any:
     """A fresh network for ``spec`` (its weights drawn from torch's generator)."""
     return _network_class()(spec.channels, spec.width)
-
-
-def weights_checksum(state_dict: dict[str, Any]) -> str:
-    """SHA-256 over the names, shapes, dtypes and bytes of a network's tensors, in name order."""
-    import hashlib
-
-    h = hashlib.sha256()
-    for name in sorted(state_dict):
-        t = state_dict[name].detach().cpu().contiguous()
-        h.update(f"{name}:{tuple(t.shape)}:{t.dtype};".encode())
-        h.update(t.numpy().tobytes())
-    return h.hexdigest()
 
 
 class LearnedModel(DoughModel):

@@ -49,8 +49,8 @@ import numpy as np
 from numpy.typing import NDArray
 
 from pinsa.config import StationConfig
-from pinsa.dough import Dough, DoughParams, HandParams, press_yaw_rad
-from pinsa.dough.calibration import press_effect_metrics
+from pinsa.dough import Dough, DoughParams, HandParams
+from pinsa.dough.calibration import sample_press_effects
 from pinsa.errors import InputError, PerceptionError
 from pinsa.learning.collect import model_cloud
 from pinsa.perception.measure import measure
@@ -339,47 +339,8 @@ def _episode_task(args: tuple[str, int, World]) -> ModelEpisode:
     return run_model_episode(name, seed, world)
 
 
-def press_effects(
-    params: DoughParams,
-    rng: np.random.Generator,
-    n_doughs: int,
-    presses_per_dough: int,
-    p_highest: float = 0.5,
-    hand: HandParams | None = None,
-) -> tuple[Array, Array, Array]:
-    """``pinsa.dough.calibration.sample_press_effects``, where a press off the grid ends a dough.
-
-    The same draws and measures, press for press; only a press the model's grid cannot hold
-    (a wide flow at the rim, which parts of the fit's box reach) ends that dough instead of
-    raising, so every world of the box has its figures.
-
-    Returns:
-        (initial height at the press point, affected area, mean height drop), one per press.
-    """
-    z: list[float] = []
-    area: list[float] = []
-    drop: list[float] = []
-    for _ in range(n_doughs):
-        dough = Dough.random(params, rng, hand)
-        for _ in range(presses_per_dough):
-            if dough.height_m() <= 0.025:
-                break
-            if rng.uniform() < p_highest:
-                xy = dough.highest_xy_m()
-            else:
-                i, j = np.nonzero(dough.h_m > 0.0005)
-                k = int(rng.integers(i.size))
-                xy = (float(dough.x_m[j[k]]), float(dough.y_m[i[k]]))
-            before = dough.h_m.copy()
-            try:
-                effect = dough.press(xy, press_yaw_rad(dough, xy))
-            except InputError:
-                break
-            a, d = press_effect_metrics(before, dough.h_m, params.cell_m)
-            z.append(effect.initial_height_m)
-            area.append(a)
-            drop.append(d)
-    return np.array(z), np.array(area), np.array(drop)
+#: The Fig. 3 sampler (a press off the grid ends that dough; kept under this name for callers).
+press_effects = sample_press_effects
 
 
 def model_episodes(

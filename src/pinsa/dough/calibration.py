@@ -13,6 +13,7 @@ from numpy.typing import NDArray
 from pinsa.dough.hand import HandParams
 from pinsa.dough.heightfield import Dough, PressEffect, press_yaw_rad
 from pinsa.dough.params import DoughParams
+from pinsa.errors import InputError
 
 Array = NDArray[np.float64]
 
@@ -88,6 +89,7 @@ def sample_press_effects(
 
     Each dough is pressed until flat or ``presses_per_dough`` times; each press goes to the highest
     point with probability ``p_highest``, else to a uniformly drawn dough cell, yaw along the spine.
+    A press the model's grid cannot hold ends that dough (the others are unaffected).
 
     Args:
         params: dough parameters.
@@ -113,7 +115,10 @@ def sample_press_effects(
                 k = int(rng.integers(i.size))
                 xy = (float(dough.x_m[j[k]]), float(dough.y_m[i[k]]))
             before = dough.h_m.copy()
-            effect = dough.press(xy, press_yaw_rad(dough, xy))
+            try:
+                effect = dough.press(xy, press_yaw_rad(dough, xy))
+            except InputError:
+                break  # the grid cannot hold this press (a wide flow at the rim): next dough
             a, d = press_effect_metrics(before, dough.h_m, params.cell_m)
             z.append(effect.initial_height_m)
             area.append(a)

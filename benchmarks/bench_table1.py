@@ -1,7 +1,8 @@
 """The paper's Table 1 over 20 seeds, the beyond-the-paper planners beside it, and the wall time.
 
 Run: ``python benchmarks/bench_table1.py`` (or ``make bench``); the same as ``pinsa bench
---seeds 20`` with ``--strategies`` the paper's four plus twin-greedy and twin-search.
+--seeds 20`` with ``--strategies`` the paper's four plus twin-greedy, twin-search, mpc and the
+oracle (a bound: it plans on the simulator's true dough).
 """
 
 from __future__ import annotations
@@ -15,7 +16,7 @@ os.environ.setdefault("OMP_NUM_THREADS", "1")
 
 PAPER = ("greedy", "nn-greedy", "human-like", "greedy-random")
 CLAIM_STARTS = ("Greedy", "NN-Greedy", "NN-Greedy's", "Greedy-random", "Human-like")
-BEYOND = ("twin-greedy", "twin-search")
+BEYOND = ("twin-greedy", "twin-search", "mpc", "oracle")
 
 
 def _ratio_lines(rows: list) -> list[str]:
@@ -41,6 +42,9 @@ def _ratio_lines(rows: list) -> list[str]:
         ("twin-greedy", "greedy", "duration_s", "T twin-greedy / T greedy"),
         ("twin-search", "greedy", "presses", "N_a twin-search / N_a greedy"),
         ("twin-search", "greedy", "duration_s", "T twin-search / T greedy"),
+        ("mpc", "greedy", "presses", "N_a mpc / N_a greedy"),
+        ("mpc", "greedy", "duration_s", "T mpc / T greedy"),
+        ("mpc", "oracle", "presses", "N_a mpc / N_a oracle (the bound, simulation only)"),
     ):
         if v(a, m).size and v(b, m).size:
             med, wins, n = paired(a, b, m)

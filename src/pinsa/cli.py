@@ -431,7 +431,7 @@ def _dough_model(p: argparse.ArgumentParser) -> None:
     p.add_argument(
         "--dough-model",
         default=None,
-        help="dough model for the twin planners: 'pinsa fit' output (.toml or .pt)",
+        help="dough model for the twin planners and mpc: 'pinsa fit' output (.toml or .pt)",
     )
 
 

@@ -182,6 +182,21 @@ class TaskConfig:
         max_below_board_fraction: a frame with more than this share of its ROI points over
             1 cm below the board surface is rejected (nothing can be seen under the board: a
             noise burst, or a calibration that no longer fits).
+        confirm_frames: frames of the burst that confirms a flat dough (``pinsa.task``): a scan
+            of fewer frames whose H says flat is confirmed by a fused burst of this many before
+            the episode ends; 5 (the default) makes "flat" mean truly flat in 95 % of simulated
+            Greedy and twin-search episodes; 0 is the paper's rule (flat as soon as one scan's
+            H <= H_th). The planners aim below H_th by the margin (``Task.aim_m``).
+        flat_margin_sigma: the confirmed H must lie this many of its standard errors
+            (``DoughState.height_se_m``) below H_th, besides ``flat_bias_m``.
+        flat_bias_m: the allowance for what averaging frames does not remove: the robust max
+            of a fused burst reads the true top low, by an amount that depends on the dough's
+            shape. Measured on the simulated station (745 burst scans near H_th, seeds 20-39):
+            true H - fused H = 0.48 +- 0.52 mm, 95th percentile 1.40 mm, with an SE of 0.19 mm;
+            1.0 mm = 1.40 - 2 x 0.19 (``pinsa.task``). A hardware station measures its own.
+        target_ellipse_m: the shape the dough should end in, an ellipse of full axis lengths
+            (a, b) in metres, a >= b, fitting on the board; episodes report their footprint's
+            IoU with it (``pinsa.shape``). Empty: no target.
     """
 
     height_threshold_m: float = 0.025
@@ -195,9 +210,14 @@ class TaskConfig:
     calibration_file: str = ""
     min_valid_fraction: float = 0.9
     max_below_board_fraction: float = 0.01
+    # flat means truly flat by default; 0 is the paper's rule (``pinsa.task``)
+    confirm_frames: int = 5
+    flat_margin_sigma: float = 2.0
+    flat_bias_m: float = 0.001
+    target_ellipse_m: tuple[float, ...] = ()
 
     def validate(self) -> None:
-        """Check the thresholds."""
+        """Check the thresholds, the flat confirmation and the target's shape."""
         if not (0.0 < self.height_threshold_m < 0.2):
             raise ValueError("height_threshold_m must be in (0, 0.2) m")
         if self.max_presses < 1 or self.stall_scans < 2 or self.capture_retries < 0:
@@ -212,6 +232,29 @@ class TaskConfig:
             raise ValueError("min_valid_fraction must be in (0, 1]")
         if not 0.0 <= self.max_below_board_fraction <= 1.0:
             raise ValueError("max_below_board_fraction must be in [0, 1]")
+        if not 0 <= self.confirm_frames <= PerceptionConfig.MAX_SCAN_FRAMES:
+            raise ValueError(
+                f"confirm_frames = {self.confirm_frames} must be 0 (the paper's rule: no "
+                f"confirmation) to {PerceptionConfig.MAX_SCAN_FRAMES} (frames of the burst)"
+            )
+        if self.confirm_frames == 1:
+            raise ValueError(
+                "confirm_frames = 1 confirms a frame with another single frame; use 0 (no "
+                "confirmation) or a burst of 2 or more (5 is the default)"
+            )
+        if not 0.0 <= self.flat_margin_sigma <= 10.0:
+            raise ValueError("flat_margin_sigma must be in [0, 10] standard errors")
+        if not 0.0 <= self.flat_bias_m < self.height_threshold_m:
+            raise ValueError(
+                f"flat_bias_m = {self.flat_bias_m:g} m must be >= 0 and below "
+                f"height_threshold_m = {self.height_threshold_m:g} m"
+            )
+        t = self.target_ellipse_m
+        if t and (len(t) != 2 or not (t[0] >= t[1] > 0.0)):
+            raise ValueError(
+                f"target_ellipse_m = {list(t)} must be [] (no target) or two positive full axis "
+                "lengths [a, b] in metres with a >= b"
+            )
 
 
 #: Most trajectory samples checked per motion segment (``[robot] path_samples``).
@@ -610,6 +653,39 @@ class ModelConfig:
 
 
 @dataclass(frozen=True)
+class PlannerConfig:
+    """The ``[planner]`` section: the model-predictive planner's search (``mpc``, ``oracle``).
+
+    Attributes:
+        beam_width: press sequences kept at each depth of the search.
+        depth: presses each searched sequence looks ahead.
+        commit: presses of the best sequence kept before the search starts again.
+        max_per_scan: the most presses ``mpc`` plans from one scan.
+        shape_weight: 0: flat is all that counts. Above 0, and with ``[task] target_ellipse_m``
+            set, a sequence also pays for the dough outside the target shape: ``(1 - IoU)``
+            times the target's area in cells, times this weight, so 1 makes a cell of the
+            wrong shape cost as much as a cell left above H_th.
+    """
+
+    beam_width: int = 4
+    depth: int = 3
+    commit: int = 3
+    max_per_scan: int = 6
+    shape_weight: float = 0.0
+
+    def validate(self) -> None:
+        """Check the search can plan and ends."""
+        if not (1 <= self.beam_width <= 32 and 1 <= self.depth <= 6):
+            raise ValueError("beam_width must be 1-32 and depth 1-6")
+        if not 1 <= self.commit <= self.depth:
+            raise ValueError(f"commit must be 1 to depth ({self.depth})")
+        if not 1 <= self.max_per_scan <= 100:
+            raise ValueError("max_per_scan must be 1-100")
+        if not (math.isfinite(self.shape_weight) and 0.0 <= self.shape_weight <= 100.0):
+            raise ValueError("shape_weight must be 0-100")
+
+
+@dataclass(frozen=True)
 class StationConfig:
     """The whole station: layout, perception, task, robot, camera noise, dough model, hand, faults.
 
@@ -631,6 +707,7 @@ class StationConfig:
     faults: FaultConfig = field(default_factory=FaultConfig)
     world: WorldConfig = field(default_factory=WorldConfig)
     model: ModelConfig = field(default_factory=ModelConfig)
+    planner: PlannerConfig = field(default_factory=PlannerConfig)
 
     def replace(self, **changes: Any) -> StationConfig:
         """A copy with whole sections replaced."""
@@ -842,6 +919,7 @@ def check_station_file(cfg: StationConfig, where: str) -> None:
     """
     _check_dough_size(cfg, where)
     _check_roi_on_board(cfg, where)
+    _check_target_on_board(cfg, where)
     _check_reach(cfg, where)
     _check_arm_out_of_view(cfg, where)
 
@@ -891,6 +969,21 @@ def _check_roi_on_board(cfg: StationConfig, where: str) -> None:
         raise ConfigError(
             f"{where}: [perception] roi_m's top zmax = {z1:g} m would cut the dough: [dough] "
             f"peak_m goes up to {cfg.dough.peak_m[1]:g} m; raise zmax to at least {need:g} m"
+        )
+
+
+def _check_target_on_board(cfg: StationConfig, where: str) -> None:
+    """``[task] target_ellipse_m`` must fit on the board whatever its heading.
+
+    The target is centred on the dough and along its spine (``pinsa.shape``), wherever it lies.
+    """
+    t = cfg.task.target_ellipse_m
+    side = min(cfg.board.size_m)
+    if t and t[0] > side:
+        raise ConfigError(
+            f"{where}: [task] target_ellipse_m {list(t)} has a long axis of {t[0]:g} m, longer "
+            f"than the board's shorter side ([board] size_m {cfg.board.size_m}): the dough "
+            "could never take that shape on the board"
         )
 
 
@@ -1081,6 +1174,7 @@ __all__ = [
     "MarkersConfig",
     "ModelConfig",
     "PerceptionConfig",
+    "PlannerConfig",
     "RobotConfig",
     "StationConfig",
     "TaskConfig",

@@ -439,7 +439,8 @@ class DoughFlattenEnv(_DoughEnv):
         self._measured_after = run.attempts
         ended = run.ended(record)
         charged = run.station.clock.charge_processing(perception_s)
-        record = replace(record, processing_s=charged)
+        # a confirming burst's processing is in the record already (``_Run.confirm_flat``)
+        record = replace(record, processing_s=record.processing_s + charged)
         run.scans.append(record)
         self._observe(record)
         if ended is not None:

@@ -4,7 +4,8 @@
 
     camera.capture() --> segment_dough() --> measure() --> DoughState
           ^                                                   |
-          |                                     H <= H_th ? --+--> outcome "flat"
+          |                  H <= H_th ? confirm by a burst --+
+          |                     fused H + margin <= H_th ? ---+--> outcome "flat"
      robot.home()                                             |
           ^                                        strategy.safe_plan(state)
           |                                                   |
@@ -12,6 +13,16 @@
 
 A scan is one frame, or a burst of ``[perception] scan_frames`` frames fused per pixel before
 segmentation (``pinsa.perception.fusion``).
+
+Flat means flat (``pinsa.task``): with ``[task] confirm_frames`` > 0, a scan of fewer frames whose
+H says flat is not believed at once. The loop measures first, then decides: it takes a
+confirming burst of ``confirm_frames`` frames through the same perception (its capture and
+processing charged like any scan's), and the episode ends flat only if the fused H plus a margin
+(its standard error times ``flat_margin_sigma``, plus ``flat_bias_m``) is at most H_th. Otherwise
+the episode goes on, planned from the confirmed state. From a scan within ``NEAR_FLAT_BAND_M`` of
+H_th on, every scan is such a burst: it decides by itself, for a few more frames of camera time
+(0.13 s) instead of a separate confirmation (another capture and processing: 2.9 s with the
+``paper`` timing).
 
 The loop decides only from what the camera sees (through the marker calibration); the simulator's
 ground truth is never read here. Whatever happens, the robot ends at Home and the episode carries
@@ -28,7 +39,7 @@ from types import MappingProxyType
 import numpy as np
 
 from pinsa.config import StationConfig
-from pinsa.errors import HardwareError, PerceptionError, PinsaError, SafetyError
+from pinsa.errors import HardwareError, InputError, PerceptionError, PinsaError, SafetyError
 from pinsa.geometry import invert
 from pinsa.perception.pipeline import (
     CalibrationFile,
@@ -38,6 +49,7 @@ from pinsa.perception.pipeline import (
     check_state,
     roi_edge,
 )
+from pinsa.shape import Shape, shape_of_cloud
 from pinsa.station.base import Station
 from pinsa.strategies.base import Strategy
 from pinsa.task import TASK_OUTCOMES, Task
@@ -60,6 +72,12 @@ OUTCOME_EXIT_CODES: Mapping[str, int] = MappingProxyType(
         "dry_run": 0,
     }
 )
+
+#: From a scan whose H is within this of H_th on, every scan is a confirming burst (``[task]
+#: confirm_frames``). Near H_th a press lowers H by 0.1-1 mm (Greedy, twin-search), so such a dough
+#: is a few presses from flat and its single frames would each need a confirmation: a burst scan
+#: costs 4 more frames (0.13 s) where a confirmation costs another capture and its processing.
+NEAR_FLAT_BAND_M = 0.002
 
 #: Asked before the first press of an episode with the state and the plan; False declines it.
 Confirm = Callable[[DoughState, list[PressPoint]], bool]
@@ -93,6 +111,11 @@ class ScanRecord:
         presses: the presses made from this scan.
         plan: the presses planned from this scan, in order, before any reaches the robot (the
             recorder and the live view draw them; ``presses`` says what became of them).
+        frames: depth frames fused into ``state`` (the scan's own, or its confirming burst's).
+        confirm_frames: frames of the burst that confirmed the scan's H (0: none was taken);
+            ``state`` and ``height_m`` are then the burst's, and ``capture_s`` and
+            ``processing_s`` include it.
+        first_height_m: H of the scan's own frames before the confirmation (NaN without one).
     """
 
     index: int
@@ -104,6 +127,9 @@ class ScanRecord:
     processing_s: float
     presses: tuple[PressRecord, ...] = ()
     plan: tuple[PressPoint, ...] = ()
+    frames: int = 1
+    confirm_frames: int = 0
+    first_height_m: float = float("nan")
 
 
 @dataclass(frozen=True)
@@ -117,7 +143,12 @@ class Event:
 
 @dataclass(frozen=True, eq=False)
 class Episode:
-    """The result of one flattening run."""
+    """The result of one flattening run.
+
+    ``shape`` is the final footprint as the camera saw it (``pinsa.shape``, from the last
+    scan's cloud on the ``[dough]`` grid, IoU with ``[task] target_ellipse_m``); None without
+    a scan.
+    """
 
     strategy: str
     outcome: str
@@ -128,6 +159,7 @@ class Episode:
     events: tuple[Event, ...] = field(default=())
     calibration_s: float = 0.0
     calibration_source: str = ""
+    shape: Shape | None = None
 
     @property
     def presses(self) -> int:
@@ -188,6 +220,8 @@ def run_episode(
       state is stale), the arm goes Home, and the dough is scanned afresh; the
       ``max_press_failures``-th failure ends the episode ``aborted``;
     - a dough reaching past the ROI's side: ``aborted`` (its state is incomplete);
+    - a confirming burst (``[task] confirm_frames``) that cannot be measured: not flat, logged
+      ``flat_unconfirmed``, the episode goes on from the scan's own state;
     - the robot cannot go Home or move at all: ``aborted``.
 
     On a robot that does not move (``[robot] backend = "none"``) the first plan is checked
@@ -233,7 +267,23 @@ def run_episode(
         events=_with_injected(run.events, station),
         calibration_s=run.calibration_s,
         calibration_source=run.calibration_source,
+        shape=measured_shape(run.scans, config),
     )
+
+
+def measured_shape(scans: list[ScanRecord], config: StationConfig) -> Shape | None:
+    """The last scan's footprint shape (``pinsa.shape``), or None without a usable scan.
+
+    Reporting only: nothing decides from it, so its time is not charged to the station clock.
+    """
+    if not scans:
+        return None
+    try:
+        return shape_of_cloud(
+            scans[-1].state.cloud.points_m, config.dough, config.task.target_ellipse_m
+        )
+    except InputError:  # a [dough] grid that is not square and centred on the board
+        return None
 
 
 def _with_injected(events: list[Event], station: Station) -> tuple[Event, ...]:
@@ -280,6 +330,8 @@ class _Run:
         self.calibration_s = 0.0
         self.task = Task(config.task)
         self.confirm: Confirm | None = None
+        #: a scan came within NEAR_FLAT_BAND_M of H_th: every later scan is a confirming burst
+        self.near_flat = False
         path = config.task.calibration_file
         self.store = CalibrationFile(path, config) if path else None
 
@@ -316,11 +368,12 @@ class _Run:
             if ended is None:
                 budget = task.max_presses - self.n_presses
                 plan = self.strategy.safe_plan(record.state, self.rng)[:budget]
-            # one charge per scan: perception and planning are the scan's processing
+            # one charge per scan: perception and planning are the scan's processing (a
+            # confirmation's processing came on top, already charged in the record)
             charged = self.station.clock.charge_processing(
                 perception_s + time.perf_counter() - t_plan
             )
-            record = replace(record, processing_s=charged, plan=tuple(plan))
+            record = replace(record, processing_s=record.processing_s + charged, plan=tuple(plan))
             self.scans.append(record)
             if self.on_scan is not None:
                 self.on_scan(record, self.n_presses)
@@ -367,8 +420,15 @@ class _Run:
         if edge:
             self.log("dough_outside_roi", edge)
             return "aborted", f"{edge}; centre the dough on the board and start again"
-        heights = [scan.height_m for scan in self.scans] + [record.height_m]
-        return self.task.outcome(heights, self.n_presses)
+        # the stall rule compares heights measured alike: a fused H is not biased as a single
+        # frame's, so the window holds the trailing scans of as many frames as this one
+        alike: list[float] = []
+        for scan in reversed(self.scans):
+            if scan.frames != record.frames:
+                break
+            alike.append(scan.height_m)
+        heights = [*reversed(alike), record.height_m]
+        return self.task.outcome(heights, self.n_presses, record.state.height_se_m, record.frames)
 
     def go_home(self) -> float:
         result = self.station.robot.home()
@@ -437,10 +497,101 @@ class _Run:
         raise PerceptionError(f"no frame from the camera after {retries + 1} attempts")
 
     def scan(self, home_s: float) -> tuple[ScanRecord, float]:
-        """Capture and measure; retry captures whose frame cannot be used.
+        """Capture and measure, retrying unusable frames; confirm an H that says flat.
+
+        The scan is ``[perception] scan_frames`` frames, or a confirming burst of ``[task]
+        confirm_frames`` once the dough came near H_th (``NEAR_FLAT_BAND_M``). A scan of fewer
+        frames whose H says flat (``Task.needs_confirmation``) is confirmed (``confirm_flat``).
 
         Returns:
-            The record (processing not yet charged) and the perception time it took.
+            The record (a confirmation's processing already charged in ``processing_s``, the
+            scan's own not yet) and the perception time still to charge.
+
+        Raises:
+            PerceptionError: no usable frame in ``capture_retries + 1`` attempts.
+        """
+        task = self.config.task
+        frames = self.config.perception.scan_frames
+        if self.near_flat:
+            frames = max(frames, task.confirm_frames)
+        frame, state, capture_s, perception_s = self.look(frames)
+        record = ScanRecord(
+            index=len(self.scans),
+            time_s=frame.timestamp_s,
+            height_m=state.height_m,
+            state=state,
+            home_s=home_s,
+            capture_s=capture_s,
+            processing_s=0.0,
+            frames=frames,
+        )
+        if self.task.needs_confirmation(state.height_m, state.height_se_m, frames):
+            record, perception_s = self.confirm_flat(record, perception_s)
+        se = record.state.height_se_m
+        if self.task.confirms(se) and (
+            record.height_m <= task.height_threshold_m + NEAR_FLAT_BAND_M
+        ):
+            self.near_flat = True
+        return record, perception_s
+
+    def confirm_flat(self, record: ScanRecord, perception_s: float) -> tuple[ScanRecord, float]:
+        """Confirm a scan whose H says flat with a fused burst of ``[task] confirm_frames``.
+
+        The scan's own processing is charged first (it is what said flat), then the burst is
+        captured and measured like a scan. The confirmed record carries the burst's state, so
+        the end rules decide from it and the strategy plans from it if it is not flat. A burst
+        that cannot be measured confirms nothing: the episode goes on from the scan's state.
+
+        Returns:
+            The record and the burst's perception time still to charge.
+        """
+        task = self.config.task
+        n = task.confirm_frames
+        h_mm = record.height_m * 1000
+        clock = self.station.clock
+        charged = clock.charge_processing(perception_s)
+        t_confirm = clock.now_s()
+        try:
+            _, state, capture_s, confirm_s = self.look(n)
+        except PerceptionError as exc:
+            self.log(
+                "flat_unconfirmed",
+                f"H = {h_mm:.1f} mm from {record.frames} frame(s); the confirming burst failed "
+                f"({exc}): not taken as flat, pressing on",
+            )
+            # the failed attempts' captures and processing, as a scan's retries count
+            tried_s = clock.now_s() - t_confirm
+            return replace(record, capture_s=record.capture_s + tried_s, processing_s=charged), 0.0
+        margin = self.task.flat_margin(state.height_se_m)
+        flat = state.height_m + margin <= task.height_threshold_m
+        self.log(
+            "flat_confirmed" if flat else "flat_unconfirmed",
+            f"H = {h_mm:.1f} mm from {record.frames} frame(s); {n} fused frames: H = "
+            f"{state.height_m * 1000:.2f} mm (SE {state.height_se_m * 1000:.2f} mm) + margin "
+            f"{margin * 1000:.2f} mm {'<=' if flat else '>'} "
+            f"{task.height_threshold_m * 1000:.1f} mm" + ("" if flat else ": pressing on"),
+        )
+        confirmed = replace(
+            record,
+            height_m=state.height_m,
+            state=state,
+            capture_s=record.capture_s + capture_s,
+            processing_s=charged,
+            frames=n,
+            confirm_frames=n,
+            first_height_m=record.height_m,
+        )
+        return confirmed, confirm_s
+
+    def look(self, frames: int) -> tuple[Frame, DoughState, float, float]:
+        """Capture ``frames`` frames (fused when more than one) and measure; retry bad ones.
+
+        Returns:
+            The first frame, the state, the capture time (retries included) and the perception
+            time of the attempt that succeeded (a failed one's is charged at once).
+
+        Raises:
+            PerceptionError: no usable frame in ``capture_retries + 1`` attempts.
         """
         assert self.calibration is not None
         clock = self.station.clock
@@ -449,8 +600,8 @@ class _Run:
         last_error: PerceptionError | None = None
         for attempt in range(retries + 1):
             frame = self.capture()
-            # a scan of [perception] scan_frames frames: the rest of the burst, fused with it
-            burst = tuple(self.capture() for _ in range(self.config.perception.scan_frames - 1))
+            # the rest of the burst, fused with it
+            burst = tuple(self.capture() for _ in range(frames - 1))
             capture_s = clock.now_s() - t_scan
             t_proc = time.perf_counter()
             try:
@@ -471,16 +622,7 @@ class _Run:
                 )
                 self.log(kind, f"attempt {attempt + 1}/{retries + 1}: {exc}")
                 continue
-            record = ScanRecord(
-                index=len(self.scans),
-                time_s=frame.timestamp_s,
-                height_m=state.height_m,
-                state=state,
-                home_s=home_s,
-                capture_s=capture_s,
-                processing_s=0.0,
-            )
-            return record, time.perf_counter() - t_proc
+            return frame, state, capture_s, time.perf_counter() - t_proc
         raise PerceptionError(f"scan failed after {retries + 1} attempts: {last_error}")
 
     def press_all(

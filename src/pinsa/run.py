@@ -22,8 +22,10 @@ from pinsa.config import StationConfig, load_station, with_options
 from pinsa.dough import DoughParams
 from pinsa.errors import ConfigError, InputError
 from pinsa.loop import Confirm, Episode, ScanRecord, run_episode
+from pinsa.shape import Shape, shape_of
 from pinsa.station.factory import open_station
-from pinsa.strategies import StrategyContext, make_strategy
+from pinsa.strategies import StrategyContext, make_strategy, simulation_only
+from pinsa.task import Task
 from pinsa.types import DoughState, PressPoint
 
 if TYPE_CHECKING:
@@ -131,13 +133,20 @@ class RunResult:
             f"{ep.final_height_m * 1000:.1f} mm measured"
         )
         if isinstance(sim, SimEpisode):
+            truly = "truly flat" if sim.true_flat else "not truly flat"
             lines += [
-                f"{height} ({sim.true_final_height_m * 1000:.1f} mm true)",
+                f"{height} ({sim.true_final_height_m * 1000:.1f} mm true, {truly})",
                 f"  volume check   {sim.volume_start_m3 * 1e6:.1f} cm^3, "
                 f"relative change {self.volume_rel_error:.1e}",
             ]
         else:
             lines.append(height)
+        if ep.shape is not None:
+            true_shape = sim.true_shape if isinstance(sim, SimEpisode) else None
+            lines.append(
+                f"  shape          {ep.shape.describe()} measured"
+                + (f" ({true_shape.describe()} true)" if true_shape is not None else "")
+            )
         if ep.outcome == "dry_run":
             lines += [f"  plan           {_press_line(k, p)}" for k, p in enumerate(_presses(ep))]
         if ep.events:
@@ -159,6 +168,10 @@ class SimEpisode:
     volume_start_m3: float
     volume_end_m3: float
     true_final_height_m: float
+    #: the true final height at or below ``[task] height_threshold_m`` (truly flat)
+    true_flat: bool = False
+    #: the true final footprint (``pinsa.shape`` of the simulator's height field)
+    true_shape: Shape | None = None
 
 
 def simulate_episode(
@@ -197,6 +210,8 @@ def simulate_episode(
             "a simulated episode reports the simulator's ground truth, which this station "
             f"(camera {config.camera.backend!r}, robot {config.robot.backend!r}) has not"
         )
+    if strategy_name in simulation_only():
+        strategy.attach_truth(dough)  # a bound (oracle): it plans on the simulator's dough
     volume_start = float(dough.volume_m3())
     perception = None
     if recorder is not None:
@@ -216,6 +231,8 @@ def simulate_episode(
         volume_start_m3=volume_start,
         volume_end_m3=float(dough.volume_m3()),
         true_final_height_m=float(dough.height_m()),
+        true_flat=float(dough.height_m()) <= config.task.height_threshold_m,
+        true_shape=shape_of(dough.h_m, dough.cell_m, config.task.target_ellipse_m),
     )
 
 
@@ -242,11 +259,14 @@ def _context(config: StationConfig, model_path: str | Path | None) -> StrategyCo
         check_same_grid(dough_model, config.dough, f"dough model {config.model.dough_model}")
     return StrategyContext(
         workspace_m=config.board.workspace_m,
-        height_threshold_m=config.task.height_threshold_m,
+        # the height a plan aims for: H_th less the flat rule's margin (``Task.aim_m``)
+        height_threshold_m=Task(config.task).aim_m(),
         model_path=Path(model_path) if model_path is not None else None,
         dough=config.dough,
         hand=config.hand,
         dough_model=dough_model,
+        planner=config.planner,
+        target_ellipse_m=tuple(config.task.target_ellipse_m),
     )
 
 
@@ -265,6 +285,11 @@ def run_on_station(
         InputError: unknown strategy or a missing model.
         HardwareError: a device did not open (the episode never started).
     """
+    if strategy_name in simulation_only():
+        raise InputError(
+            f"strategy {strategy_name} plans on the simulator's true dough and runs only on the "
+            "simulated station; pick another strategy for this station"
+        )
     strategy = make_strategy(strategy_name, _context(config, model_path))
     rng = np.random.default_rng(seed)
     station = open_station(config, rng)
@@ -409,7 +434,12 @@ def _finite(x: float) -> float | None:
 
 
 def episode_to_dict(sim: SimEpisode | StationEpisode) -> dict[str, Any]:
-    """The episode log (``episode.json``), versioned; ``truth`` only from the simulator."""
+    """The episode log (``episode.json``), versioned; ``truth`` only from the simulator.
+
+    Format 1 gained the final ``shape`` (measured; ``truth.shape`` true), ``truth.flat`` and,
+    per scan, ``height_se_m``, ``frames``, ``confirm_frames`` and ``first_height_m`` (the flat
+    confirmation): keys were only added, none changed meaning, so format 1 readers still read it.
+    """
     episode = sim.episode
     cal = episode.calibration
     doc: dict[str, Any] = {
@@ -427,6 +457,7 @@ def episode_to_dict(sim: SimEpisode | StationEpisode) -> dict[str, Any]:
         "presses_per_s": episode.presses_per_s,
         "initial_height_m": _finite(episode.initial_height_m),
         "final_height_m": _finite(episode.final_height_m),
+        "shape": None if episode.shape is None else episode.shape.to_dict(),
         "calibration_source": episode.calibration_source,
         "calibration": None
         if cal is None
@@ -447,6 +478,10 @@ def episode_to_dict(sim: SimEpisode | StationEpisode) -> dict[str, Any]:
                 "home_s": s.home_s,
                 "capture_s": s.capture_s,
                 "processing_s": s.processing_s,
+                "height_se_m": _finite(s.state.height_se_m),
+                "frames": s.frames,
+                "confirm_frames": s.confirm_frames,
+                "first_height_m": _finite(s.first_height_m),
                 "presses": [
                     {
                         "xy_m": list(p.xy_m),
@@ -471,6 +506,8 @@ def episode_to_dict(sim: SimEpisode | StationEpisode) -> dict[str, Any]:
             "volume_start_m3": sim.volume_start_m3,
             "volume_end_m3": sim.volume_end_m3,
             "final_height_m": sim.true_final_height_m,
+            "flat": sim.true_flat,
+            "shape": None if sim.true_shape is None else sim.true_shape.to_dict(),
         }
     else:
         doc["station"] = sim.station

@@ -19,7 +19,7 @@ from pinsa.dough import Dough, DoughParams
 from pinsa.learning.collect import model_cloud
 from pinsa.loop import run_episode
 from pinsa.perception.measure import measure
-from pinsa.strategies import StrategyContext, known_strategies, make_strategy
+from pinsa.strategies import StrategyContext, known_strategies, make_strategy, simulation_only
 from pinsa.types import DoughCloud, DoughState, Plane
 
 TH = 0.025
@@ -41,9 +41,13 @@ def model_path(tmp_path_factory) -> str:
     return str(path)
 
 
-def _strategy(name: str, model_path: str):
+def _strategy(name: str, model_path: str, truth: Dough | None = None):
+    """The strategy; a simulation-only one (a bound) is given ``truth`` as the simulator would."""
     context = StrategyContext(workspace_m=WORKSPACE, height_threshold_m=TH, model_path=model_path)
-    return make_strategy(name, context)
+    strategy = make_strategy(name, context)
+    if name in simulation_only():
+        strategy.attach_truth(truth or Dough.random(DoughParams(), np.random.default_rng(11)))
+    return strategy
 
 
 def _state_of(dough: Dough, shift_x_m: float = 0.0) -> DoughState:
@@ -86,12 +90,13 @@ def _check_points(plan, where: str) -> None:
 @pytest.mark.parametrize("which", list(STATES))
 def test_a_plan_is_finite_inside_the_workspace_and_seeded(name, which, model_path):
     state = STATES[which]
-    strategy = _strategy(name, model_path)
+    truth = Dough.from_cloud(state.cloud.points_m)  # what a bound sees: the dough scanned
+    strategy = _strategy(name, model_path, truth)
     plan = strategy.safe_plan(state, np.random.default_rng(7))
     _check_points(plan, f"{name} on {which}")
     if state.height_m > TH:
         assert len(plan) >= 1, f"{name} planned nothing on a dough that is not flat ({which})"
-    again = _strategy(name, model_path).safe_plan(state, np.random.default_rng(7))
+    again = _strategy(name, model_path, truth).safe_plan(state, np.random.default_rng(7))
     assert [(p.xy_m, p.yaw_rad, p.source) for p in again] == [
         (p.xy_m, p.yaw_rad, p.source) for p in plan
     ]

@@ -30,8 +30,9 @@ import numpy as np
 
 from pinsa.atomic import check_output_path, json_bytes, write_bytes_atomic, write_files_atomic
 from pinsa.bench.executor import Executor, Interrupted, make_executor
-from pinsa.config import StationConfig, load_station, with_options
+from pinsa.config import StationConfig, TaskConfig, load_station, with_options
 from pinsa.errors import InputError
+from pinsa.shape import Shape
 from pinsa.strategies import known_strategies
 from pinsa.types import DoughState
 
@@ -55,7 +56,24 @@ PREDICTOR_PRESSES = 1000
 PREDICTOR_S_PER_PRESS = 0.48
 PREDICTOR_TRAIN_S = 130.0
 
-METRICS = ("presses", "duration_s", "presses_per_s", "scans", "final_height_m", "wall_s")
+METRICS = (
+    "presses",
+    "duration_s",
+    "presses_per_s",
+    "scans",
+    "final_height_m",
+    "true_final_height_m",
+    "confirmations",
+    "footprint_area_m2",
+    "aspect_ratio",
+    "thickness_std_m",
+    "iou",
+    "true_footprint_area_m2",
+    "true_aspect_ratio",
+    "true_thickness_std_m",
+    "true_iou",
+    "wall_s",
+)
 
 
 @dataclass(frozen=True)
@@ -127,7 +145,15 @@ class EpisodeSpec:
 
 @dataclass(frozen=True)
 class EpisodeRow:
-    """One episode's figures."""
+    """One episode's figures.
+
+    The fields after ``wall_s`` came later (the flat confirmation and the final shape,
+    ``pinsa.shape``); their defaults (NaN, 0) let a journal written before them load (a
+    resumed row from such a journal has no shape: ``n/a`` in the table). ``footprint_area_m2``
+    and the next three are the shape measured from the last scan; the ``true_`` ones the
+    simulator's; ``iou`` is None without ``[task] target_ellipse_m`` (not NaN: rows that came
+    back from a worker compare equal).
+    """
 
     strategy: str
     seed: int
@@ -141,6 +167,22 @@ class EpisodeRow:
     final_height_m: float
     true_final_height_m: float
     wall_s: float
+    confirmations: int = 0
+    footprint_area_m2: float = math.nan
+    aspect_ratio: float = math.nan
+    thickness_std_m: float = math.nan
+    iou: float | None = None
+    true_footprint_area_m2: float = math.nan
+    true_aspect_ratio: float = math.nan
+    true_thickness_std_m: float = math.nan
+    true_iou: float | None = None
+
+
+def _shape_values(shape: Shape | None) -> tuple[float, float, float, float | None]:
+    """Area, aspect, thickness spread and IoU of a shape, as ``EpisodeRow`` keeps them."""
+    if shape is None:
+        return math.nan, math.nan, math.nan, None
+    return shape.footprint_area_m2, shape.aspect_ratio, shape.thickness_std_m, shape.iou
 
 
 def run_spec(spec: EpisodeSpec) -> EpisodeRow:
@@ -171,6 +213,8 @@ def run_spec(spec: EpisodeSpec) -> EpisodeRow:
         write_bytes_atomic(folder / f"fig7_{spec.strategy}.png", episode_png(ep, config, title))
         if ep.scans:
             write_bytes_atomic(folder / f"fig6_{spec.strategy}.png", pressing_areas_png(ep, config))
+    area, aspect, spread, iou = _shape_values(ep.shape)
+    true_area, true_aspect, true_spread, true_iou = _shape_values(sim.true_shape)
     return EpisodeRow(
         strategy=spec.strategy,
         seed=spec.seed,
@@ -184,6 +228,15 @@ def run_spec(spec: EpisodeSpec) -> EpisodeRow:
         final_height_m=ep.final_height_m,
         true_final_height_m=sim.true_final_height_m,
         wall_s=time.perf_counter() - t0,
+        confirmations=sum(1 for s in ep.scans if s.confirm_frames),
+        footprint_area_m2=area,
+        aspect_ratio=aspect,
+        thickness_std_m=spread,
+        iou=iou,
+        true_footprint_area_m2=true_area,
+        true_aspect_ratio=true_aspect,
+        true_thickness_std_m=true_spread,
+        true_iou=true_iou,
     )
 
 
@@ -197,13 +250,14 @@ class BenchResult:
     model_path: str | None
     out_dir: Path
     claims: tuple[str, ...]
+    height_threshold_m: float = TaskConfig.height_threshold_m
 
     def summary(self) -> str:
         """Table 1 as text, the claims, and the files written."""
         lines = [
             f"pinsa bench: {len(self.job.strategies)} strategies x {self.job.seeds} seeds, "
             f"timing {self.job.timing}, {self.wall_s:.0f} s wall",
-            table1_markdown(self.rows, self.job.strategies),
+            table1_markdown(self.rows, self.job.strategies, self.height_threshold_m),
             "",
             *self.claims,
             "",
@@ -312,14 +366,17 @@ def run_bench(job: BenchJob) -> BenchResult:
     rows.sort(key=lambda r: (order[r.strategy], r.seed))
     wall_s = time.perf_counter() - t0
     claims = tuple(check_claims(rows))
-    result = BenchResult(job, tuple(rows), wall_s, model, out_dir, claims)
+    th_m = config.task.height_threshold_m
+    result = BenchResult(job, tuple(rows), wall_s, model, out_dir, claims, th_m)
     md = "\n".join(
         [
             f"# Table 1, reproduced: {job.seeds} seeds, timing `{job.timing}`",
             "",
-            table1_markdown(result.rows, job.strategies),
+            table1_markdown(result.rows, job.strategies, th_m),
             "",
-            "Ours: mean ± std over the seeds (paper: one run each).",
+            "Ours: mean ± std over the seeds (paper: one run each). flat: episodes that ended "
+            f"`flat`; truly flat: those whose true final height is at most {th_m * 1000:g} mm. "
+            "The shape is the simulator's true final footprint (``pinsa.shape``).",
             "",
             "## The paper's claims",
             "",
@@ -531,7 +588,8 @@ class BenchJournal:
             raise InputError(
                 f"{where}: was written with other settings ({', '.join(differ) or 'unknown'} "
                 "differ); resume with the same --station, --timing, --faults and --model, or "
-                "choose another --out"
+                "choose another --out (a journal of an older pinsa, whose station had other "
+                "settings, such as the [task] flat confirmation, cannot be resumed either)"
             )
         done: dict[tuple[str, int], EpisodeRow] = {}
         # the part after the last newline is a line the kill cut short: never complete
@@ -642,9 +700,16 @@ def results_dict(result: BenchResult, config: StationConfig) -> dict[str, Any]:
         outcomes: dict[str, int] = {}
         for r in mine:
             outcomes[r.outcome] = outcomes.get(r.outcome, 0) + 1
+        th_m = result.height_threshold_m
+        known = [r for r in mine if math.isfinite(r.true_final_height_m)]
         per[s] = {
             "seeds": [r.seed for r in mine],
             "outcomes": outcomes,
+            "truly_flat": {
+                "flat": sum(r.true_final_height_m <= th_m for r in known),
+                "of": len(known),
+                "height_threshold_m": th_m,
+            },
             **{m: _stats(_values(result.rows, s, m)) for m in METRICS},
             "paper": dict(
                 zip(("presses", "duration_s", "presses_per_s"), PAPER_TABLE1[s], strict=True)
@@ -677,12 +742,24 @@ def _pm(v: np.ndarray, fmt: str) -> str:
     return f"{format(v.mean(), fmt)} ± {format(sd, fmt)}"
 
 
-def table1_markdown(rows: tuple[EpisodeRow, ...], strategies: tuple[str, ...]) -> str:
-    """The paper's Table 1 layout, ours (mean ± std) beside the paper's single runs."""
+def table1_markdown(
+    rows: tuple[EpisodeRow, ...],
+    strategies: tuple[str, ...],
+    height_threshold_m: float = TaskConfig.height_threshold_m,
+) -> str:
+    """The paper's Table 1 layout, ours (mean ± std) beside the paper's single runs.
+
+    Beyond the paper: the true final height and how many episodes are truly flat (true H at
+    most ``height_threshold_m``, of those whose truth is known), and the true final shape
+    (``pinsa.shape``: footprint area, aspect ratio, thickness spread; the IoU with ``[task]
+    target_ellipse_m`` when some episode has one).
+    """
+    with_iou = any(r.true_iou is not None for r in rows)
     lines = [
         "| Algorithm | N_a (ours) | N_a (paper) | T [s] (ours) | T [s] (paper) "
-        "| N_a/s [Hz] (ours) | N_a/s [Hz] (paper) | scans | flat |",
-        "|---|---|---|---|---|---|---|---|---|",
+        "| N_a/s [Hz] (ours) | N_a/s [Hz] (paper) | scans | flat | true H [mm] | truly flat "
+        "| area [cm^2] | aspect | thickness sd [mm] |" + (" IoU |" if with_iou else ""),
+        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|" + ("---|" if with_iou else ""),
     ]
     for s in strategies:
         paper = PAPER_TABLE1.get(s)
@@ -691,11 +768,19 @@ def table1_markdown(rows: tuple[EpisodeRow, ...], strategies: tuple[str, ...]) -
         )
         n = len([r for r in rows if r.strategy == s])
         flat = len([r for r in rows if r.strategy == s and r.outcome == "flat"])
+        true_h = _values(rows, s, "true_final_height_m")
+        known = true_h[np.isfinite(true_h)]
+        truly = f"{int((known <= height_threshold_m).sum())}/{known.size}" if known.size else "n/a"
+        iou = f" {_pm(_values(rows, s, 'true_iou'), '.2f')} |" if with_iou else ""
         lines.append(
             f"| {s} | {_pm(_values(rows, s, 'presses'), '.1f')} | {p_na} "
             f"| {_pm(_values(rows, s, 'duration_s'), '.0f')} | {p_t} "
             f"| {_pm(_values(rows, s, 'presses_per_s'), '.4f')} | {p_f} "
-            f"| {_pm(_values(rows, s, 'scans'), '.1f')} | {flat}/{n} |"
+            f"| {_pm(_values(rows, s, 'scans'), '.1f')} | {flat}/{n} "
+            f"| {_pm(true_h * 1000, '.1f')} | {truly} "
+            f"| {_pm(_values(rows, s, 'true_footprint_area_m2') * 1e4, '.0f')} "
+            f"| {_pm(_values(rows, s, 'true_aspect_ratio'), '.2f')} "
+            f"| {_pm(_values(rows, s, 'true_thickness_std_m') * 1000, '.1f')} |" + iou
         )
     return "\n".join(lines)
 

@@ -41,6 +41,7 @@ Example:
 
 from __future__ import annotations
 
+import copy
 import math
 
 import numpy as np
@@ -96,8 +97,13 @@ class WorldDough(Dough):
         return cls(shape.h_m, material, hand, world, own)
 
     def copy(self) -> WorldDough:
-        """An independent copy (sharing the generator: a copy is for looking, not pressing)."""
-        return WorldDough(self.h_m, self.params, self.hand, self.world, self.rng)
+        """An independent copy, its generator too: a copy presses as this dough would next.
+
+        The planner that plans on the truth (``oracle``) presses copies; sharing the generator
+        would spend this dough's adhesion draws on them.
+        """
+        rng = copy.deepcopy(self.rng) if self.rng is not None else None
+        return WorldDough(self.h_m, self.params, self.hand, self.world, rng)
 
     def stop_short_m(self, xy_m: tuple[float, float]) -> float:
         """How far above the board the hand stops on this dough at ``xy_m``."""

@@ -5,6 +5,7 @@ from pinsa.strategies.base import (
     StrategyContext,
     known_strategies,
     make_strategy,
+    simulation_only,
     strategies_taking_model,
 )
 
@@ -13,5 +14,6 @@ __all__ = [
     "StrategyContext",
     "known_strategies",
     "make_strategy",
+    "simulation_only",
     "strategies_taking_model",
 ]

@@ -15,7 +15,8 @@ from pinsa.types import DoughState, PressPoint
 
 if TYPE_CHECKING:
     # only annotations here: `pinsa --help` lists the strategies without loading the dough model
-    from pinsa.dough import DoughParams, HandParams
+    from pinsa.config import PlannerConfig
+    from pinsa.dough import Dough, DoughParams, HandParams
     from pinsa.dough.model import DoughModel
 
 
@@ -25,13 +26,16 @@ class StrategyContext:
 
     Attributes:
         workspace_m: board-frame (xmin, xmax, ymin, ymax) where a press may land.
-        height_threshold_m: H_th; the dough is flat below it.
+        height_threshold_m: the height a plan aims for: H_th, less the margin the flat rule
+            needs when it confirms (``pinsa.task.Task.aim_m``).
         model_path: a predictor file, for the strategies that need one.
         dough: the dough model the twin planners simulate presses with (the station's
             ``[dough]``; None: the shipped defaults).
         hand: the hand of that model (the station's ``[hand]``; None: the shipped hand).
         dough_model: the model the twin planners press, when it is not the physics with
             ``dough`` and ``hand`` (a fitted or learned model, ``[model] dough_model``).
+        planner: the model-predictive search's settings (``[planner]``; None: the defaults).
+        target_ellipse_m: the shape the dough should end in (``[task]``); () for none.
     """
 
     workspace_m: tuple[float, float, float, float]
@@ -40,6 +44,8 @@ class StrategyContext:
     dough: DoughParams | None = None
     hand: HandParams | None = None
     dough_model: DoughModel | None = None
+    planner: PlannerConfig | None = None
+    target_ellipse_m: tuple[float, ...] = ()
 
 
 class Strategy(abc.ABC):
@@ -53,6 +59,10 @@ class Strategy(abc.ABC):
     @abc.abstractmethod
     def plan(self, state: DoughState, rng: np.random.Generator) -> list[PressPoint]:
         """Press points for this scan, in order; at least one while the dough is not flat."""
+
+    def attach_truth(self, truth: Dough) -> None:
+        """The simulator's dough; only the ``simulation_only`` strategies take it (override)."""
+        raise TypeError(f"pinsa bug: {self.name} does not plan on the simulator's truth")
 
     def safe_plan(self, state: DoughState, rng: np.random.Generator) -> list[PressPoint]:
         """``plan`` with every point clipped into the workspace (and a note saying so)."""
@@ -88,10 +98,22 @@ _REGISTRY: dict[str, str] = {
     "twin-greedy": "pinsa.strategies.twin:TwinGreedy",
     "twin-search": "pinsa.strategies.twin:TwinSearch",
     "twin-search-online": "pinsa.strategies.twin:TwinSearchOnline",
+    # beyond the paper: press place and yaw searched several presses ahead (and its bound)
+    "mpc": "pinsa.strategies.mpc:MPC",
+    "oracle": "pinsa.strategies.mpc:Oracle",
 }
 
 # the strategies that read StrategyContext.model_path; `pinsa run --model` refuses the others
 _TAKES_MODEL = frozenset({"nn-greedy"})
+
+
+# the strategies that plan on the simulator's true dough: bounds, refused on any other station
+_SIMULATION_ONLY = frozenset({"oracle"})
+
+
+def simulation_only() -> list[str]:
+    """Names of the strategies that read the simulator's truth (``Strategy.attach_truth``)."""
+    return [name for name in _REGISTRY if name in _SIMULATION_ONLY]
 
 
 def known_strategies() -> list[str]:

@@ -1,0 +1,372 @@
+"""Every strategy on every simulated world, against the oracle: does the planning hold?
+
+Run: ``python benchmarks/bench_robust.py [--seeds 20] [--workers 2]`` (or ``python
+benchmarks/run_all.py --only bench_robust``). Per world (``pinsa worlds``) it runs ``pinsa
+bench`` on seeds 0..N-1, timing ``paper``, with the fast renderer (its frames are MuJoCo's to
+within 4 um, bench_fastcam) and ``[task] target_ellipse_m = [0.24, 0.16]`` (a 24 x 16 cm
+oblong pinsa, about the area a 25 mm thick dough of these balls covers):
+
+- the paper's four strategies, twin-search, ``mpc`` and the ``oracle``. The strategies that
+  take a model are given the shipped one, built for the default world: nn-greedy's predictor
+  was trained there, mpc and twin-search press the shipped physics;
+- ``mpc (fitted)``: mpc on the physics fitted to presses made in that world
+  (``bench_dynamics``'s ``WORLD_fitted.toml`` when it is there, else 100 presses collected
+  here and fitted); ``mpc (learned)``: on bench_dynamics' learned model, when it is there;
+- ``mpc (shape)``: mpc with ``[planner] shape_weight = 1``: flat and oblong.
+
+Every row is journaled (``out/bench_robust/WORLD*/episodes.jsonl``): a second run resumes.
+The comparisons are paired by seed: the same dough, camera noise and faults for every
+strategy of a world.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import os
+import time
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+os.environ.setdefault("MUJOCO_GL", "egl")
+os.environ.setdefault("OMP_NUM_THREADS", "1")
+
+OUT = Path("out/bench_robust")
+DYNAMICS = Path("out/bench_dynamics")
+STRATEGIES = ("greedy", "nn-greedy", "human-like", "greedy-random", "twin-search", "mpc", "oracle")
+TARGET_M = (0.24, 0.16)
+#: presses collected in a world to fit its model when bench_dynamics has not (its learning curve:
+#: 100 presses give the held-out error of 480 within 2 %)
+FIT_PRESSES = 100
+FIT_SEED = 11
+FIT_EVALUATIONS = 60
+
+
+@dataclass(frozen=True)
+class Row:
+    """One episode, as the tables read it."""
+
+    label: str
+    seed: int
+    presses: int
+    duration_s: float
+    scans: int
+    true_height_m: float
+    truly_flat: bool
+    iou: float
+    area_m2: float
+    aspect: float
+    thickness_m: float
+    wall_s: float
+
+
+def _station(folder: Path, planner: str = "") -> Path:
+    folder.mkdir(parents=True, exist_ok=True)
+    path = folder / "station.toml"
+    a, b = TARGET_M
+    text = f'[camera]\nrenderer = "fast"\n\n[task]\ntarget_ellipse_m = [{a}, {b}]\n'
+    if planner:
+        text += f"\n[planner]\n{planner}\n"
+    path.write_text(text)
+    return path
+
+
+def _predictor() -> Path | None:
+    """nn-greedy's predictor from an earlier benchmark, trained on the default world."""
+    for path in (
+        Path(os.environ.get("PINSA_BENCH_OUT", "out/bench")) / "model_station.pt",
+        Path("out/paper_fit/predictor_default/model.pt"),
+        OUT / "predictor" / "model.pt",
+    ):
+        if path.exists():
+            return path
+    return None
+
+
+def _fitted(world: str) -> tuple[Path, str]:
+    """The physics fitted in ``world``: bench_dynamics' file, or made here from 100 presses."""
+    cached = DYNAMICS / f"{world}_fitted.toml"
+    if cached.exists():
+        return cached, "bench_dynamics' fit (480 training presses)"
+    from pinsa.learning.collect import CollectJob, parts_dir_for, run_collect
+    from pinsa.learning.dataset import load_dataset
+    from pinsa.learning.fit import fit_physical, press_maps
+    from pinsa.learning.fit_job import dataset_model
+    from pinsa.learning.model_file import physical_model_toml
+
+    data = OUT / "models" / f"{world}.h5"
+    path = OUT / "models" / f"{world}_fitted.toml"
+    if not path.exists():
+        data.parent.mkdir(parents=True, exist_ok=True)
+        if not data.exists():
+            job = CollectJob(
+                out_path=data,
+                presses=FIT_PRESSES,
+                seed=FIT_SEED,
+                world=world,
+                resume=parts_dir_for(data).exists(),
+            )
+            run_collect(job)
+        dataset = load_dataset(data)
+        default = dataset_model(dataset, str(data))
+        fit = fit_physical(press_maps(dataset, default.dough), default, FIT_EVALUATIONS)
+        path.write_text(physical_model_toml(fit.model, {"label": "fitted"}))
+    return path, f"fitted here on {FIT_PRESSES} presses (collection seed {FIT_SEED})"
+
+
+def _rows(result: Any, label_of: dict[str, str], th: float) -> list[Row]:
+    rows = []
+    for r in result.rows:
+        rows.append(
+            Row(
+                label=label_of.get(r.strategy, r.strategy),
+                seed=r.seed,
+                presses=r.presses,
+                duration_s=r.duration_s,
+                scans=r.scans,
+                true_height_m=r.true_final_height_m,
+                truly_flat=r.outcome == "flat" and r.true_final_height_m <= th,
+                iou=r.true_iou,
+                area_m2=r.true_footprint_area_m2,
+                aspect=r.true_aspect_ratio,
+                thickness_m=r.true_thickness_std_m,
+                wall_s=r.wall_s,
+            )
+        )
+    return rows
+
+
+def _bench(strategies: tuple[str, ...], world: str, seeds: int, workers: int | None, **kw: Any):
+    from pinsa.bench.table1 import BenchJob, run_bench
+
+    return run_bench(
+        BenchJob(
+            strategies=strategies,
+            seeds=seeds,
+            timing="paper",
+            workers=workers,
+            world=world,
+            resume=True,
+            **kw,
+        )
+    )
+
+
+def world_rows(world: str, seeds: int, workers: int | None) -> tuple[list[Row], list[str]]:
+    """Every strategy and model variant in one world; notes on where the models came from."""
+    notes = []
+    folder = OUT / world
+    station = _station(folder)
+    predictor = _predictor()
+    strategies = STRATEGIES if predictor is not None else (*STRATEGIES[:1], *STRATEGIES[2:])
+    if predictor is None:
+        notes.append("nn-greedy left out: no predictor from an earlier benchmark")
+    th = 0.025
+    main = _bench(
+        strategies, world, seeds, workers, out_dir=folder, station_path=station,
+        model_path=predictor,
+    )  # fmt: skip
+    rows = _rows(main, {}, th)
+    fitted, how = _fitted(world)
+    notes.append(f"fitted model: {how}")
+    fit_dir = OUT / f"{world}_fitted"
+    res = _bench(
+        ("mpc",), world, seeds, workers, out_dir=fit_dir, station_path=_station(fit_dir),
+        dough_model=str(fitted),
+    )  # fmt: skip
+    rows += _rows(res, {"mpc": "mpc (fitted)"}, th)
+    learned = DYNAMICS / f"{world}_learned.pt"
+    if learned.exists():
+        learn_dir = OUT / f"{world}_learned"
+        res = _bench(
+            ("mpc",), world, seeds, workers, out_dir=learn_dir,
+            station_path=_station(learn_dir), dough_model=str(learned),
+        )  # fmt: skip
+        rows += _rows(res, {"mpc": "mpc (learned)"}, th)
+    else:
+        notes.append("mpc (learned) left out: no learned model from bench_dynamics")
+    shape_dir = OUT / f"{world}_shape"
+    res = _bench(
+        ("mpc",), world, seeds, workers, out_dir=shape_dir,
+        station_path=_station(shape_dir, "shape_weight = 1.0"),
+    )  # fmt: skip
+    rows += _rows(res, {"mpc": "mpc (shape)"}, th)
+    return rows, notes
+
+
+def _paired(rows: list[Row], a: str, b: str, metric: str) -> tuple[float, float, int, int]:
+    """Ratio of means, median per-seed ratio, seeds where ``a`` <= ``b``, seeds paired."""
+    va = {r.seed: getattr(r, metric) for r in rows if r.label == a}
+    vb = {r.seed: getattr(r, metric) for r in rows if r.label == b}
+    seeds = sorted(set(va) & set(vb))
+    if not seeds:
+        return math.nan, math.nan, 0, 0
+    import numpy as np
+
+    ratios = [va[k] / vb[k] for k in seeds]
+    mean = float(np.mean([va[k] for k in seeds]) / np.mean([vb[k] for k in seeds]))
+    wins = sum(va[k] <= vb[k] for k in seeds)
+    return mean, float(np.median(ratios)), wins, len(seeds)
+
+
+def _table(world: str, rows: list[Row]) -> list[str]:
+    import numpy as np
+
+    labels = list(dict.fromkeys(r.label for r in rows))
+    out = [
+        f"### World `{world}`",
+        "",
+        "| strategy | N_a | T [s] | scans | truly flat | true H [mm] | IoU | area [cm²] | aspect "
+        "| thickness sd [mm] | N_a / greedy (median, wins) | T / greedy (median, wins) "
+        "| N_a / oracle |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|---|",
+    ]
+    for label in labels:
+        rs = [r for r in rows if r.label == label]
+
+        def m(attr: str, rs: list[Row] = rs) -> str:
+            v = np.array([getattr(r, attr) for r in rs], float)
+            return f"{np.nanmean(v):.1f} ± {np.nanstd(v):.1f}"
+
+        n_ratio = _paired(rows, label, "greedy", "presses")
+        t_ratio = _paired(rows, label, "greedy", "duration_s")
+        o_ratio = _paired(rows, label, "oracle", "presses")
+        iou = np.nanmean([r.iou for r in rs])
+        aspect = np.nanmean([r.aspect for r in rs])
+        flat = sum(r.truly_flat for r in rs)
+        out.append(
+            f"| {label} | {m('presses')} | {np.mean([r.duration_s for r in rs]):.0f} "
+            f"| {np.mean([r.scans for r in rs]):.1f} | {flat}/{len(rs)} "
+            f"| {np.mean([r.true_height_m for r in rs]) * 1000:.1f} | {iou:.3f} "
+            f"| {np.nanmean([r.area_m2 for r in rs]) * 1e4:.0f} | {aspect:.2f} "
+            f"| {np.nanmean([r.thickness_m for r in rs]) * 1000:.1f} "
+            f"| {n_ratio[0]:.2f} ({n_ratio[1]:.2f}, {n_ratio[2]}/{n_ratio[3]}) "
+            f"| {t_ratio[0]:.2f} ({t_ratio[1]:.2f}, {t_ratio[2]}/{t_ratio[3]}) "
+            f"| {o_ratio[0]:.2f} |"
+        )
+    return out
+
+
+def targets(world: str, rows: list[Row]) -> list[str]:
+    """The issue's targets for the best non-oracle strategy of ``world`` (fewest presses)."""
+    import numpy as np
+
+    labels = [label for label in dict.fromkeys(r.label for r in rows) if label != "oracle"]
+
+    def mean(label: str, attr: str) -> float:
+        return float(np.nanmean([getattr(r, attr) for r in rows if r.label == label]))
+
+    best = min(labels, key=lambda label: mean(label, "presses"))
+    n = _paired(rows, best, "greedy", "presses")[0]
+    t = _paired(rows, best, "greedy", "duration_s")[0]
+    o = _paired(rows, best, "oracle", "presses")[0]
+    rs = [r for r in rows if r.label == best]
+    flat = sum(r.truly_flat for r in rs) / len(rs)
+
+    def say(ok: bool) -> str:
+        return "holds" if ok else "**does not hold**"
+
+    line = (
+        f"- `{world}`: best is {best}: N_a {n:.2f}x greedy (<= 0.70: {say(n <= 0.70)}), "
+        f"T {t:.2f}x (<= 0.40: {say(t <= 0.40)}), N_a {o:.2f}x the oracle's (<= 1.10: "
+        f"{say(o <= 1.10)}), truly flat {flat:.0%} (>= 95 %: {say(flat >= 0.95)})"
+    )
+    if world == "default":
+        iou, g = mean(best, "iou"), mean("greedy", "iou")
+        line += f", IoU {iou:.3f} vs greedy's {g:.3f} ({say(iou >= g)})"
+        shaped = "mpc (shape)"
+        if best != shaped and any(r.label == shaped for r in rows):
+            s_n = _paired(rows, shaped, "greedy", "presses")[0]
+            s_t = _paired(rows, shaped, "greedy", "duration_s")[0]
+            s_o = _paired(rows, shaped, "oracle", "presses")[0]
+            s_iou = mean(shaped, "iou")
+            s_flat = sum(r.truly_flat for r in rows if r.label == shaped) / len(rs)
+            line += (
+                f"; with the shape goal ({shaped}): N_a {s_n:.2f}x, T {s_t:.2f}x, "
+                f"{s_o:.2f}x the oracle's, truly flat {s_flat:.0%}, IoU {s_iou:.3f} "
+                f"({say(s_iou >= g)})"
+            )
+    return [line]
+
+
+def figure(results: dict[str, list[Row]], path: Path) -> None:
+    """N_a and T of every strategy over Greedy's (ratio of means), per world."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    import numpy as np
+
+    worlds = list(results)
+    labels = [s for s in dict.fromkeys(r.label for rs in results.values() for r in rs)]
+    labels = [s for s in labels if s != "greedy"]
+    fig, axes = plt.subplots(1, 2, figsize=(12, 4.2), sharey=False)
+    width = 0.8 / len(labels)
+    for ax, metric, title in (
+        (axes[0], "presses", "N_a / Greedy's"),
+        (axes[1], "duration_s", "T / Greedy's"),
+    ):
+        for k, label in enumerate(labels):
+            ratios = [_paired(results[w], label, "greedy", metric)[0] for w in worlds]
+            ax.bar(np.arange(len(worlds)) + (k - len(labels) / 2 + 0.5) * width, ratios, width,
+                   label=label)  # fmt: skip
+        ax.axhline(1.0, color="k", lw=0.8)
+        ax.axhline(0.70 if metric == "presses" else 0.40, color="r", lw=0.8, ls="--")
+        ax.set_xticks(np.arange(len(worlds)), worlds)
+        ax.set_title(title + " (paired by seed; red: the target)")
+    axes[1].legend(fontsize=7, ncol=2)
+    fig.tight_layout()
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=80)
+    plt.close(fig)
+
+
+def run(seeds: int = 20, workers: int | None = 2) -> str:
+    from pinsa.world import WORLDS
+
+    t0 = time.perf_counter()
+    results: dict[str, list[Row]] = {}
+    notes: dict[str, list[str]] = {}
+    for world in WORLDS:
+        results[world], notes[world] = world_rows(world, seeds, workers)
+    wall = time.perf_counter() - t0
+    worker_s = sum(r.wall_s for rs in results.values() for r in rs)
+    picture = Path("benchmarks/figures/bench_robust.png")
+    figure(results, picture)
+    lines = [
+        "## Planning on worlds it was not built for, against the oracle (`bench_robust`)",
+        "",
+        f"Seeds 0-{seeds - 1} per world, timing `paper`, the fast renderer, `[task] "
+        f"target_ellipse_m = [{TARGET_M[0]}, {TARGET_M[1]}]`; paired by seed. "
+        "N_a and T: mean ± std; *truly flat*: the loop ended `flat` and the simulator's true H "
+        "<= 25 mm; shape figures are the simulator's true final dough. Ratios: ratio of means "
+        "(median of the per-seed ratios, seeds where the strategy was at most Greedy's). "
+        "nn-greedy's predictor, mpc's and twin-search's model are the shipped ones, built for "
+        "the default world; `mpc (fitted)` and `mpc (learned)` use models identified from "
+        "presses in that world (doughs disjoint from these seeds).",
+        "",
+        f"![N_a and T over Greedy's per world]({picture.as_posix()})",
+        "",
+        "Targets, for each world's best non-oracle strategy by N_a:",
+        "",
+    ]
+    for world, rows in results.items():
+        lines += targets(world, rows)
+    lines.append("")
+    for world, rows in results.items():
+        lines += _table(world, rows)
+        lines += ["", *(f"- {n}" for n in notes[world]), ""]
+    lines.append(
+        f"Wall time {wall:.0f} s for {sum(len(r) for r in results.values())} episodes "
+        f"({worker_s:.0f} s of worker time; resumed rows count their first run's)."
+    )
+    return "\n".join(lines) + "\n"
+
+
+if __name__ == "__main__":
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--seeds", type=int, default=20)
+    parser.add_argument("--workers", type=int, default=2)
+    args = parser.parse_args()
+    print(run(args.seeds, args.workers))

@@ -121,9 +121,9 @@ def test_mpc_scans_once_its_twin_is_within_the_model_error_of_flat():
 
 
 def test_mpc_presses_on_when_the_scan_says_not_flat_but_its_twin_does():
-    dough = _dough(2)
-    dough.h_m *= (TH - 0.0012) / dough.height_m()  # under mpc's target, over the loop's margin
     strategy = make_strategy("mpc", _context())
+    dough = _dough(2)
+    dough.h_m *= (TH - strategy.margin_m - 0.0003) / dough.height_m()  # under mpc's target
     plan = strategy.plan(_state(dough), np.random.default_rng(0))
     assert plan and plan[0].source == "mpc"  # the search, on a lower target; not Greedy's press
 

@@ -224,13 +224,15 @@ class MPC(Strategy):
             height-map MAE of ~1.1 mm on held-out doughs for the shipped model in its own
             world (a station with a fitted model should set its own).
         margin_m: the twin is pressed to the aim (``StrategyContext.height_threshold_m``)
-            less this: the twin is built from one frame's map, which reads the true top
-            ~0.3 mm lower than the confirming burst the flat rule decides on (``pinsa.task``).
+            less this. mpc's presses leave thin rims (2-4 mm wide) that the camera reads
+            ~2 mm low, and the twin, built from the camera's map, does not see them: aiming
+            0.5 mm under the aim left 16 of 20 default-world episodes truly flat; 1.5 mm
+            left 8 of 8 (the 4 that were not among them) for the same presses and time.
     """
 
     name = "mpc"
     height_error_m = 0.001
-    margin_m = 0.0005
+    margin_m = 0.0015
 
     def __init__(self, context: StrategyContext) -> None:
         super().__init__(context)

@@ -10,20 +10,29 @@ only the dough's hfield triangles in numpy per frame; noise, faults and the ``Fr
   on the initial dough and on one pressed six times;
 - speed: ``render_exact`` alone, a scan (``capture`` + ``CameraPerception.measure``, the loop's
   per-scan work; ``capture`` beyond ``render_exact`` is ``SimCamera``'s noise model, IR noise
-  and back-projection, the same code for both) and whole Greedy episodes
-  (``pinsa.run.simulate_episode``) with their outcomes: the noise streams are the same, so an
-  episode stays the same until a pixel that differs changes a measurement in its last digits;
-  the loop then goes its own way (as with another seed).
+  and back-projection, the same code for both), the scans of both renderers interleaved, the
+  dough one press different at every scan (as in the loop, where each scan follows presses);
+- whole Greedy episodes (``pinsa.run.simulate_episode``) with their outcomes: the noise streams
+  are the same, so an episode stays the same until a pixel that differs changes a measurement in
+  its last digits; the loop then goes its own way (as with another seed);
+- the whole Table 1 (``pinsa.bench.table1.run_bench``: the paper's four strategies, timing
+  ``paper``, 2 workers), strategy by strategy with the renderers in turn (so both meet the same
+  machine load; each run pays its own start-up), its wall time and whether the rows (outcome
+  and presses per strategy and seed) are the same.
 
-Run: ``python benchmarks/bench_fastcam.py`` (about a minute on one core).
+Run: ``python benchmarks/bench_fastcam.py [--table1-seeds N]`` (about a minute, plus Table 1
+twice: ~2 x 200 s at the default 20 seeds on 2 cores).
 """
 
 from __future__ import annotations
 
+import argparse
 import dataclasses
 import math
 import statistics
+import tempfile
 import time
+from pathlib import Path
 
 import numpy as np
 
@@ -36,8 +45,14 @@ from pinsa.sim.station import SimStation, build_sim_station
 from pinsa.types import DoughState
 
 SEED = 0
-SCANS = 9
+SCANS = 15
 EPISODE_SEEDS = (0, 1, 2)
+TABLE1_SEEDS = 20
+PAPER = ("greedy", "nn-greedy", "human-like", "greedy-random")
+#: nn-greedy's predictor (``pinsa fit``'s default run); without it Table 1 leaves nn-greedy out.
+PREDICTOR = Path("out/paper_fit/predictor_default/model.pt")
+#: The issue's target: a scan this many times faster than MuJoCo's, in the same run.
+SCAN_TARGET = 10.0
 #: Presses made on the dough for the "pressed" scene (board frame, m; yaw, rad).
 PRESSES = ((0.0, 0.0, 0.0), (0.03, 0.01, 0.8), (-0.03, -0.02, -0.5), (0.0, 0.04, 1.6),
            (0.02, -0.04, 2.4), (-0.04, 0.03, 0.3))  # fmt: skip
@@ -111,36 +126,46 @@ def _grey(rgb: np.ndarray) -> np.ndarray:
     return cv2.cvtColor(rgb, cv2.COLOR_RGB2GRAY).astype(np.int32)
 
 
-def _speed() -> str:
+def _speed() -> tuple[str, str]:
     rows = [
         "| dough | renderer | `render_exact` ms | `capture` ms | of which noise, IR, cloud ms "
         "| perception ms | scan ms |",
         "|---|---|---|---|---|---|---|",
     ]
-    for label, press in (("initial", False), ("pressed x6", True)):
+    verdicts = []
+    for label, n_presses in (("initial / 1 press", 0), ("5 / 6 presses", 5)):
         times: dict[str, dict[str, list[float]]] = {}
         stations = {}
         for renderer in ("mujoco", "fast"):
             st = build_sim_station(_config(renderer), np.random.default_rng(SEED))
-            if press:
-                _pressed(st)
+            for x, y, yaw in PRESSES[:n_presses]:
+                st.truth.press((x, y), yaw)
+            before = st.truth.h_m.copy()
+            st.truth.press(PRESSES[n_presses][:2], PRESSES[n_presses][2])
+            shapes = (before, st.truth.h_m.copy())
+            st.scene.write_heights(shapes[0])
             st.camera.connect()
             perception = CameraPerception(st.scene.cfg)
             cal = perception.calibrate(st.camera.capture())
-            stations[renderer] = (st, perception, cal)
+            stations[renderer] = (st, perception, cal, shapes)
             times[renderer] = {"render": [], "capture": [], "perception": []}
-        for _ in range(SCANS):  # interleaved, so both meet the same machine load
-            for renderer, (st, perception, cal) in stations.items():
+        for k in range(SCANS):  # interleaved, so both meet the same machine load
+            for renderer, (st, perception, cal, shapes) in stations.items():
+                # each render and each capture meets a dough other than the last one's (MuJoCo
+                # uploads the hfield, the noise model re-tests the dough's depth edges)
+                st.scene.write_heights(shapes[k % 2])
                 t0 = time.perf_counter()
                 st.camera.render_exact()
                 t1 = time.perf_counter()
-                frame = st.camera.capture()
+                st.scene.write_heights(shapes[(k + 1) % 2])
                 t2 = time.perf_counter()
-                perception.measure(frame, cal, np.random.default_rng(1))
+                frame = st.camera.capture()
                 t3 = time.perf_counter()
+                perception.measure(frame, cal, np.random.default_rng(1))
+                t4 = time.perf_counter()
                 times[renderer]["render"].append(t1 - t0)
-                times[renderer]["capture"].append(t2 - t1)
-                times[renderer]["perception"].append(t3 - t2)
+                times[renderer]["capture"].append(t3 - t2)
+                times[renderer]["perception"].append(t4 - t3)
         med = {r: {k: statistics.median(v) * 1e3 for k, v in t.items()} for r, t in times.items()}
         for renderer, m in med.items():
             rows.append(
@@ -149,14 +174,28 @@ def _speed() -> str:
                 f"{m['capture'] + m['perception']:.1f} |"
             )
         a, b = med["mujoco"], med["fast"]
+        scan_a, scan_b = a["capture"] + a["perception"], b["capture"] + b["perception"]
         rows.append(
             f"| {label} | speed-up | {a['render'] / b['render']:.1f}x | "
-            f"{a['capture'] / b['capture']:.1f}x | | | "
-            f"{(a['capture'] + a['perception']) / (b['capture'] + b['perception']):.1f}x |"
+            f"{a['capture'] / b['capture']:.1f}x | | | {scan_a / scan_b:.1f}x |"
         )
-        for st, _, _ in stations.values():
+        # with a render that cost nothing the fast scan would still pay the rest
+        bound = scan_a / (scan_b - b["render"])
+        verdicts.append(
+            f"{label}: {scan_a / scan_b:.1f}x "
+            f"({'holds' if scan_a / scan_b >= SCAN_TARGET else 'does not hold'}; "
+            f"at most {bound:.1f}x with a free render)"
+        )
+        for st, _, _, _ in stations.values():
             st.camera.close()
-    return "\n".join(rows)
+    verdict = (
+        f"Scan speed-up, fast against mujoco (median of {SCANS} interleaved scans each), target "
+        f">= {SCAN_TARGET:.0f}x: " + "; ".join(verdicts) + ". The scan's part beyond the render "
+        "is the same code for both renderers: the noise model's full-frame Gaussian and uniform "
+        "draws and the IR image's Gaussian (which the same-stream rule fixes), the in-place "
+        "arithmetic around them, the back-projection, and perception."
+    )
+    return "\n".join(rows), verdict
 
 
 def _episodes() -> str:
@@ -185,23 +224,112 @@ def _episodes() -> str:
     return "\n".join(rows)
 
 
-def run() -> str:
-    """Markdown section: agreement with MuJoCo's render, scan and episode speed."""
+def _table1(seeds: int) -> str:
+    from pinsa.bench.table1 import BenchJob, run_bench
+
+    model = PREDICTOR if PREDICTOR.exists() else None
+    strategies = PAPER if model else tuple(s for s in PAPER if s != "nn-greedy")
+    wall: dict[tuple[str, str], float] = {}
+    rows: dict[tuple[str, str], dict[int, tuple[str, int]]] = {}
+    with tempfile.TemporaryDirectory() as tmp:
+        for renderer in ("mujoco", "fast"):
+            (Path(tmp) / f"station_{renderer}.toml").write_text(
+                f'[camera]\nrenderer = "{renderer}"\n'
+            )
+        # strategy by strategy, the renderers in turn (each first every other time), so both
+        # meet the same machine load; the whole table's wall time is the sum
+        for i, strategy in enumerate(strategies):
+            for renderer in ("mujoco", "fast")[:: 1 if i % 2 == 0 else -1]:
+                t0 = time.perf_counter()
+                result = run_bench(
+                    BenchJob(
+                        strategies=(strategy,),
+                        seeds=seeds,
+                        timing="paper",
+                        workers=2,
+                        out_dir=Path(tmp) / renderer / strategy,
+                        station_path=Path(tmp) / f"station_{renderer}.toml",
+                        model_path=model,
+                    )
+                )
+                wall[strategy, renderer] = time.perf_counter() - t0
+                rows[strategy, renderer] = {r.seed: (r.outcome, r.presses) for r in result.rows}
+    lines = [
+        "| strategy | wall s, mujoco / fast | speed-up | rows the same | mean presses, mujoco / "
+        "fast | flat, mujoco / fast |",
+        "|---|---|---|---|---|---|",
+    ]
+    for s in strategies:
+        a, b = rows[s, "mujoco"], rows[s, "fast"]
+        same = sum(a[k] == b.get(k) for k in a)
+        presses = [statistics.mean(p for _, p in x.values()) for x in (a, b)]
+        flat = [sum(o == "flat" for o, _ in x.values()) for x in (a, b)]
+        lines.append(
+            f"| {s} | {wall[s, 'mujoco']:.0f} / {wall[s, 'fast']:.0f} | "
+            f"{wall[s, 'mujoco'] / wall[s, 'fast']:.1f}x | {same}/{len(a)} | "
+            f"{presses[0]:.1f} / {presses[1]:.1f} | {flat[0]} / {flat[1]} |"
+        )
+    total = {r: sum(wall[s, r] for s in strategies) for r in ("mujoco", "fast")}
+    n_same = sum(
+        rows[s, "mujoco"][k] == rows[s, "fast"].get(k)
+        for s in strategies
+        for k in rows[s, "mujoco"]
+    )
+    lines.append(
+        f"| whole table | {total['mujoco']:.0f} / {total['fast']:.0f} | "
+        f"{total['mujoco'] / total['fast']:.1f}x | {n_same}/{seeds * len(strategies)} | | |"
+    )
+    predictor = (
+        f"nn-greedy's predictor `{PREDICTOR}`"
+        if model
+        else f"nn-greedy left out (no predictor at `{PREDICTOR}`)"
+    )
     return "\n\n".join(
         [
-            "## Fast simulated camera: static MuJoCo render + numpy dough",
-            __doc__.split("\n\n", 1)[1].rsplit("\n\nRun:", 1)[0].strip(),
-            f"Agreement (station seed {SEED}, camera seed 7, default noise):",
-            _agreement(),
-            f"Speed per scan ({SCANS} scans per renderer, interleaved; scan = capture + "
-            "perception):",
-            _speed(),
-            "Greedy episodes (paper timing), each renderer on the same seeds:",
-            _episodes(),
-            f"Machine: {_machine()}. Command: `python benchmarks/bench_fastcam.py`.",
+            f"Table 1 ({len(strategies)} strategies x seeds 0-{seeds - 1}, timing paper, 2 "
+            f"workers, {predictor}), each strategy once per renderer, in turn:",
+            "\n".join(lines),
+            "A row is the same when its outcome and presses are: an episode on the fast camera "
+            "goes its own way once a pixel that differs from MuJoCo's render has changed a "
+            "measurement (as with another seed), so the rows are compared per strategy as a "
+            "whole too.",
         ]
     )
 
 
+def run(table1_seeds: int = TABLE1_SEEDS) -> str:
+    """Markdown section: agreement with MuJoCo's render, scan, episode and Table 1 speed.
+
+    Args:
+        table1_seeds: doughs per strategy in the Table 1 run (0: no Table 1 run).
+    """
+    speed, verdict = _speed()
+    parts = [
+        "## Fast simulated camera: static MuJoCo render + numpy dough",
+        __doc__.split("\n\n", 1)[1].rsplit("\n\nRun:", 1)[0].strip(),
+        f"Agreement (station seed {SEED}, camera seed 7, default noise):",
+        _agreement(),
+        f"Speed per scan ({SCANS} scans per renderer, interleaved; scan = capture + perception):",
+        speed,
+        verdict,
+        "Greedy episodes (paper timing), each renderer on the same seeds:",
+        _episodes(),
+    ]
+    if table1_seeds > 0:
+        parts.append(_table1(table1_seeds))
+    command = "python benchmarks/bench_fastcam.py"
+    if table1_seeds != TABLE1_SEEDS:
+        command += f" --table1-seeds {table1_seeds}"
+    parts.append(f"Machine: {_machine()}. Command: `{command}`.")
+    return "\n\n".join(parts)
+
+
 if __name__ == "__main__":
-    print(run())
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument(
+        "--table1-seeds",
+        type=int,
+        default=TABLE1_SEEDS,
+        help="doughs per strategy in the Table 1 run, twice (0: skip it)",
+    )
+    print(run(parser.parse_args().table1_seeds))

@@ -18,12 +18,20 @@ seeded:
 invalid only when no frame saw it) and costs that many frame periods on the clock. The output
 follows pyk4a: depth along the optical axis and an (H, W, 3) cloud in the OpenCV camera frame
 back-projected with the intrinsics, 0 where invalid.
+
+Per frame the generator draws, in order: per averaged frame the depth Gaussian, which edge
+pixels fly and their mix, and the invalid pixels; then the IR image's Gaussian. Those draws are
+fixed; the work around them is cut without changing a bit of the result: a camera keeps its
+last frame's depth edges (``depth_edges``) and re-tests only around the pixels whose exact depth
+changed (between scans, the dough), the back-projection's pixel rays are computed once per
+intrinsics (``pixel_rays``), and the arithmetic runs in place.
 """
 
 from __future__ import annotations
 
 import functools
 import os
+from dataclasses import dataclass
 
 import mujoco
 import numpy as np
@@ -47,62 +55,220 @@ def noise_sigma_m(noise: DepthNoise, depth_m: NDArray[np.floating]) -> NDArray[n
     return noise.sigma_m_at_1m * np.power(np.asarray(depth_m, dtype=float), noise.sigma_exponent)
 
 
-def apply_noise(noise: DepthNoise, depth_m: NDArray[np.floating], rng: np.random.Generator) -> F32:
+@dataclass(frozen=True, eq=False)
+class DepthEdges:
+    """The depth edges of one exact depth image: where flying pixels appear and what they mix.
+
+    Attributes:
+        depth_m: (H, W) the exact depth they were found in, a copy (float32 when the image was,
+            float64 otherwise).
+        in_range: (H, W) the pixels within the operating range.
+        index: (E,) flat indices of the edge pixels, ascending.
+        near_m: (E,) nearest valid depth in each edge pixel's 3x3 neighbourhood.
+        far_m: (E,) farthest valid depth there.
+        settings: the ``(min_range_m, max_range_m, edge_threshold_m)`` they were found with.
+    """
+
+    depth_m: NDArray[np.floating]
+    in_range: NDArray[np.bool_]
+    index: NDArray[np.intp]
+    near_m: NDArray[np.float64]
+    far_m: NDArray[np.float64]
+    settings: tuple[float, float, float]
+
+
+def depth_edges(
+    noise: DepthNoise, depth_m: NDArray[np.floating], previous: DepthEdges | None = None
+) -> DepthEdges:
+    """The depth edges of an exact depth image (module docstring, item 3).
+
+    A pixel's edge test reads only its 3x3 neighbourhood, so given the edges of an earlier image
+    only the pixels within one of a changed pixel are tested again: a camera passes its last
+    frame's edges, and between scans only the dough changes depth.
+
+    Args:
+        noise: the ``[noise]`` section (operating range and edge threshold).
+        depth_m: (H, W) exact z-depth, metres.
+        previous: the edges of an earlier image, or None.
+
+    Returns:
+        The edges; the same whatever ``previous`` is (it only saves work).
+    """
+    a = np.asarray(depth_m)
+    # float32 renders stay float32: the filters' minima and maxima are exact in either type
+    z: NDArray[np.floating] = np.array(a, dtype=np.float32 if a.dtype == np.float32 else np.float64)
+    settings = (noise.min_range_m, noise.max_range_m, noise.edge_threshold_m)
+    h, w = z.shape
+    if (
+        previous is None
+        or previous.settings != settings
+        or previous.depth_m.shape != z.shape
+        or previous.depth_m.dtype != z.dtype
+    ):
+        in_range, index, near, far = _edges_in(z, settings, 0, h, 0, w)
+        return DepthEdges(z, in_range, index, near, far, settings)
+    bits = f"u{z.itemsize}"  # compared bit for bit: -0.0 is not 0.0 there, a NaN is itself
+    changed = z.view(bits) != previous.depth_m.view(bits)
+    rows = np.flatnonzero(changed.any(axis=1))
+    if rows.size == 0:
+        return previous
+    cols = np.flatnonzero(changed.any(axis=0))
+    r0, r1 = max(int(rows[0]) - 1, 0), min(int(rows[-1]) + 2, h)
+    c0, c1 = max(int(cols[0]) - 1, 0), min(int(cols[-1]) + 2, w)
+    in_box, index, near, far = _edges_in(z, settings, r0, r1, c0, c1)
+    in_range = previous.in_range.copy()
+    in_range[r0:r1, c0:c1] = in_box
+    r, c = np.divmod(previous.index, w)
+    kept = (r < r0) | (r >= r1) | (c < c0) | (c >= c1)
+    index = np.concatenate([previous.index[kept], index])
+    order = np.argsort(index, kind="stable")
+    return DepthEdges(
+        z,
+        in_range,
+        index[order],
+        np.concatenate([previous.near_m[kept], near])[order],
+        np.concatenate([previous.far_m[kept], far])[order],
+        settings,
+    )
+
+
+def _edges_in(
+    z: NDArray[np.floating],
+    settings: tuple[float, float, float],
+    r0: int,
+    r1: int,
+    c0: int,
+    c1: int,
+) -> tuple[NDArray[np.bool_], NDArray[np.intp], NDArray[np.float64], NDArray[np.float64]]:
+    """The edge test on the box ``[r0, r1) x [c0, c1)`` of the image.
+
+    Returns:
+        The box's in-range mask, and its edge pixels: flat image indices (ascending), the
+        nearest and the farthest valid depth in their 3x3 neighbourhood.
+    """
+    # the range as float64 scalars: a Python float would compare with float32 depths in float32
+    lo, hi, threshold_m = np.float64(settings[0]), np.float64(settings[1]), settings[2]
+    h, w = z.shape
+    # the filters read one pixel around the box (the image's own border repeats, as on the
+    # whole image with mode "nearest")
+    wr0, wr1, wc0, wc1 = max(r0 - 1, 0), min(r1 + 1, h), max(c0 - 1, 0), min(c1 + 1, w)
+    zw = z[wr0:wr1, wc0:wc1]
+    valid = (zw >= lo) & (zw <= hi)
+    near = minimum_filter(np.where(valid, zw, np.inf), size=3, mode="nearest")
+    far = maximum_filter(np.where(valid, zw, -np.inf), size=3, mode="nearest")
+    box = (slice(r0 - wr0, r1 - wr0), slice(c0 - wc0, c1 - wc0))
+    valid, near, far = valid[box], near[box], far[box]
+    spread = far.astype(np.float64) - near  # in float64, as the noise model reads depths
+    edge = valid & np.isfinite(near) & np.isfinite(far) & (spread > threshold_m)
+    rr, cc = np.nonzero(edge)
+    return (
+        valid,
+        (rr + r0) * w + (cc + c0),
+        near[edge].astype(np.float64),
+        far[edge].astype(np.float64),
+    )
+
+
+def apply_noise(
+    noise: DepthNoise,
+    depth_m: NDArray[np.floating],
+    rng: np.random.Generator,
+    edges: DepthEdges | None = None,
+) -> F32:
     """Turn one exact depth image into what the sensor reports (see module docstring).
 
     Args:
         noise: the ``[noise]`` section.
         depth_m: (H, W) exact z-depth, metres (any value outside the range is invalid).
         rng: the camera's generator.
+        edges: ``depth_edges(noise, depth_m)`` when the caller keeps them from frame to frame;
+            None: found here.
 
     Returns:
         (H, W) float32 depth, 0 where invalid.
     """
+    if edges is None:
+        edges = depth_edges(noise, depth_m)
     z = np.asarray(depth_m, dtype=float)
-    in_range = (z >= noise.min_range_m) & (z <= noise.max_range_m)
-    near, far, edge = _edges(z, in_range, noise.edge_threshold_m)
-    edge_idx = np.flatnonzero(edge)
+    sigma = noise_sigma_m(noise, z)
+    n_edges = len(edges.index)
     total = np.zeros_like(z)
     count = np.zeros(z.shape, dtype=np.int32)
     for _ in range(noise.average_frames):
-        zk = z + noise_sigma_m(noise, z) * rng.standard_normal(z.shape)
-        if noise.flying_pixel_fraction > 0 and len(edge_idx):
-            fly = edge_idx[rng.random(len(edge_idx)) < noise.flying_pixel_fraction]
-            mix = rng.random(len(fly))
-            flat = zk.reshape(-1)
-            flat[fly] = near.flat[fly] + mix * (far.flat[fly] - near.flat[fly])
+        zk = rng.standard_normal(z.shape)
+        zk *= sigma
+        zk += z
+        if noise.flying_pixel_fraction > 0 and n_edges:
+            fly = rng.random(n_edges) < noise.flying_pixel_fraction
+            mix = rng.random(int(np.count_nonzero(fly)))
+            near, far = edges.near_m[fly], edges.far_m[fly]
+            zk.reshape(-1)[edges.index[fly]] = near + mix * (far - near)
         if noise.quantize_m > 0:
-            zk = np.round(zk / noise.quantize_m) * noise.quantize_m
-        ok = (zk >= noise.min_range_m) & (zk <= noise.max_range_m) & in_range
+            zk /= noise.quantize_m
+            np.round(zk, out=zk)
+            zk *= noise.quantize_m
+        ok = zk >= noise.min_range_m
+        ok &= zk <= noise.max_range_m
+        ok &= edges.in_range
         if noise.invalid_fraction > 0:
             ok &= rng.random(z.shape) >= noise.invalid_fraction
         total += np.where(ok, zk, 0.0)
         count += ok
-    out = np.where(count > 0, total / np.maximum(count, 1), 0.0)
-    return out.astype(np.float32)
+    if noise.average_frames > 1:
+        # a pixel seen once keeps its sample (x / 1 is x), one never seen its 0
+        np.divide(total, count, out=total, where=count > 1)
+    return total.astype(np.float32)
 
 
-def _edges(
-    z: NDArray[np.float64], valid: NDArray[np.bool_], threshold_m: float
-) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.bool_]]:
-    """3x3 nearest and farthest valid depth around each pixel, and where they differ a lot."""
-    big = np.where(valid, z, np.inf)
-    small = np.where(valid, z, -np.inf)
-    near = minimum_filter(big, size=3, mode="nearest")
-    far = maximum_filter(small, size=3, mode="nearest")
-    edge = valid & np.isfinite(near) & np.isfinite(far) & (far - near > threshold_m)
-    return np.where(edge, near, z), np.where(edge, far, z), edge
+def ir_image(
+    rgb: NDArray[np.uint8], ir_sigma: float, rng: np.random.Generator
+) -> NDArray[np.uint8]:
+    """The IR image the sensor reports: the colour render in grey plus Gaussian noise.
+
+    Args:
+        rgb: (H, W, 3) colour render.
+        ir_sigma: the noise's standard deviation, grey levels (``[noise] ir_sigma``).
+        rng: the camera's generator.
+
+    Returns:
+        (H, W) grey levels, rounded and clipped to 0-255.
+    """
+    import cv2
+
+    grey: NDArray[np.uint8] = np.asarray(cv2.cvtColor(rgb, cv2.COLOR_RGB2GRAY))
+    if ir_sigma == 0:
+        return grey  # whole levels in 0-255 already
+    ir = rng.standard_normal(grey.shape)
+    ir *= ir_sigma
+    ir += grey
+    np.rint(ir, out=ir)
+    np.clip(ir, 0, 255, out=ir)
+    return ir.astype(np.uint8)
+
+
+@functools.lru_cache(maxsize=8)
+def pixel_rays(intrinsics: Intrinsics) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """Each pixel column's ``x / z`` and each row's ``y / z`` on the ideal pinhole.
+
+    Returns:
+        (W,) and (H, 1) read-only arrays (shared between calls).
+    """
+    u = (np.arange(intrinsics.width, dtype=np.float64) - intrinsics.cx) / intrinsics.fx
+    v = (np.arange(intrinsics.height, dtype=np.float64) - intrinsics.cy) / intrinsics.fy
+    v = v[:, None]
+    u.flags.writeable = False
+    v.flags.writeable = False
+    return u, v
 
 
 def backproject(depth_m: NDArray[np.floating], intrinsics: Intrinsics) -> F32:
     """(H, W, 3) OpenCV camera-frame points from z-depth, 0 where the depth is 0."""
-    h, w = intrinsics.height, intrinsics.width
-    u = (np.arange(w, dtype=np.float64) - intrinsics.cx) / intrinsics.fx
-    v = (np.arange(h, dtype=np.float64) - intrinsics.cy) / intrinsics.fy
-    z = np.asarray(depth_m, dtype=np.float64)
-    pts = np.empty((h, w, 3), dtype=np.float32)
-    pts[..., 0] = u[None, :] * z
-    pts[..., 1] = v[:, None] * z
+    z = np.asarray(depth_m)
+    u, v = pixel_rays(intrinsics)
+    pts = np.empty((intrinsics.height, intrinsics.width, 3), dtype=np.float32)
+    # products in float64, each rounded once to float32
+    np.multiply(z, u, out=pts[..., 0], casting="same_kind")
+    np.multiply(z, v, out=pts[..., 1], casting="same_kind")
     pts[..., 2] = z
     return pts
 
@@ -139,6 +305,8 @@ class SimCamera(Camera):
         self.intrinsics = intrinsics_of(camera)
         self._renderer: mujoco.Renderer | None = None
         self._uploaded_version = -1
+        # the last frame's depth edges: the next frame re-tests only where the depth changed
+        self._edges: DepthEdges | None = None
 
     def _connect(self) -> None:
         try:
@@ -194,16 +362,12 @@ class SimCamera(Camera):
         return depth, rgb
 
     def _capture(self, timeout_s: float) -> Frame:
-        import cv2
-
         if self.faults is not None:
             self.faults.capture_timeout(timeout_s)
         depth_true, rgb = self.render_exact()
-        depth = apply_noise(self.noise, depth_true, self.rng)
-        grey = cv2.cvtColor(rgb, cv2.COLOR_RGB2GRAY).astype(np.float64)
-        if self.noise.ir_sigma > 0:
-            grey += self.noise.ir_sigma * self.rng.standard_normal(grey.shape)
-        image = np.clip(np.rint(grey), 0, 255).astype(np.uint8)
+        self._edges = depth_edges(self.noise, depth_true, self._edges)
+        depth = apply_noise(self.noise, depth_true, self.rng, self._edges)
+        image = ir_image(rgb, self.noise.ir_sigma, self.rng)
         if self.faults is not None:
             # after the sensor's own noise, from the injector's generator: the camera's stream
             # is the same with or without faults

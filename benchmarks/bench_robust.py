@@ -127,7 +127,7 @@ def _rows(result: Any, label_of: dict[str, str], th: float) -> list[Row]:
                 scans=r.scans,
                 true_height_m=r.true_final_height_m,
                 truly_flat=r.outcome == "flat" and r.true_final_height_m <= th,
-                iou=r.true_iou,
+                iou=r.true_iou if r.true_iou is not None else math.nan,
                 area_m2=r.true_footprint_area_m2,
                 aspect=r.true_aspect_ratio,
                 thickness_m=r.true_thickness_std_m,
@@ -249,45 +249,45 @@ def _table(world: str, rows: list[Row]) -> list[str]:
 
 
 def targets(world: str, rows: list[Row]) -> list[str]:
-    """The issue's targets for the best non-oracle strategy of ``world`` (fewest presses)."""
-    import numpy as np
+    """The issue's targets, checked for every planner beyond the paper's in ``world``.
 
-    labels = [label for label in dict.fromkeys(r.label for r in rows) if label != "oracle"]
+    The targets: N_a <= 0.70x Greedy's and T <= 0.40x (ratios of means, paired by seed), N_a
+    within 10 % of the oracle's, >= 95 % of the episodes truly flat; on the default world also
+    a mean IoU with the target ellipse at least Greedy's.
+    """
+    import numpy as np
 
     def mean(label: str, attr: str) -> float:
         return float(np.nanmean([getattr(r, attr) for r in rows if r.label == label]))
 
-    best = min(labels, key=lambda label: mean(label, "presses"))
-    n = _paired(rows, best, "greedy", "presses")[0]
-    t = _paired(rows, best, "greedy", "duration_s")[0]
-    o = _paired(rows, best, "oracle", "presses")[0]
-    rs = [r for r in rows if r.label == best]
-    flat = sum(r.truly_flat for r in rs) / len(rs)
-
     def say(ok: bool) -> str:
-        return "holds" if ok else "**does not hold**"
+        return "✓" if ok else "✗"
 
-    line = (
-        f"- `{world}`: best is {best}: N_a {n:.2f}x greedy (<= 0.70: {say(n <= 0.70)}), "
-        f"T {t:.2f}x (<= 0.40: {say(t <= 0.40)}), N_a {o:.2f}x the oracle's (<= 1.10: "
-        f"{say(o <= 1.10)}), truly flat {flat:.0%} (>= 95 %: {say(flat >= 0.95)})"
-    )
-    if world == "default":
-        iou, g = mean(best, "iou"), mean("greedy", "iou")
-        line += f", IoU {iou:.3f} vs greedy's {g:.3f} ({say(iou >= g)})"
-        shaped = "mpc (shape)"
-        if best != shaped and any(r.label == shaped for r in rows):
-            s_n = _paired(rows, shaped, "greedy", "presses")[0]
-            s_t = _paired(rows, shaped, "greedy", "duration_s")[0]
-            s_o = _paired(rows, shaped, "oracle", "presses")[0]
-            s_iou = mean(shaped, "iou")
-            s_flat = sum(r.truly_flat for r in rows if r.label == shaped) / len(rs)
-            line += (
-                f"; with the shape goal ({shaped}): N_a {s_n:.2f}x, T {s_t:.2f}x, "
-                f"{s_o:.2f}x the oracle's, truly flat {s_flat:.0%}, IoU {s_iou:.3f} "
-                f"({say(s_iou >= g)})"
-            )
-    return [line]
+    out = []
+    planners = [
+        label
+        for label in dict.fromkeys(r.label for r in rows)
+        if label.startswith(("mpc", "twin-search"))
+    ]
+    for label in planners:
+        n = _paired(rows, label, "greedy", "presses")[0]
+        t = _paired(rows, label, "greedy", "duration_s")[0]
+        o = _paired(rows, label, "oracle", "presses")[0]
+        rs = [r for r in rows if r.label == label]
+        flat = sum(r.truly_flat for r in rs) / len(rs)
+        checks = [n <= 0.70, t <= 0.40, o <= 1.10, flat >= 0.95]
+        line = (
+            f"`{world}`, {label}: N_a {n:.2f}x Greedy {say(checks[0])}, T {t:.2f}x "
+            f"{say(checks[1])}, N_a {o:.2f}x the oracle's {say(checks[2])}, truly flat "
+            f"{flat:.0%} {say(checks[3])}"
+        )
+        if world == "default":
+            iou, g = mean(label, "iou"), mean("greedy", "iou")
+            checks.append(iou >= g)
+            line += f", IoU {iou:.3f} vs Greedy's {g:.3f} {say(checks[-1])}"
+        verdict = "all hold" if all(checks) else f"{sum(checks)} of {len(checks)} hold"
+        out.append(f"- {line}: **{verdict}**")
+    return out
 
 
 def figure(results: dict[str, list[Row]], path: Path) -> None:
@@ -348,7 +348,7 @@ def run(seeds: int = 20, workers: int | None = 2) -> str:
         "",
         f"![N_a and T over Greedy's per world]({picture.as_posix()})",
         "",
-        "Targets, for each world's best non-oracle strategy by N_a:",
+        "Targets (✓ holds, ✗ does not), for every planner beyond the paper's:",
         "",
     ]
     for world, rows in results.items():

@@ -1,9 +1,9 @@
 """Beyond the paper: model-predictive pressing (``mpc``) and its bound (``oracle``).
 
 ``twin-search`` looks one press ahead, always with the hand along the scan's spine, fingers
-towards board +x, and the fingertip on the chosen point. On that convention about a third of
-the presses put the palm over the dough's outer end instead of its middle. ``mpc`` makes the
-press's place *and* yaw decisions, and looks several presses ahead:
+towards board +x, and the fingertip on the chosen point: on the dough's -x half the palm lies
+over its outer end instead of its middle. ``mpc`` makes the press's place *and* yaw decisions,
+and looks several presses ahead:
 
 1. From the scan, a twin of the dough on the station's dough model (``DoughModel``: the
    shipped physics, a fitted ``dough_model.toml``, a learned model).
@@ -16,14 +16,15 @@ press's place *and* yaw decisions, and looks several presses ahead:
    height, then the highest cell (one press flattens about a hand's area, so the area left
    predicts the presses left better than the volume left: on 12 model-only doughs,
    12.4 presses against 14.0 for the volume rule with the same candidates). A sequence that
-   reaches the target ends there, the shortest first.
+   reaches the target ends there, the shortest first. With ``[planner] shape_weight`` and a
+   ``[task] target_ellipse_m`` the score adds the dough outside the target shape.
 3. The best sequence's first ``commit`` presses are kept, pressed on the twin, and the
    search starts again from there: a receding horizon inside one scan.
 4. The camera looks again when the model is no longer trusted. That is after
    ``max_per_scan`` presses, or once the twin's H is within the model's own predicted error
-   of H_th: ``height_error_m * sqrt(k)`` after ``k`` presses planned without a scan (errors
-   of independent presses add in quadrature). Near the end a scan is cheaper than a press
-   the dough may not need.
+   of the target: ``height_error_m * sqrt(k)`` after ``k`` presses planned without a scan
+   (errors of independent presses add in quadrature). Near the end a scan is cheaper than a
+   press the dough may not need.
 
 The objective is the station's: fewest presses, then least time. The time is mostly scans
 (paper timing: ~4.4 s a scan, ~3.5 s a press), so presses are planned per scan for as long
@@ -31,9 +32,10 @@ as they are trusted.
 
 ``oracle`` runs the same search on the simulator's true dough (a copy of it with its
 generator, so adhesion and creep are predicted as they will happen) with no model error. It
-scans only to end (the loop needs a scan to stop). It bounds what any planner with these
-candidate presses could do. It is not a strategy for a station: on one without the
-simulator's truth it refuses to start.
+scans only to end (the loop needs a scan to stop). It is not an exact optimum (the search is
+a beam), but the same search with a perfect model and a perfect camera: the gap between a
+planner and it is what better models and perception could still gain. It is not a strategy
+for a station: on one without the simulator's truth it refuses to start.
 """
 
 from __future__ import annotations

@@ -12,7 +12,8 @@ oblong pinsa, about the area a 25 mm thick dough of these balls covers):
 - ``mpc (fitted)``: mpc on the physics fitted to presses made in that world
   (``bench_dynamics``'s ``WORLD_fitted.toml`` when it is there, else 100 presses collected
   here and fitted); ``mpc (learned)``: on bench_dynamics' learned model, when it is there;
-- ``mpc (shape)``: mpc with ``[planner] shape_weight = 1``: flat and oblong.
+- ``mpc (shape W)``: mpc with ``[planner] shape_weight = W``: flat and oblong (W = 1; on the
+  default world, where the IoU target is, W = 3 too).
 
 Every row is journaled (``out/bench_robust/WORLD*/episodes.jsonl``): a second run resumes.
 The comparisons are paired by seed: the same dough, camera noise and faults for every
@@ -41,6 +42,9 @@ TARGET_M = (0.24, 0.16)
 FIT_PRESSES = 100
 FIT_SEED = 11
 FIT_EVALUATIONS = 60
+#: mpc's ``[planner] shape_weight`` runs: 1 on every world, 3 too on the default world, where
+#: the IoU target is
+SHAPE_WEIGHTS = (1.0, 3.0)
 
 
 @dataclass(frozen=True)
@@ -186,12 +190,14 @@ def world_rows(world: str, seeds: int, workers: int | None) -> tuple[list[Row], 
         rows += _rows(res, {"mpc": "mpc (learned)"}, th)
     else:
         notes.append("mpc (learned) left out: no learned model from bench_dynamics")
-    shape_dir = OUT / f"{world}_shape"
-    res = _bench(
-        ("mpc",), world, seeds, workers, out_dir=shape_dir,
-        station_path=_station(shape_dir, "shape_weight = 1.0"),
-    )  # fmt: skip
-    rows += _rows(res, {"mpc": "mpc (shape)"}, th)
+    for weight in SHAPE_WEIGHTS if world == "default" else SHAPE_WEIGHTS[:1]:
+        tag = "" if weight == SHAPE_WEIGHTS[0] else f"_{weight:g}"
+        shape_dir = OUT / f"{world}_shape{tag}"
+        res = _bench(
+            ("mpc",), world, seeds, workers, out_dir=shape_dir,
+            station_path=_station(shape_dir, f"shape_weight = {weight}"),
+        )  # fmt: skip
+        rows += _rows(res, {"mpc": f"mpc (shape {weight:g})"}, th)
     return rows, notes
 
 
@@ -301,7 +307,7 @@ def figure(results: dict[str, list[Row]], path: Path) -> None:
     worlds = list(results)
     labels = [s for s in dict.fromkeys(r.label for rs in results.values() for r in rs)]
     labels = [s for s in labels if s != "greedy"]
-    fig, axes = plt.subplots(1, 2, figsize=(12, 4.2), sharey=False)
+    fig, axes = plt.subplots(1, 2, figsize=(12, 4.8), sharey=False)
     width = 0.8 / len(labels)
     for ax, metric, title in (
         (axes[0], "presses", "N_a / Greedy's"),
@@ -315,8 +321,9 @@ def figure(results: dict[str, list[Row]], path: Path) -> None:
         ax.axhline(0.70 if metric == "presses" else 0.40, color="r", lw=0.8, ls="--")
         ax.set_xticks(np.arange(len(worlds)), worlds)
         ax.set_title(title + " (paired by seed; red: the target)")
-    axes[1].legend(fontsize=7, ncol=2)
-    fig.tight_layout()
+    handles, names = axes[0].get_legend_handles_labels()
+    fig.legend(handles, names, loc="lower center", ncol=(len(names) + 1) // 2, fontsize=8)
+    fig.tight_layout(rect=(0, 0.12, 1, 1))
     path.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(path, dpi=80)
     plt.close(fig)
@@ -357,9 +364,11 @@ def run(seeds: int = 20, workers: int | None = 2) -> str:
     for world, rows in results.items():
         lines += _table(world, rows)
         lines += ["", *(f"- {n}" for n in notes[world]), ""]
+    n = sum(len(r) for r in results.values())
     lines.append(
-        f"Wall time {wall:.0f} s for {sum(len(r) for r in results.values())} episodes "
-        f"({worker_s:.0f} s of worker time; resumed rows count their first run's)."
+        f"Worker time of all {n} episodes: {worker_s:.0f} s ({worker_s / 60 / 2:.0f} min on "
+        f"2 workers; an episode resumed from its journal counts its first run's); this run's "
+        f"wall time: {wall:.0f} s (the episodes already journaled are not run again)."
     )
     return "\n".join(lines) + "\n"
 

@@ -61,9 +61,13 @@ def run(seeds: int = 20, workers: int | None = None) -> str:
     out = Path("out/bench_table1")
     # bench_learning (run before this one by `make bench`) trains the predictor on 2000 station
     # presses from collection seed 0: doughs default_rng([0, i]), never a benchmark dough
-    # default_rng(k). Without it, run_bench collects and trains one itself (seed 1000).
-    cached = Path(os.environ.get("PINSA_BENCH_OUT", "out/bench")) / "model_station.pt"
-    model = cached if cached.exists() else None
+    # default_rng(k). Else the one bench_paper made as run_bench would (1000 presses, collection
+    # seed 1000, the default world); without either, run_bench collects and trains one itself.
+    candidates = (
+        Path(os.environ.get("PINSA_BENCH_OUT", "out/bench")) / "model_station.pt",
+        Path("out/paper_fit/predictor_default/model.pt"),
+    )
+    model = next((p for p in candidates if p.exists()), None)
     t0 = time.perf_counter()
     result = run_bench(
         BenchJob(
@@ -96,7 +100,7 @@ def run(seeds: int = 20, workers: int | None = None) -> str:
         *_ratio_lines(result.rows),
         "",
         f"Wall time: {wall:.0f} s for all {len(result.rows)} episodes "
-        f"({'the predictor reused from bench_learning' if model else 'predictor made here'}); "
+        f"({f'the predictor reused: {model}' if model else 'predictor made here'}); "
         f"the paper's four strategies' episodes "
         f"took {paper_wall:.0f} s of worker time in all, "
         f"{paper_wall / max(1, len(paper_only)):.1f} s per episode.",

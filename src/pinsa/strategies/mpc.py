@@ -85,16 +85,13 @@ class SearchSettings:
     target_ellipse_m: tuple[float, ...] = ()
 
     @classmethod
-    def of(
-        cls, planner: PlannerConfig | None, target_ellipse_m: tuple[float, ...]
-    ) -> SearchSettings:
-        """The search a station file asks for (None: the defaults)."""
-        p = planner if planner is not None else PlannerConfig()
+    def of(cls, planner: PlannerConfig, target_ellipse_m: tuple[float, ...]) -> SearchSettings:
+        """The search a station file asks for: its ``[planner]`` and ``[task]`` target."""
         return cls(
-            beam_width=p.beam_width,
-            depth=p.depth,
-            commit=p.commit,
-            shape_weight=p.shape_weight if target_ellipse_m else 0.0,
+            beam_width=planner.beam_width,
+            depth=planner.depth,
+            commit=planner.commit,
+            shape_weight=planner.shape_weight if target_ellipse_m else 0.0,
             target_ellipse_m=tuple(target_ellipse_m),
         )
 

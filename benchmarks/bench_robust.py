@@ -30,8 +30,6 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from pinsa.config import TaskConfig
-
 os.environ.setdefault("MUJOCO_GL", "egl")
 os.environ.setdefault("OMP_NUM_THREADS", "1")
 
@@ -168,6 +166,8 @@ def world_rows(world: str, seeds: int, workers: int | None) -> tuple[list[Row], 
     strategies = STRATEGIES if predictor is not None else (*STRATEGIES[:1], *STRATEGIES[2:])
     if predictor is None:
         notes.append("nn-greedy left out: no predictor from an earlier benchmark")
+    from pinsa.config import TaskConfig  # after OMP_NUM_THREADS is set above
+
     th = TaskConfig.height_threshold_m  # the stations here keep the default H_th
     main = _bench(
         strategies, world, seeds, workers, out_dir=folder, station_path=station,

@@ -119,7 +119,7 @@ class TwinSearch(TwinGreedy):
         """The twin's highest cells above H_th, at least ``spacing_m`` apart, tallest first."""
         h = twin.h_m
         xs, ys = twin.x_m, twin.y_m
-        order = np.argsort(h, axis=None)[::-1]
+        order = np.argsort(h, axis=None, kind="stable")[::-1]
         picked: list[tuple[float, float]] = []
         th = self.context.height_threshold_m
         for flat in order[:4000]:

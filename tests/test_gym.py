@@ -118,9 +118,9 @@ def test_model_env_greedy_ends_flat_and_rewards_the_paper_times():
     assert last["scans"] == last["presses"] + 1
     assert rewards == [-(pg.PAPER_PRESS_S + pg.PAPER_SCAN_S)] * last["presses"]
     assert last["time_s"] == pytest.approx(first["time_s"] - sum(rewards))
-    # after the end a step presses nothing
-    _, reward, terminated, _, info = env.step(env.action_space.sample())
-    assert (reward, terminated, info["presses"]) == (0.0, True, last["presses"])
+    # after the end a step is refused (it used to press nothing and return 0)
+    with pytest.raises(gymnasium.error.ResetNeeded, match="after the episode ended"):
+        env.step(env.action_space.sample())
 
 
 def test_the_paper_times_are_table1s_fit():
@@ -146,9 +146,9 @@ def test_truncated_when_stalled():
     env = pg.DoughFlattenModelEnv(config=_task(stall_scans=4))
     env.reset(seed=1)
     corner = np.array([1.0, 1.0, 0.0], np.float32)
-    ends = [env.step(corner)[2:4] for _ in range(3)]
-    assert ends == [(False, False), (False, False), (False, True)]
-    assert env.step(corner)[4]["outcome"] == "stalled"
+    steps = [env.step(corner) for _ in range(3)]
+    assert [s[2:4] for s in steps] == [(False, False), (False, False), (False, True)]
+    assert steps[-1][4]["outcome"] == "stalled"
 
 
 def test_render_draws_the_height_map():

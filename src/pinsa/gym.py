@@ -19,14 +19,36 @@ extra; ``import pinsa`` never needs it):
     step(action) --> (x, y, yaw) = PressMapping.to_press(action) --> one press
                      Home + scan (station) / true field (model) --> obs, reward = -dt, info
                      Task end rules: flat -> terminated; max_presses, stalled -> truncated
+                     not flat: the last reward charges the rest of the budget (below)
 
 Spaces (both environments): the observation is a ``Dict`` of ``height_map_m`` (``map_cells`` x
 ``map_cells`` float32 heights in metres over the board workspace, row = board y, column = board
 x, 0 where there is no dough; ``pinsa.perception.heightmap`` cells) and ``height_m`` (H, shape
 (1,)); the action is a ``Box([-1, 1]^3)``: x and y across ``[board] workspace_m``, yaw over
-``[-pi, pi]`` (``PressMapping``). The reward is minus the simulated time the press and the
-scan after it take: the station's clock (``DoughFlattenEnv``), or the ``paper`` timing profile's
-per-press and per-scan times (``pinsa.sim.robot.table1_fit``: 3.51 s and 4.39 s) on the model.
+``[-pi, pi]`` (``PressMapping``).
+
+Reward: minus the simulated time the press and the scan after it take, the station's clock
+(``DoughFlattenEnv``) or the ``paper`` timing profile's per-press and per-scan times on the model
+(``pinsa.sim.robot.table1_fit``: 3.51 s and 4.39 s), charged at most ``step_bound_s`` (C) a step.
+An episode that ends other than flat (``max_presses``, ``stalled``, ``aborted``,
+``perception_failed``, ``dry_run``) is charged on its last step the rest of its press budget at C
+and one C more: it returns ``failure_return`` = -(N + 1) C, N = ``[task] max_presses``. So
+failing never pays: with C > 0,
+
+    return(any flat episode) >= -N C > -(N + 1) C = return(any other episode),
+
+as a flat episode takes at most N steps, each charged at most C (a step that does not end the
+episode presses once, a failed press counting in N_a as in the loop, and the N-th press ends
+it). Time alone paid for failing: pressing empty board until the stall rule ended the episode
+returned -87 s on the model, Greedy, which flattens, -245 to -269 s. C is the most one step
+takes: on the model ``press_s + scan_s``, what every step takes; on the station
+``station_step_bound_s`` (32 s on the shipped station, whose steps take 7.5-9 s), derived from
+the timing profile, which only time-scaled motions, injected faults or a measured processing
+slower than the paper's latency can exceed (such a step is charged C: the inequality holds).
+
+``step`` after the end (``terminated`` or ``truncated``) raises ``gymnasium.error.ResetNeeded``,
+the error of Gymnasium's ``OrderEnforcing`` wrapper for a step before ``reset``; an action that is
+not three finite numbers (NaN, inf) raises ``ValueError`` naming it. Both envs, same messages.
 
 ``info`` (every step and reset): ``presses`` (N_a), ``scans``, ``time_s`` (T so far),
 ``outcome`` and ``reason`` (``""`` until the episode ends; then one of ``pinsa.loop.OUTCOMES``),
@@ -58,6 +80,7 @@ from typing import Any, SupportsFloat
 import gymnasium
 import numpy as np
 from gymnasium import spaces
+from gymnasium.error import ResetNeeded
 from numpy.typing import ArrayLike, NDArray
 from scipy import sparse
 
@@ -67,13 +90,13 @@ from pinsa.dough.world import new_dough
 from pinsa.errors import ConfigError, HardwareError, InputError, PerceptionError
 from pinsa.loop import OUTCOMES, Episode, ScanRecord, _Run, _with_injected
 from pinsa.perception.heightmap import height_map
-from pinsa.perception.pipeline import CameraPerception
+from pinsa.perception.pipeline import CameraPerception, roi_edge
 from pinsa.perception.segment import ROI_EDGE_MARGIN_M, ROI_EDGE_POINTS
 from pinsa.station.base import Station
 from pinsa.station.factory import open_station
 from pinsa.strategies.base import Strategy, StrategyContext, clip_to_workspace
 from pinsa.task import Task
-from pinsa.types import DoughState, PressPoint
+from pinsa.types import DoughCloud, DoughState, Plane, PressPoint
 
 F32 = NDArray[np.float32]
 F64 = NDArray[np.float64]
@@ -183,8 +206,69 @@ def station_config(
     return cfg
 
 
+def station_step_bound_s(config: StationConfig, timing: str = "paper") -> float:
+    """The most one step of the simulated station takes under a timing profile: its C (s).
+
+    A step is a press (reach from Home, the line down, the line up), Home, and a scan that may be
+    confirmed by a burst. Each motion is a rest-to-rest ruckig move, at most ``d / v + 2 (v / a +
+    a / j)`` for a distance d (``t_acc = v / a + a / j`` to reach v, and a move too short to
+    reach v takes less than ``2 t_acc``); joints move together, as long as the slowest, which
+    moves at most from Home to its limit. Each look (the scan, the confirming burst) is at most
+    ``capture_retries + 1`` attempts of the longer burst and one processing charge each: the
+    profile's latency, or with ``measured`` (processing as measured) the ``paper`` profile's
+    latency, which a scan's processing is well under. Not covered: a motion slowed by time
+    scaling (TCP or joint speed over its limit), injected camera timeouts, a slower processing;
+    a step that takes longer is charged this bound (module docstring).
+
+    Raises:
+        ConfigError: an unknown timing profile.
+
+    Example:
+        >>> round(station_step_bound_s(StationConfig()), 1)
+        31.9
+    """
+    from pinsa.sim.robot import timing_profile
+
+    profile = timing_profile(config.robot, timing)
+    robot = config.robot
+
+    def move_s(d: float, v: float, a: float, j: float) -> float:
+        return d / v + 2.0 * (v / a + a / j)
+
+    joint_s = profile.motion_overhead_s + max(
+        move_s(math.radians(max(hi - home, home - lo)), v, a, j)
+        for home, (lo, hi), v, a, j in zip(
+            robot.home_joints_deg,
+            robot.joint_limits_deg,
+            profile.joint_speed_rad_s,
+            profile.joint_accel_rad_s2,
+            profile.joint_jerk_rad_s3,
+            strict=True,
+        )
+    )
+    line_s = profile.motion_overhead_s + move_s(
+        robot.approach_height_m,
+        profile.cartesian_speed_m_s,
+        profile.cartesian_accel_m_s2,
+        profile.cartesian_jerk_m_s3,
+    )
+    latency = (
+        robot.paper_scan_latency_s if profile.scan_latency_s is None else profile.scan_latency_s
+    )
+    frames = max(config.perception.scan_frames, config.task.confirm_frames)
+    frame_s = config.noise.average_frames / config.camera.fps
+    look_s = (config.task.capture_retries + 1) * (frames * frame_s + latency)
+    return 2.0 * joint_s + 2.0 * line_s + 2.0 * look_s
+
+
 class _DoughEnv(gymnasium.Env[Obs, F32]):
-    """What both environments share: spaces, seeding, the info dict and ``render``."""
+    """What both environments share: spaces, seeding, the info dict, the reward and ``render``.
+
+    Attributes:
+        step_bound_s: C, the most a step is charged (module docstring); set by each env.
+    """
+
+    step_bound_s: float
 
     # Gymnasium reads it off the class (``make`` checks ``render_mode`` before building one)
     metadata = {"render_modes": ["rgb_array"], "render_fps": 4}  # noqa: RUF012
@@ -215,6 +299,58 @@ class _DoughEnv(gymnasium.Env[Obs, F32]):
         self.outcome = ""
         self.reason = ""
         self.episode_seed = 0
+        #: the time charged so far this episode (the negated return)
+        self._charged_s = 0.0
+        #: a step returned terminated or truncated: the next must come after a reset
+        self._done = False
+
+    @property
+    def failure_return(self) -> float:
+        """What an episode that ends other than flat returns: -(N + 1) C (module docstring)."""
+        return -(self.config.task.max_presses + 1) * self.step_bound_s
+
+    def _new_episode(self) -> None:
+        self.outcome = self.reason = ""
+        self._last_press = None
+        self._charged_s = 0.0
+        self._done = False
+
+    def _check_step(self, action: ArrayLike) -> None:
+        """Refuse a step after the episode's end, and an action that names no press.
+
+        Raises:
+            ResetNeeded: the episode ended (Gymnasium's error for a step out of order).
+            ValueError: the action is not three finite numbers.
+        """
+        if self._done:
+            raise ResetNeeded(
+                f"step() after the episode ended ({self.outcome}: {self.reason}); call reset() "
+                "to start the next one"
+            )
+        a = np.asarray(action, dtype=np.float64)
+        if a.size != 3 or not np.isfinite(a).all():
+            raise ValueError(
+                f"action {a.tolist()} is not three finite numbers: (x, y, yaw) in [-1, 1]^3 "
+                "name a press, NaN and inf name none"
+            )
+
+    def _reward(self, dt_s: float) -> tuple[float, bool, bool]:
+        """The step's reward, terminated and truncated, once the step took ``dt_s``.
+
+        A step is charged ``min(dt_s, C)``; the last step of an episode that did not end flat
+        is charged what makes its return ``failure_return`` (the rest of the budget at C, and
+        one C more): at least 2 C, as at most N - 1 steps came before it.
+        """
+        if self.outcome and self.outcome != "flat":
+            reward = self.failure_return + self._charged_s
+            self._charged_s = -self.failure_return
+        else:
+            charge = min(dt_s, self.step_bound_s)
+            reward = -charge
+            self._charged_s += charge
+        terminated, truncated = self._ends()
+        self._done = terminated or truncated
+        return reward, terminated, truncated
 
     def _seed(self, seed: int | None) -> int:
         """The episode's dough seed: ``seed``, or the next draw of the env's generator."""
@@ -300,7 +436,8 @@ class DoughFlattenEnv(_DoughEnv):
 
     The station is closed when an episode ends, on the next ``reset`` and on ``close``. An
     episode that ends before its first press (the calibration fails) returns its outcome from
-    the first ``step``, which then presses nothing.
+    the first ``step``, which then presses nothing. Each step is charged at most
+    ``step_bound_s`` (``station_step_bound_s`` of the station and timing profile).
 
     Args:
         station_path: a station TOML file (None: the shipped station).
@@ -339,6 +476,7 @@ class DoughFlattenEnv(_DoughEnv):
         timing_profile(cfg.robot, timing)  # an unknown profile fails here, not at reset
         super().__init__(cfg, map_cells, render_mode)
         self.timing = timing
+        self.step_bound_s = station_step_bound_s(cfg, timing)
         self.episode: Episode | None = None
         self._station: Station | None = None
         self._run: _Run | None = None
@@ -350,9 +488,8 @@ class DoughFlattenEnv(_DoughEnv):
         """Open the station for the seed's dough, go Home, calibrate, take the first scan."""
         self.episode_seed = self._seed(seed)
         self._close_station()
-        self.outcome = self.reason = ""
+        self._new_episode()
         self.episode = None
-        self._last_press = None
         self._map[...] = 0.0
         self._height_m, self._highest_xy_m, self._yaw_rad = 0.0, (0.0, 0.0), 0.0
         cfg = self.config
@@ -367,16 +504,22 @@ class DoughFlattenEnv(_DoughEnv):
         return self._obs(), self._station_info()
 
     def step(self, action: F32) -> tuple[Obs, SupportsFloat, bool, bool, dict[str, Any]]:
-        """Press where the action says, go Home and scan: the loop's turn with one press."""
+        """Press where the action says, go Home and scan: the loop's turn with one press.
+
+        Raises:
+            InputError: before the first ``reset``.
+            ResetNeeded: after the episode ended.
+            ValueError: an action that is not three finite numbers.
+        """
         if self._run is None:
             raise InputError("step before reset")
+        self._check_step(action)
         t0 = self._run.station.clock.now_s()
         if not self.outcome:
             point = clip_to_workspace(self.mapping.to_press(action), self.mapping.workspace_m)
             self._last_press = point
             self._guarded(lambda: self._press(point))
-        reward = -(self._run.station.clock.now_s() - t0)
-        terminated, truncated = self._ends()
+        reward, terminated, truncated = self._reward(self._run.station.clock.now_s() - t0)
         return self._obs(), reward, terminated, truncated, self._station_info()
 
     def close(self) -> None:
@@ -535,8 +678,12 @@ class DoughFlattenModelEnv(_DoughEnv):
     the dough cells (taller than ``[perception] above_plane_m``) in each map cell, and
     ``highest_xy_m`` / ``yaw_rad`` the highest cell and the footprint's principal axis (the
     convention of ``DoughState.yaw_rad``). The end rules are ``pinsa.task.Task``'s, plus the
-    loop's ``aborted`` for a dough at the ROI's side or a press the grid cannot hold (that press
-    counts in N_a, as a failed press does in the loop).
+    loop's ``aborted`` for a dough at the ROI's side (``roi_edge`` on the true field's cells) and
+    for a press the grid cannot hold once ``[task] max_press_failures`` such presses failed (each
+    counts in N_a and is charged ``press_s``, and the model is scanned afresh after one the
+    budget allows), with the loop's reasons: the simulated station fails such a press as well.
+    Every step is charged ``press_s + scan_s`` (``step_bound_s``; a failed press that ends the
+    episode, ``press_s``).
 
     Args:
         station_path: a station TOML file (None: the shipped station).
@@ -574,14 +721,19 @@ class DoughFlattenModelEnv(_DoughEnv):
             )
         if not (math.isfinite(press_s) and math.isfinite(scan_s) and press_s >= 0 and scan_s >= 0):
             raise InputError(f"press_s and scan_s must be finite and >= 0, got {press_s}, {scan_s}")
+        if press_s + scan_s <= 0:
+            # C = 0 charges nothing, so a failure could not return less than a flat episode
+            raise InputError("press_s + scan_s must be > 0: the reward is the time a step takes")
         super().__init__(
             station_config(station_path, world, config, max_presses), map_cells, render_mode
         )
         self.timing = timing
         self.press_s, self.scan_s = float(press_s), float(scan_s)
+        self.step_bound_s = self.press_s + self.scan_s
         self.dough: Dough | None = None
         self._heights: list[float] = []
         self._presses = 0
+        self._press_failures = 0
         self._time_s = 0.0
         self._binning, self._edge = self._grids()
 
@@ -622,35 +774,58 @@ class DoughFlattenModelEnv(_DoughEnv):
         rng.spawn(1)
         world_rng = rng.spawn(1)[0]
         self.dough = new_dough(cfg.world, cfg.dough, rng, cfg.hand, world_rng)
-        self.outcome = self.reason = ""
-        self._last_press = None
+        self._new_episode()
         self._heights = []
         self._presses = 0
+        self._press_failures = 0
         self._time_s = 0.0
         self._scan()
         return self._obs(), self._model_info()
 
     def step(self, action: F32) -> tuple[Obs, SupportsFloat, bool, bool, dict[str, Any]]:
-        """Press the model where the action says, then scan the true field."""
+        """Press the model where the action says, then scan the true field.
+
+        Raises:
+            InputError: before the first ``reset``.
+            ResetNeeded: after the episode ended.
+            ValueError: an action that is not three finite numbers.
+        """
         dough = self.dough
         if dough is None:
             raise InputError("step before reset")
-        reward = 0.0
+        self._check_step(action)
+        dt_s = 0.0
         if not self.outcome:
             point = clip_to_workspace(self.mapping.to_press(action), self.mapping.workspace_m)
             self._last_press = point
             self._presses += 1
             self._time_s += self.press_s
-            reward -= self.press_s
+            scans = len(self._heights)
             try:
                 dough.press(point.xy_m, point.yaw_rad)
             except InputError as exc:
-                self.outcome, self.reason = "aborted", f"press failed: {exc}"
+                self._press_failed(exc)
             else:
                 self._scan()
-                reward -= self.scan_s
-        terminated, truncated = self._ends()
+            # the sum itself, not a difference of clock readings: a step's charge is C exactly
+            dt_s = self.step_bound_s if len(self._heights) > scans else self.press_s
+        reward, terminated, truncated = self._reward(dt_s)
         return self._obs(), reward, terminated, truncated, self._model_info()
+
+    def _press_failed(self, exc: InputError) -> None:
+        """The loop's response to a failed press (``_Run.execute``), with its reasons.
+
+        The simulated station reports a press the grid cannot hold as a failed press with the
+        message ``sim: ...`` (``SimRobot``); the loop ends the episode once ``[task]
+        max_press_failures`` presses failed, and scans afresh before that.
+        """
+        allowed = self.config.task.max_press_failures
+        self._press_failures += 1
+        if self._press_failures >= allowed:
+            self.outcome = "aborted"
+            self.reason = f"press failed ({self._press_failures} of {allowed} allowed): sim: {exc}"
+            return
+        self._scan()
 
     def _scan(self) -> None:
         dough = self.dough
@@ -672,15 +847,38 @@ class DoughFlattenModelEnv(_DoughEnv):
         if self._height_m > min_z:
             self._yaw_rad = self._spine_yaw_rad(on)
         self._heights.append(self._height_m)
-        if self._edge is not None and np.count_nonzero(dough.h_m[self._edge] > min_z) >= (
-            ROI_EDGE_POINTS
-        ):
+        edge = self._roi_edge(dough)
+        if edge:
+            # the loop's reason (``_Run.ended``)
             self.outcome = "aborted"
-            self.reason = "the dough reaches the ROI's side: part of it may lie beyond the crop"
+            self.reason = f"{edge}; centre the dough on the board and start again"
             return
         ended = self.task.outcome(self._heights, self._presses)
         if ended is not None:
             self.outcome, self.reason = ended
+
+    def _roi_edge(self, dough: Dough) -> str:
+        """``roi_edge`` of the dough cells near the ROI's sides, as the station's scan says it.
+
+        Only the cells within ``ROI_EDGE_MARGIN_M`` of a side can touch it, so they alone make
+        the cloud (fewer than ``ROI_EDGE_POINTS`` of them touch none); the state's other fields
+        are the scan's, which ``roi_edge`` does not read.
+        """
+        if self._edge is None:
+            return ""
+        min_z = self.config.perception.above_plane_m
+        rows, cols = np.nonzero(self._edge & (dough.h_m > min_z))
+        if rows.size < ROI_EDGE_POINTS:
+            return ""
+        points = np.column_stack(
+            [self._cell_x_m[cols], self._cell_y_m[rows], dough.h_m[rows, cols]]
+        )
+        cloud = DoughCloud(points, Plane((0.0, 0.0, 1.0), 0.0), rows.size)
+        axis = (math.cos(self._yaw_rad), math.sin(self._yaw_rad))
+        state = DoughState(
+            self._height_m, self._highest_xy_m, self._highest_xy_m, axis, rows.size, cloud
+        )
+        return roi_edge(state, self.config.perception.roi_m)
 
     def _spine_yaw_rad(self, on: F64) -> float:
         """``principal_axis``'s yaw of the cells ``on`` (ny * nx), from their moments.

@@ -290,7 +290,8 @@ def test_analyze_writes_its_report_and_figure_together_or_not_at_all(
     out.mkdir()
     (out / "press_effect.json").write_text("old")
     inject_os_error(monkeypatch, _temp_of("press_effect.png", out), errno.EDQUOT)
-    job = AnalyzeJob(tiny_dataset, out, fast_path=False, workers=0, progress=False)
+    # --force: the old file is not an analysis, and this test is about the disk, not the kind
+    job = AnalyzeJob(tiny_dataset, out, fast_path=False, workers=0, progress=False, force=True)
     with pytest.raises(InputError, match=r"disk quota exceeded while writing .*press_effect\.png"):
         run_analyze(job)
     assert _everything(out) == ["press_effect.json"]

@@ -25,11 +25,12 @@ import itertools
 import json
 import os
 import tempfile
-from collections.abc import Iterator, Mapping
+from collections.abc import Iterable, Iterator, Mapping
 from pathlib import Path
 from typing import Any
 
 from pinsa.errors import InputError
+from pinsa.outputs import FileKind, check_replace
 
 #: The errors of the disk and the folder, not of the program: each becomes an ``InputError``.
 DISK_ERRNOS = frozenset(
@@ -347,13 +348,18 @@ def check_output_path(
     flag: str = "--out",
     needs_bytes: int | None = None,
     example: str = "",
+    kind: FileKind | None = None,
+    files: Mapping[str, FileKind] | None = None,
+    inputs: Iterable[tuple[str, str | Path | None]] = (),
+    force: bool = False,
 ) -> Path:
     """Check, before any work, that a verb will be able to write its output at ``path``.
 
     Nothing is created: the deepest folder of ``path`` that exists is probed by creating,
     writing one byte to and deleting a temporary file in it (so permissions, a read-only mount
     or a completely full disk show now, not after the work), and its free space is compared
-    with ``needs_bytes``.
+    with ``needs_bytes``. A file already there is replaced only as ``pinsa.outputs`` allows:
+    never an input of the command, and only a file of the output's own kind unless ``force``.
 
     Args:
         path: the output file (or, with ``folder``, the output folder).
@@ -363,6 +369,10 @@ def check_output_path(
         needs_bytes: about how much the verb will write (a low estimate: it only refuses when
             even that does not fit), or None when unknown.
         example: a file name to suggest when a folder is given where a file is expected.
+        kind: what the verb writes at ``path`` (a file output), checked against a file there.
+        files: the files a folder output writes, by name, and their kinds.
+        inputs: the command's inputs as ``(flag, path)``, which no output may replace.
+        force: ``--force``: replace files of another kind (never an input).
 
     Returns:
         ``path`` as a ``Path``.
@@ -380,6 +390,11 @@ def check_output_path(
             hint = f" such as {example}" if example else ""
             raise InputError(f"{flag} {p}: is a folder; give a file name{hint}")
         target_dir = p.parent
+    inputs = list(inputs)
+    if kind is not None:
+        check_replace(p, kind, flag=flag, inputs=inputs, force=force)
+    for name, file_kind in (files or {}).items():
+        check_replace(p / name, file_kind, flag=flag, inputs=inputs, force=force)
     where = _existing_ancestor(target_dir)
     if not where.is_dir():
         raise InputError(

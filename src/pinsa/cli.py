@@ -112,7 +112,9 @@ def _cmd_segment(args: argparse.Namespace) -> int:
     return 0
 
 
-def _with_faults(station: str | None, spec: str | None, out_dir: str) -> str | None:
+def _with_faults(
+    station: str | None, spec: str | None, out_dir: str, force: bool = False
+) -> str | None:
     """The station file to run: ``station`` itself, or (``--faults``) a copy with those faults.
 
     The copy is written as ``OUT/station.toml``, so the run folder holds exactly the station the
@@ -122,10 +124,18 @@ def _with_faults(station: str | None, spec: str | None, out_dir: str) -> str | N
         return station
     from pinsa.atomic import check_output_path, write_bytes_atomic
     from pinsa.config import load_station, parse_faults, to_toml
+    from pinsa.outputs import STATION
 
     config = load_station(station)
     config = config.replace(faults=parse_faults(spec, base=config.faults))
-    check_output_path(out_dir, folder=True)  # before anything lands in it
+    # before anything lands in it; never over the station file it copies
+    check_output_path(
+        out_dir,
+        folder=True,
+        files={"station.toml": STATION},
+        inputs=[("--station", station)],
+        force=force,
+    )
     path = os.path.join(out_dir, "station.toml")
     write_bytes_atomic(path, to_toml(config).encode())
     return path
@@ -157,7 +167,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
             seed=args.seed,
             timing=args.timing,
             out_dir=args.out,
-            station_path=_with_faults(args.station, args.faults, args.out),
+            station_path=_with_faults(args.station, args.faults, args.out, args.force),
             model_path=args.model,
             max_presses=args.max_presses,
             progress=not args.quiet,
@@ -166,6 +176,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
             dough_model=args.dough_model,
             rerun=args.rerun,
             rerun_serve=args.rerun_serve,
+            force=args.force,
         )
     )
     # episode.json and episode.png are written by now, whatever the outcome
@@ -205,7 +216,7 @@ def _cmd_collect(args: argparse.Namespace) -> int:
 def _cmd_analyze(args: argparse.Namespace) -> int:
     from pinsa.learning.analysis import AnalyzeJob, run_analyze
 
-    result = run_analyze(AnalyzeJob(dataset_path=args.dataset, out_dir=args.out))
+    result = run_analyze(AnalyzeJob(dataset_path=args.dataset, out_dir=args.out, force=args.force))
     _say(result.summary())
     return 0
 
@@ -224,6 +235,7 @@ def _cmd_train(args: argparse.Namespace) -> int:
             threads=args.threads,
             progress=not args.quiet,
             dough_model=args.dough_model,
+            force=args.force,
         )
     )
     _say(result.summary())
@@ -283,6 +295,7 @@ def _cmd_bench(args: argparse.Namespace) -> int:
             executor=args.executor,
             address=args.address,
             rerun_dir=args.rerun,
+            force=args.force,
         )
     )
     _say(result.summary())
@@ -312,6 +325,7 @@ def _cmd_fit(args: argparse.Namespace) -> int:
             base_path=args.base,
             learned_path=args.learned,
             seed=args.seed,
+            force=args.force,
         ),
         say=say,
     )
@@ -322,9 +336,16 @@ def _cmd_fit(args: argparse.Namespace) -> int:
 def _cmd_station(args: argparse.Namespace) -> int:
     from pinsa.atomic import check_output_path, write_bytes_atomic
     from pinsa.config import load_station, to_toml
+    from pinsa.outputs import STATION
 
     if args.out is not None:  # a folder, say, is refused before the station is even read
-        check_output_path(args.out, example="station.toml")
+        check_output_path(
+            args.out,
+            example="station.toml",
+            kind=STATION,
+            inputs=[("--station", args.station)],
+            force=args.force,
+        )
     if args.check:
         from pinsa.hardware import CheckJob, check_station
 
@@ -343,7 +364,9 @@ def _cmd_capture(args: argparse.Namespace) -> int:
     from pinsa.config import load_station
     from pinsa.hardware import CaptureJob, capture_cloud
 
-    job = CaptureJob(load_station(args.station), args.out, args.ir, seed=args.seed)
+    job = CaptureJob(
+        load_station(args.station), args.out, args.ir, args.seed, args.station, args.force
+    )
     _say(capture_cloud(job).summary())
     return 0
 
@@ -352,7 +375,7 @@ def _cmd_calibrate(args: argparse.Namespace) -> int:
     from pinsa.config import load_station
     from pinsa.hardware import CalibrateJob, calibrate_station
 
-    job = CalibrateJob(load_station(args.station), args.out, seed=args.seed)
+    job = CalibrateJob(load_station(args.station), args.out, args.seed, args.station, args.force)
     _say(calibrate_station(job).summary())
     return 0
 
@@ -361,7 +384,9 @@ def _cmd_record(args: argparse.Namespace) -> int:
     from pinsa.config import load_station
     from pinsa.hardware import RecordJob, record_station
 
-    job = RecordJob(load_station(args.station), args.out, args.frames, seed=args.seed)
+    job = RecordJob(
+        load_station(args.station), args.out, args.frames, args.seed, args.station, args.force
+    )
     _say(record_station(job).summary())
     return 0
 
@@ -435,6 +460,16 @@ def _dough_model(p: argparse.ArgumentParser) -> None:
     )
 
 
+def _force(p: argparse.ArgumentParser, what: str = "") -> None:
+    p.add_argument(
+        "--force",
+        action="store_true",
+        help=what
+        or "replace an output file that is not of its kind (a file this verb did not write); "
+        "an input of the same command is never replaced",
+    )
+
+
 def _quiet(p: argparse.ArgumentParser) -> None:
     p.add_argument("--quiet", action="store_true", help="no live progress display")
 
@@ -498,6 +533,7 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("station", help="print a station file (the defaults, or --station checked)")
     _station(p)
     p.add_argument("--out", default=None, help="write it to this file instead of stdout")
+    _force(p)
     p.add_argument(
         "--check",
         action="store_true",
@@ -511,12 +547,14 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", required=True, help="cloud file (.npy, camera frame, metres)")
     p.add_argument("--ir", default=None, help="also write the IR image (.png)")
     p.add_argument("--seed", type=_seed, default=0, help=sim_seed)
+    _force(p)
     p.set_defaults(func=_cmd_capture)
 
     p = sub.add_parser("calibrate", help="the board pose from the two ArUco markers")
     _station(p)
     p.add_argument("--out", required=True, help="calibration file (.json): T_board_camera...")
     p.add_argument("--seed", type=_seed, default=0, help=sim_seed)
+    _force(p)
     p.set_defaults(func=_cmd_calibrate)
 
     p = sub.add_parser("record", help="record depth and IR frames for the replay camera")
@@ -524,6 +562,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--frames", type=_positive_int, default=30, help="frames to record")
     p.add_argument("--out", required=True, help="recording file (.npz)")
     p.add_argument("--seed", type=_seed, default=0, help=sim_seed)
+    _force(p)
     p.set_defaults(func=_cmd_record)
 
     p = sub.add_parser("run", help="one flattening episode: summary, episode.json/png")
@@ -562,6 +601,7 @@ def build_parser() -> argparse.ArgumentParser:
         action="store_true",
         help="serve the same recording live to a web viewer (the URL is printed; pinsa[viz])",
     )
+    _force(p)
     _quiet(p)
     p.set_defaults(func=_cmd_run)
 
@@ -606,6 +646,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--base", default=None, help="--kind learned: the physical model to correct")
     p.add_argument("--learned", default=None, help="also report this learned model's errors")
     p.add_argument("--seed", type=_seed, default=0, help="the learned model's training seed")
+    _force(p)
     _quiet(p)
     p.set_defaults(func=_cmd_fit)
 
@@ -615,6 +656,7 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("analyze", help="the paper's press-effect analysis (Fig. 3)")
     p.add_argument("dataset", help="dataset file from 'pinsa collect'")
     p.add_argument("--out", required=True, help="output folder")
+    _force(p)
     p.set_defaults(func=_cmd_analyze)
 
     p = sub.add_parser("train", help="train the one-step highest-point predictor")
@@ -644,6 +686,7 @@ def build_parser() -> argparse.ArgumentParser:
         default=None,
         help="fitted physical model (.toml from 'pinsa fit') for the heat map's twin",
     )
+    _force(p)
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=_cmd_train)
 
@@ -695,6 +738,11 @@ def build_parser() -> argparse.ArgumentParser:
         default=None,
         metavar="DIR",
         help="record every episode for rerun into DIR/STRATEGY_seedSEED.rrd (pinsa[viz])",
+    )
+    _force(
+        p,
+        "start over in an --out that holds an earlier benchmark: its journal, results and "
+        "figures are replaced (without it that is refused; --resume continues it instead)",
     )
     _quiet(p)
     p.set_defaults(func=_cmd_bench)

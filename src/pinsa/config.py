@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import os
 import tomllib
 import types
 import typing
@@ -176,7 +177,8 @@ class TaskConfig:
             it touched someone.
         calibration_file: where the last good (two-marker) calibration is kept, JSON; when the
             markers are not seen it is used instead, if it was made for this station layout.
-            Empty: none kept (the loop then refuses to start without markers).
+            Empty: none kept (the loop then refuses to start without markers). Relative to the
+            station file's folder.
         min_valid_fraction: a frame whose board ROI has depth in fewer of its pixels than this
             is rejected (a partly dropped frame would hide part of the dough).
         max_below_board_fraction: a frame with more than this share of its ROI points over
@@ -643,7 +645,8 @@ class ModelConfig:
     Attributes:
         dough_model: a model file: ``pinsa fit``'s ``dough_model.toml`` (the physics with the
             values identified from this station's presses) or a learned model (``pinsa fit
-            --kind learned``); empty: the ``[dough]`` and ``[hand]`` sections.
+            --kind learned``), relative to the station file's folder; empty: the ``[dough]`` and
+            ``[hand]`` sections.
     """
 
     dough_model: str = ""
@@ -855,9 +858,39 @@ def load_station(path: str | Path | None = None) -> StationConfig:
         if not isinstance(table, dict):
             raise ConfigError(f"{path}: {name} must be a table [{name}]")
         parts[name] = from_table(sections[name], table, f"{path} [{name}]")
-    cfg = StationConfig(**parts)
+    cfg = _resolve_paths(StationConfig(**parts), path.parent)
     _validate_all(cfg, str(path))
     return cfg
+
+
+#: The station file's keys that name files: (section, key). A relative path in them means
+#: relative to the station file's folder, not to wherever pinsa is started from.
+PATH_KEYS = (("camera", "replay_path"), ("task", "calibration_file"), ("model", "dough_model"))
+
+
+def _resolve_paths(cfg: StationConfig, folder: Path) -> StationConfig:
+    """``cfg`` with every relative path of ``PATH_KEYS`` joined to ``folder`` (the file's)."""
+    for section, key in PATH_KEYS:
+        table = getattr(cfg, section)
+        value = getattr(table, key)
+        if value and not Path(value).is_absolute():
+            resolved = os.path.normpath(Path(folder).absolute() / value)
+            cfg = cfg.replace(**{section: dataclasses.replace(table, **{key: resolved})})
+    return cfg
+
+
+def station_inputs(
+    cfg: StationConfig, path: str | Path | None
+) -> list[tuple[str, str | Path | None]]:
+    """The files a station reads, as ``(where, path)``: its file and the files it names.
+
+    No verb's output may replace one of them (``pinsa.outputs.check_replace``).
+    """
+    found: list[tuple[str, str | Path | None]] = [("--station", path)]
+    for section, key in PATH_KEYS:
+        value = getattr(getattr(cfg, section), key)
+        found.append((f"[{section}] {key}", value or None))
+    return found
 
 
 def with_options(
@@ -1184,6 +1217,7 @@ __all__ = [
     "load_station",
     "parse_faults",
     "roi_problem",
+    "station_inputs",
     "to_toml",
     "with_options",
 ]

@@ -22,8 +22,9 @@ from pathlib import Path
 import numpy as np
 
 from pinsa.atomic import check_output_path, replaced_atomically, write_bytes_atomic
-from pinsa.config import StationConfig
+from pinsa.config import StationConfig, station_inputs
 from pinsa.errors import HardwareError, InputError, PerceptionError
+from pinsa.outputs import CALIBRATION, CLOUD_NPY, PNG, RECORDING, FileKind
 from pinsa.perception.markers import calibrate
 from pinsa.perception.pipeline import CalibrationFile
 from pinsa.station.base import Camera
@@ -107,12 +108,16 @@ class CaptureJob:
         out_path: ``.npy`` file for the (H, W, 3) float32 camera-frame cloud, metres, 0 invalid.
         ir_path: also write the uint8 IR image the markers are found in (``.png``).
         seed: the simulated station's dough and noise.
+        station_path: the station file ``config`` was read from (no output may replace it).
+        force: replace an output file of another kind (``pinsa.outputs``).
     """
 
     config: StationConfig
     out_path: str | Path
     ir_path: str | Path | None = None
     seed: int = 0
+    station_path: str | Path | None = None
+    force: bool = False
 
 
 @dataclass(frozen=True)
@@ -134,12 +139,26 @@ class CaptureResult:
         )
 
 
-def _out_path(path: str | Path, suffix: str, flag: str, needs_bytes: int | None = None) -> Path:
-    """Check an output file before the camera opens (``pinsa.atomic.check_output_path``)."""
+def _out_path(
+    path: str | Path,
+    suffix: str,
+    flag: str,
+    job: CaptureJob | CalibrateJob | RecordJob,
+    kind: FileKind,
+    needs_bytes: int | None = None,
+) -> Path:
+    """Check an output file before the camera opens (``pinsa.atomic.check_output_path``).
+
+    It may replace only a file of its own ``kind`` (or any with ``job.force``), and never the
+    station file or a file the station reads (the recording a replay camera plays, say).
+    """
     p = Path(path)
     if p.suffix.lower() != suffix:
         raise InputError(f"{flag} {p}: expected a {suffix} file name")
-    return check_output_path(p, flag=flag, needs_bytes=needs_bytes)
+    inputs = station_inputs(job.config, job.station_path)
+    return check_output_path(
+        p, flag=flag, needs_bytes=needs_bytes, kind=kind, inputs=inputs, force=job.force
+    )
 
 
 def _pixels(config: StationConfig) -> int:
@@ -155,8 +174,9 @@ def capture_cloud(job: CaptureJob) -> CaptureResult:
         HardwareError: no frame.
     """
     pixels = _pixels(job.config)
-    out = _out_path(job.out_path, ".npy", "--out", needs_bytes=12 * pixels)  # (H, W, 3) float32
-    ir = _out_path(job.ir_path, ".png", "--ir") if job.ir_path is not None else None
+    # (H, W, 3) float32
+    out = _out_path(job.out_path, ".npy", "--out", job, CLOUD_NPY, needs_bytes=12 * pixels)
+    ir = _out_path(job.ir_path, ".png", "--ir", job, PNG) if job.ir_path is not None else None
     with open_camera(job.config, np.random.default_rng(job.seed)) as camera:
         frame = _capture(camera, job.config.task.capture_retries + 1)
     cloud = np.asarray(frame.points_m, dtype=np.float32)
@@ -181,6 +201,8 @@ class CalibrateJob:
     config: StationConfig
     out_path: str | Path
     seed: int = 0
+    station_path: str | Path | None = None
+    force: bool = False
 
 
 @dataclass(frozen=True)
@@ -215,7 +237,7 @@ def calibrate_station(job: CalibrateJob) -> CalibrateResult:
         InputError: the output cannot be written.
     """
     config = job.config
-    out = _out_path(job.out_path, ".json", "--out")
+    out = _out_path(job.out_path, ".json", "--out", job, CALIBRATION)
     attempts = config.task.capture_retries + 1
     last = "no frame"
     with open_camera(config, np.random.default_rng(job.seed)) as camera:
@@ -245,6 +267,8 @@ class RecordJob:
     out_path: str | Path
     frames: int
     seed: int = 0
+    station_path: str | Path | None = None
+    force: bool = False
 
 
 @dataclass(frozen=True)
@@ -277,7 +301,8 @@ def record_station(job: RecordJob) -> RecordResult:
         raise InputError(f"--frames {job.frames}: record between 1 and 3000 frames (100 s)")
     # the frames go to memory-mapped files first (a write into a full disk through a memory
     # map is a SIGBUS, not an error), 3 bytes a pixel: refuse now if even they do not fit
-    out = _out_path(job.out_path, ".npz", "--out", needs_bytes=3 * _pixels(job.config) * job.frames)
+    needs = 3 * _pixels(job.config) * job.frames
+    out = _out_path(job.out_path, ".npz", "--out", job, RECORDING, needs_bytes=needs)
     from pinsa.station.recording import record_frames
 
     with open_camera(job.config, np.random.default_rng(job.seed)) as camera:

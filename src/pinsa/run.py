@@ -18,10 +18,11 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from pinsa.atomic import check_output_path, json_bytes, write_files_atomic
-from pinsa.config import StationConfig, load_station, with_options
+from pinsa.config import StationConfig, load_station, station_inputs, with_options
 from pinsa.dough import DoughParams
 from pinsa.errors import ConfigError, InputError
 from pinsa.loop import Confirm, Episode, ScanRecord, run_episode
+from pinsa.outputs import EPISODE, PNG, RERUN
 from pinsa.shape import Shape, shape_of
 from pinsa.station.factory import open_station
 from pinsa.strategies import StrategyContext, make_strategy, simulation_only
@@ -63,6 +64,8 @@ class RunJob:
         dough_model: a dough model file for the twin planners (None: ``[model] dough_model``).
         rerun: record the episode for the rerun viewer into this .rrd file (``pinsa[viz]``).
         rerun_serve: serve the recording live to a web viewer (the URL is printed on stderr).
+        force: replace files in ``out_dir`` (or ``rerun``) that are not of their kind
+            (``pinsa.outputs``).
     """
 
     strategy: str = "greedy"
@@ -78,6 +81,7 @@ class RunJob:
     dough_model: str | Path | None = None
     rerun: str | Path | None = None
     rerun_serve: bool = False
+    force: bool = False
 
 
 @dataclass(frozen=True, eq=False)
@@ -333,15 +337,23 @@ def run_flattening(job: RunJob) -> RunResult:
             terminal to ask on; a full disk.
     """
     out_dir = Path(job.out_dir) if job.out_dir is not None else None
-    if out_dir is not None:
-        check_output_path(out_dir, folder=True, needs_bytes=MIN_OUTPUT_BYTES)
     config = with_options(load_station(job.station_path), job.world, job.dough_model)
+    inputs = [*station_inputs(config, job.station_path), ("--model", job.model_path)]
+    if out_dir is not None:
+        check_output_path(
+            out_dir,
+            folder=True,
+            needs_bytes=MIN_OUTPUT_BYTES,
+            files={"episode.json": EPISODE, "episode.png": PNG},
+            inputs=inputs,
+            force=job.force,
+        )
     if job.max_presses is not None:
         config = config.replace(task=replace(config.task, max_presses=job.max_presses))
     if job.confirm and not sys.stdin.isatty():
         raise InputError("--confirm asks on the terminal, and stdin is not one; run it in one")
     on_scan = _progress(config) if job.progress else None
-    recorder = _rerun_recorder(job, config)
+    recorder = _rerun_recorder(job, config, inputs)
     sim: SimEpisode | StationEpisode
     try:
         if config.camera.backend == "sim":
@@ -379,14 +391,23 @@ def run_flattening(job: RunJob) -> RunResult:
     return result
 
 
-def _rerun_recorder(job: RunJob, config: StationConfig) -> RerunRecorder | None:
+def _rerun_recorder(
+    job: RunJob, config: StationConfig, inputs: list[tuple[str, str | Path | None]]
+) -> RerunRecorder | None:
     """The recorder ``--rerun``/``--rerun-serve`` ask for (checked before the episode), or None."""
     if job.rerun is None and not job.rerun_serve:
         return None
     from pinsa.viz import RerunRecorder
 
     if job.rerun is not None:
-        check_output_path(job.rerun, flag="--rerun", example="episode.rrd")
+        check_output_path(
+            job.rerun,
+            flag="--rerun",
+            example="episode.rrd",
+            kind=RERUN,
+            inputs=inputs,
+            force=job.force,
+        )
     recorder = RerunRecorder(
         config,
         path=job.rerun,

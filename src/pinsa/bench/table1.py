@@ -30,8 +30,9 @@ import numpy as np
 
 from pinsa.atomic import check_output_path, json_bytes, write_bytes_atomic, write_files_atomic
 from pinsa.bench.executor import Executor, Interrupted, make_executor
-from pinsa.config import StationConfig, TaskConfig, load_station, with_options
+from pinsa.config import StationConfig, TaskConfig, load_station, station_inputs, with_options
 from pinsa.errors import InputError
+from pinsa.outputs import BENCH_RESULTS, JOURNAL, JOURNAL_KIND, PNG, RERUN, TABLE_MD, FileKind
 from pinsa.shape import Shape
 from pinsa.strategies import known_strategies
 from pinsa.types import DoughState
@@ -103,6 +104,9 @@ class BenchJob:
         address: the Ray cluster (``ray`` only): None, ``auto`` or ``ray://HEAD:10001``.
         rerun_dir: record every episode for rerun into ``rerun_dir/STRATEGY_seedSEED.rrd``
             (``pinsa[viz]``; None: no recordings).
+        force: start over in an ``out_dir`` that holds an earlier benchmark (its journal,
+            results and figures are replaced); without it (and without ``resume``) that is
+            refused, so no journal is lost by accident.
     """
 
     strategies: tuple[str, ...] = ("greedy", "nn-greedy", "human-like", "greedy-random")
@@ -121,6 +125,7 @@ class BenchJob:
     executor: str = "local"
     address: str | None = None
     rerun_dir: str | Path | None = None
+    force: bool = False
 
 
 #: Where ``pinsa bench --executor`` runs the episodes.
@@ -290,15 +295,31 @@ def run_bench(job: BenchJob) -> BenchResult:
     station_faults = config.faults
     if job.faults is not None:
         config = config.replace(faults=job.faults)
-    # before any collection, training or episode: the folder and a low estimate of its files
+    # before any collection, training or episode: the folder, what it holds and a low estimate
+    # of its files
+    inputs = [
+        *station_inputs(config, job.station_path),
+        ("--model", job.model_path),
+        ("--dough-model", job.dough_model),
+    ]
+    earlier = _earlier_benchmark(Path(job.out_dir), job)
     out_dir = check_output_path(
-        job.out_dir, folder=True, needs_bytes=64 * 1024 * (2 * len(job.strategies) + 2)
+        job.out_dir,
+        folder=True,
+        needs_bytes=64 * 1024 * (2 * len(job.strategies) + 2),
+        files=earlier,
+        inputs=inputs,
+        force=job.force,
     )
+    rerun_dir = _rerun_dir(job, inputs)
     try:
         out_dir.mkdir(parents=True, exist_ok=True)
     except OSError as exc:
         raise InputError(f"--out {out_dir}: cannot create the folder ({exc.strerror})") from None
-    rerun_dir = _rerun_dir(job)
+    if not job.resume:
+        # a new benchmark leaves nothing of the one it replaces: no stale figure stays beside it
+        for name in earlier:
+            (out_dir / name).unlink(missing_ok=True)
     t0 = time.perf_counter()
     model_path = job.model_path
     if "nn-greedy" in job.strategies and model_path is None:
@@ -313,7 +334,7 @@ def run_bench(job: BenchJob) -> BenchResult:
                 file=sys.stderr,
             )
             raise
-    seeds = range(job.first_seed, job.first_seed + job.seeds)
+    seeds = _seeds(job)
     station = str(job.station_path) if job.station_path is not None else None
     model = str(model_path) if model_path is not None else None
     journal, done = BenchJournal.open(
@@ -416,14 +437,57 @@ def _executor(job: BenchJob) -> Executor:
     return make_executor(job.workers)
 
 
-def _rerun_dir(job: BenchJob) -> Path | None:
+def _seeds(job: BenchJob) -> range:
+    return range(job.first_seed, job.first_seed + job.seeds)
+
+
+def _earlier_benchmark(out_dir: Path, job: BenchJob) -> dict[str, FileKind]:
+    """The files of an earlier benchmark in ``out_dir``, by name and kind.
+
+    Raises:
+        InputError: a journal is there and neither ``resume`` nor ``force`` says what to do
+            with it.
+    """
+    journal = out_dir / JOURNAL_NAME
+    if journal.is_file() and journal.stat().st_size > 0 and not (job.resume or job.force):
+        lines = max(len(journal.read_bytes().splitlines()) - 1, 0)
+        raise InputError(
+            f"--out {out_dir}: holds an earlier benchmark ({JOURNAL_NAME}, {lines} episodes); "
+            "--resume continues it, --force replaces it and its figures, or choose another --out"
+        )
+    if not out_dir.is_dir():
+        return {}
+    found: dict[str, FileKind] = {
+        name: kind
+        for name, kind in (
+            (JOURNAL_NAME, JOURNAL),
+            ("results.json", BENCH_RESULTS),
+            ("table1.md", TABLE_MD),
+            ("table1.png", PNG),
+        )
+        if (out_dir / name).exists()
+    }
+    for pattern in ("fig6_*.png", "fig7_*.png"):
+        found.update({p.name: PNG for p in sorted(out_dir.glob(pattern))})
+    return found
+
+
+def _rerun_dir(job: BenchJob, inputs: list[tuple[str, str | Path | None]]) -> Path | None:
     """``--rerun DIR``, checked and created (rerun-sdk must be installed), or None."""
     if job.rerun_dir is None:
         return None
     from pinsa.viz import import_rerun
 
     import_rerun("--rerun")
-    folder = check_output_path(job.rerun_dir, folder=True, flag="--rerun")
+    names = [f"{s}_seed{seed}.rrd" for s in job.strategies for seed in _seeds(job)]
+    folder = check_output_path(
+        job.rerun_dir,
+        folder=True,
+        flag="--rerun",
+        files=dict.fromkeys(names, RERUN),
+        inputs=inputs,
+        force=job.force,
+    )
     try:
         folder.mkdir(parents=True, exist_ok=True)
     except OSError as exc:
@@ -476,7 +540,6 @@ def resume_command(job: BenchJob, station_faults: Any) -> str:
 
 JOURNAL_NAME = "episodes.jsonl"
 JOURNAL_FORMAT_VERSION = 1
-_JOURNAL_KIND = "pinsa bench journal"
 _FLOAT_FIELDS = {f.name for f in dataclasses.fields(EpisodeRow) if f.type in ("float", float)}
 
 
@@ -552,7 +615,7 @@ class BenchJournal:
         done: dict[tuple[str, int], EpisodeRow] = {}
         if resume and path.exists():
             done = cls._read(path, settings)
-        header = {"kind": _JOURNAL_KIND, "format_version": JOURNAL_FORMAT_VERSION}
+        header = {"kind": JOURNAL_KIND, "format_version": JOURNAL_FORMAT_VERSION}
         lines = [json.dumps({**header, "settings": settings}, sort_keys=True)]
         for row in done.values():
             doc = _row_json(row)
@@ -573,7 +636,7 @@ class BenchJournal:
             head = json.loads(lines[0])
         except (json.JSONDecodeError, UnicodeDecodeError):
             head = None
-        if not isinstance(head, dict) or head.get("kind") != _JOURNAL_KIND:
+        if not isinstance(head, dict) or head.get("kind") != JOURNAL_KIND:
             raise InputError(
                 f"{where}: not a pinsa bench journal; remove it or choose another --out"
             )

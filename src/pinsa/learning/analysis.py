@@ -29,6 +29,7 @@ from numpy.typing import ArrayLike, NDArray
 from pinsa.atomic import check_output_path, json_bytes, write_files_atomic
 from pinsa.errors import InputError
 from pinsa.learning.dataset import KINDS, PressDataset, load_dataset
+from pinsa.outputs import ANALYSIS, PNG
 
 ANALYSIS_FORMAT_VERSION = 1
 GRID_CELLS = 65
@@ -315,6 +316,7 @@ class AnalyzeJob:
         workers: processes for the height maps (None: the machine's cores, at most 8; 0: this
             process); the result is the same for any number.
         progress: a progress bar on stderr (None: when stderr is a terminal).
+        force: replace files in ``out_dir`` that are not of their kind (``pinsa.outputs``).
     """
 
     dataset_path: str | Path
@@ -323,6 +325,7 @@ class AnalyzeJob:
     max_samples: int | None = None
     workers: int | None = None
     progress: bool | None = None
+    force: bool = False
 
 
 @dataclass(frozen=True, eq=False)
@@ -441,7 +444,14 @@ def run_analyze(job: AnalyzeJob) -> AnalyzeResult:
         InputError: unreadable dataset, no samples, an output folder that cannot be written
             (said before any work), or a full disk.
     """
-    out_dir = check_output_path(job.out_dir, folder=True, needs_bytes=MIN_OUTPUT_BYTES)
+    out_dir = check_output_path(
+        job.out_dir,
+        folder=True,
+        needs_bytes=MIN_OUTPUT_BYTES,
+        files={"press_effect.json": ANALYSIS, "press_effect.png": PNG},
+        inputs=[("", job.dataset_path)],
+        force=job.force,
+    )
     dataset = load_dataset(job.dataset_path)
     n = dataset.n_samples if job.max_samples is None else min(job.max_samples, dataset.n_samples)
     if n < 3:

@@ -439,13 +439,21 @@ def run_collect(job: CollectJob) -> CollectResult:
         PerceptionError: many doughs in a row gave no press (the station cannot see the dough).
     """
     from pinsa.atomic import check_output_path, write_error, write_json_atomic
+    from pinsa.outputs import DATASET
 
     job.validate()
     t0 = time.perf_counter()
     out = Path(job.out_path)
     fresh_bytes = None if job.resume else 2 * job.presses * MIN_BYTES_PER_PRESS
     # the parts and the finished file are both on disk until the parts are removed: twice
-    check_output_path(out, example="data.h5", needs_bytes=fresh_bytes)
+    check_output_path(
+        out,
+        example="data.h5",
+        needs_bytes=fresh_bytes,
+        kind=DATASET,
+        inputs=[("--station", job.station_path)],
+        force=job.force,
+    )
     config = with_options(load_station(job.station_path), job.world)
     parts = parts_dir_for(out)
     meta = DatasetMeta(

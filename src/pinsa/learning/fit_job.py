@@ -63,6 +63,8 @@ class FitJob:
         base_path: for ``learned``: the physical model to correct (None: fit one first).
         learned_path: for ``physical``: also report this learned model's errors.
         seed: the learned model's training seed.
+        force: replace a file at ``out_path`` (or its ``.json``) of another kind
+            (``pinsa.outputs``); the dataset and the models read are never replaced.
         progress: a progress line on stderr.
     """
 
@@ -77,6 +79,7 @@ class FitJob:
     base_path: str | Path | None = None
     learned_path: str | Path | None = None
     seed: int = 0
+    force: bool = False
     progress: bool = False
 
     def validate(self) -> None:
@@ -192,7 +195,21 @@ def run_fit(job: FitJob, say: Callable[[str], None] | None = None) -> FitReport:
     job.validate()
     t0 = time.perf_counter()
     out = Path(job.out_path)
-    check_output_path(out, example="dough_model.toml" if job.kind == "physical" else "model.pt")
+    # never over the dataset being fitted, a model it reads, or a file of another kind
+    from pinsa.outputs import DOUGH_MODEL, FIT_REPORT, MODEL_PT
+
+    inputs = [("", job.dataset_path), ("--base", job.base_path), ("--learned", job.learned_path)]
+    for path, kind in (
+        (out, DOUGH_MODEL if job.kind == "physical" else MODEL_PT),
+        (out.with_name(out.name + ".json"), FIT_REPORT),
+    ):
+        check_output_path(
+            path,
+            example="dough_model.toml" if job.kind == "physical" else "model.pt",
+            kind=kind,
+            inputs=inputs,
+            force=job.force,
+        )
     where = str(job.dataset_path)
     dataset = load_dataset(job.dataset_path)
     default = dataset_model(dataset, where)

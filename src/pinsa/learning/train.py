@@ -52,6 +52,7 @@ from pinsa.learning.features import (
 )
 from pinsa.learning.heatmap import add_candidates, heatmap_inputs, soft_target
 from pinsa.learning.predictor import MODEL_FORMAT_VERSION, Predictor, build_network
+from pinsa.outputs import MODEL_PT, PNG, TRAIN_REPORT
 from pinsa.perception.measure import measure
 from pinsa.types import DoughState
 
@@ -91,6 +92,8 @@ class TrainJob:
         progress: a progress bar over epochs on stderr.
         dough_model: a fitted physical model (``pinsa fit``'s ``.toml``) for the heat map's
             twin; None: the ``[dough]`` and ``[hand]`` the dataset was collected with.
+        force: replace files at ``model_path`` (and beside it) not of their kind
+            (``pinsa.outputs``).
     """
 
     dataset_path: str | Path
@@ -114,6 +117,7 @@ class TrainJob:
     threads: int = 1
     progress: bool = False
     dough_model: str | Path | None = None
+    force: bool = False
 
 
 @dataclass(frozen=True, eq=False)
@@ -374,7 +378,16 @@ def run_train(job: TrainJob) -> TrainResult:
     model_path = Path(job.model_path)
     json_path, png_path = side_paths(model_path)
     # before any work: the model, its JSON and its loss curve go beside --out (>= 64 KiB)
-    check_output_path(model_path, example="model.pt", needs_bytes=64 * 1024)
+    inputs = [("", job.dataset_path), ("--dough-model", job.dough_model)]
+    for path, kind in ((model_path, MODEL_PT), (json_path, TRAIN_REPORT), (png_path, PNG)):
+        check_output_path(
+            path,
+            example="model.pt",
+            needs_bytes=64 * 1024,
+            kind=kind,
+            inputs=inputs,
+            force=job.force,
+        )
     dataset = load_dataset(job.dataset_path)
     fitted = None
     if job.dough_model is not None:

@@ -175,7 +175,8 @@ class CameraConfig:
         target_world_m: a point on the optical axis.
         fps: frame rate.
         backend: which camera the station opens (``CAMERA_BACKENDS``).
-        replay_path: for ``backend = "replay"``: a recording written by ``pinsa record``.
+        replay_path: for ``backend = "replay"``: a recording written by ``pinsa record``
+            (relative to the station file's folder).
         kinect: the Azure Kinect's settings (``[camera.kinect]``).
         renderer: how the simulated camera renders (``CAMERA_RENDERERS``).
     """

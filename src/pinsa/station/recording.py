@@ -383,7 +383,10 @@ class ReplayCamera(Camera):
 
 
 def open_replay(config: StationConfig, clock: Clock) -> ReplayCamera:
-    """The camera replaying ``[camera] replay_path`` (relative paths as given), not connected.
+    """The camera replaying ``[camera] replay_path``, not connected.
+
+    A relative ``replay_path`` in a station file was resolved against the file's folder when
+    it was loaded (``pinsa.config.PATH_KEYS``); one set in code is taken as given.
 
     Raises:
         InputError: ``replay_path`` is empty.

@@ -16,7 +16,11 @@ from collections.abc import Callable, Sequence
 from typing import TYPE_CHECKING, Any
 
 from pinsa.errors import BROKEN_PIPE_EXIT_CODE, INTERRUPTED_EXIT_CODE, InputError, PinsaError
-from pinsa.strategies import known_strategies, strategies_taking_model
+from pinsa.strategies import (
+    known_strategies,
+    strategies_taking_dough_model,
+    strategies_taking_model,
+)
 
 if TYPE_CHECKING:
     from _typeshed import SupportsWrite
@@ -141,26 +145,36 @@ def _with_faults(
     return path
 
 
-def _refuse_unused_model(model: str | None, strategies: Sequence[str]) -> None:
-    """``--model`` for strategies none of which reads a model: refuse, rather than ignore it."""
-    if model is None:
+def _refuse_unused(
+    flag: str, value: str | None, strategies: Sequence[str], takers: Sequence[str]
+) -> None:
+    """``flag`` for strategies none of which reads it: refuse, rather than ignore it."""
+    if value is None:
         return
-    takers = strategies_taking_model()
     known = [s for s in strategies if s in known_strategies()]
     # an unknown name is the job's to report, with the known ones
     if known and len(known) == len(strategies) and not set(known) & set(takers):
         verb = "takes" if len(known) == 1 else "take"
+        what = "no model" if flag == "--model" else "no dough model"
         raise InputError(
-            f"--model {model}: {', '.join(known)} {verb} no model; the strategies that take one: "
-            f"{', '.join(takers)} (drop --model, or choose one of them)"
+            f"{flag} {value}: {', '.join(known)} {verb} {what}; the strategies that take one: "
+            f"{', '.join(takers)} (drop {flag}, or choose one of them)"
         )
+
+
+def _refuse_unused_model(
+    model: str | None, strategies: Sequence[str], dough_model: str | None = None
+) -> None:
+    """``--model`` or ``--dough-model`` that no strategy of the run reads: refused."""
+    _refuse_unused("--model", model, strategies, strategies_taking_model())
+    _refuse_unused("--dough-model", dough_model, strategies, strategies_taking_dough_model())
 
 
 def _cmd_run(args: argparse.Namespace) -> int:
     from pinsa.loop import OUTCOME_EXIT_CODES
     from pinsa.run import RunJob, run_flattening
 
-    _refuse_unused_model(args.model, [args.strategy])
+    _refuse_unused_model(args.model, [args.strategy], args.dough_model)
     result = run_flattening(
         RunJob(
             strategy=args.strategy,
@@ -260,7 +274,7 @@ def _cmd_bench(args: argparse.Namespace) -> int:
             f"--strategies: {', '.join(twice)} named more than once; name each strategy once "
             "(Table 1 has one row per strategy)"
         )
-    _refuse_unused_model(args.model, strategies)
+    _refuse_unused_model(args.model, strategies, args.dough_model)
     workers = args.workers
     cores = _usable_cores()
     # on Ray, --workers caps the tasks in flight on the cluster, not processes here

@@ -899,9 +899,15 @@ def with_options(
     """``cfg`` with a named world (``--world``) and a dough model file (``--dough-model``).
 
     Raises:
-        InputError: unknown world (the message lists the known ones).
+        InputError: unknown world (the message lists the known ones), or a world for a
+            station that is not the simulated one (a real dough is the world there).
     """
     if world is not None:
+        if cfg.camera.backend != "sim":
+            raise InputError(
+                f"--world {world}: a simulated world, and this station's camera is "
+                f"{cfg.camera.backend!r} (the dough on its board is the world); drop --world"
+            )
         cfg = cfg.replace(world=world_variant(world).config)
     if dough_model is not None:
         cfg = cfg.replace(model=ModelConfig(dough_model=str(dough_model)))

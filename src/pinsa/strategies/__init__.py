@@ -6,6 +6,7 @@ from pinsa.strategies.base import (
     known_strategies,
     make_strategy,
     simulation_only,
+    strategies_taking_dough_model,
     strategies_taking_model,
 )
 
@@ -15,5 +16,6 @@ __all__ = [
     "known_strategies",
     "make_strategy",
     "simulation_only",
+    "strategies_taking_dough_model",
     "strategies_taking_model",
 ]

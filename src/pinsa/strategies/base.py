@@ -106,6 +106,9 @@ _REGISTRY: dict[str, str] = {
 # the strategies that read StrategyContext.model_path; `pinsa run --model` refuses the others
 _TAKES_MODEL = frozenset({"nn-greedy"})
 
+# the strategies that press StrategyContext.dough_model; `--dough-model` is refused for the others
+_TAKES_DOUGH_MODEL = frozenset({"twin-greedy", "twin-search", "twin-search-online", "mpc"})
+
 
 # the strategies that plan on the simulator's true dough: bounds, refused on any other station
 _SIMULATION_ONLY = frozenset({"oracle"})
@@ -124,6 +127,11 @@ def known_strategies() -> list[str]:
 def strategies_taking_model() -> list[str]:
     """Names of the strategies that read ``StrategyContext.model_path`` (a predictor file)."""
     return [name for name in _REGISTRY if name in _TAKES_MODEL]
+
+
+def strategies_taking_dough_model() -> list[str]:
+    """Names of the strategies that press ``StrategyContext.dough_model`` (a dough model file)."""
+    return [name for name in _REGISTRY if name in _TAKES_DOUGH_MODEL]
 
 
 def make_strategy(name: str, context: StrategyContext) -> Strategy:

@@ -3,7 +3,8 @@
 Layout (``format_version`` 1; the same text is stored in the file's ``schema`` attribute)::
 
     /                      attrs: format_version, schema, seed, presses_requested, station_json,
-                                  collection_json, pinsa_version, checksum_sha256
+                                  collection_json, pinsa_version, checksum_sha256,
+                                  fresh_dough_sha256
     /clouds/points_m       (P, 3) float32  every scan's dough points, board frame, concatenated
     /clouds/offsets        (C+1,) int64    cloud i is points_m[offsets[i]:offsets[i+1]]
     /clouds/dough_id       (C,)   int64
@@ -19,10 +20,17 @@ Layout (``format_version`` 1; the same text is stored in the file's ``schema`` a
     /doughs/dough_id       (D,)   int64
     /doughs/end_reason     (D,)   str      why pressing that dough stopped
     /doughs/T_board_camera (D, 4, 4) float64  the calibration the clouds were segmented with
+    /doughs/fresh_dough    (D,)   str      JSON: how the dough is known to be a fresh one, by whom,
+                                           when ({"how": "simulated"}, {"how": "terminal", "by":
+                                           ...}; see ``pinsa.learning.collect.FreshDough``)
 
 A scan is stored once: after a press it is both that sample's ``after`` and the next sample's
-``before``, which halves the file. The checksum (SHA-256 over every array and attribute above)
-turns silent corruption into a clear error on load.
+``before``, which halves the file. The checksum (SHA-256 over every array and attribute above but
+``doughs/fresh_dough``) turns silent corruption into a clear error on load.
+
+``doughs/fresh_dough`` came later, within format_version 1: it is optional and has its own
+checksum (``fresh_dough_sha256``), so a file written before it still loads (every dough's entry
+then reads "", unknown) and a pinsa from before it still reads a newer file (it ignores the field).
 """
 
 from __future__ import annotations
@@ -65,8 +73,11 @@ SCHEMA = {
     "doughs/dough_id": "(D,) int64",
     "doughs/end_reason": "(D,) utf-8 str: flat, cap, budget, stalled, perception_failed, ...",
     "doughs/T_board_camera": "(D, 4, 4) float64: camera extrinsics from the markers",
+    "doughs/fresh_dough": "(D,) utf-8 JSON str: how the dough is known to be fresh (how, by, "
+    "answer, at, os_user); optional, '' when unknown",
     "attrs": "seed, presses_requested, station_json (the station config), collection_json "
-    "(collection settings), pinsa_version, checksum_sha256",
+    "(collection settings), pinsa_version, checksum_sha256, fresh_dough_sha256 (over "
+    "doughs/fresh_dough)",
 }
 
 _ARRAYS: dict[str, tuple[str, int]] = {  # name -> (dtype, ndim)
@@ -116,7 +127,8 @@ class DatasetMeta:
 class DoughRecord:
     """Everything collected on one dough: its scans and the presses between them.
 
-    Cloud indices in ``before``/``after`` are local to this record.
+    Cloud indices in ``before``/``after`` are local to this record. ``fresh_dough`` is how the
+    dough is known to be a fresh one (JSON, see the module docstring; "" when unknown).
     """
 
     dough_id: int
@@ -129,6 +141,7 @@ class DoughRecord:
     kind: tuple[str, ...]
     end_reason: str
     T_board_camera: F64
+    fresh_dough: str = ""
 
     @property
     def n_samples(self) -> int:
@@ -154,6 +167,7 @@ class DoughRecord:
             kind=self.kind[:n_samples],
             end_reason=end_reason,
             T_board_camera=self.T_board_camera,
+            fresh_dough=self.fresh_dough,
         )
 
 
@@ -189,6 +203,7 @@ class PressDataset:
     dough_ids: IntArray
     dough_end_reason: tuple[str, ...]
     T_board_camera: F64
+    dough_fresh: tuple[str, ...] = ()
 
     @property
     def n_samples(self) -> int:
@@ -283,6 +298,7 @@ class PressDataset:
             T_board_camera=np.asarray(
                 [r.T_board_camera for r in records], dtype=np.float64
             ).reshape(-1, 4, 4),
+            dough_fresh=tuple(r.fresh_dough for r in records),
         )
 
     def to_records(self) -> list[DoughRecord]:
@@ -306,6 +322,7 @@ class PressDataset:
                     kind=tuple(KINDS[int(self.kind[i])] for i in sidx),
                     end_reason=self.dough_end_reason[d],
                     T_board_camera=self.T_board_camera[d],
+                    fresh_dough=self.fresh_of(d),
                 )
             )
         return records
@@ -329,8 +346,17 @@ class PressDataset:
             "doughs/T_board_camera": self.T_board_camera,
         }
 
+    def fresh_of(self, d: int) -> str:
+        """Dough ``d``'s ``doughs/fresh_dough`` entry (JSON; "" when unknown)."""
+        return self.dough_fresh[d] if d < len(self.dough_fresh) else ""
+
+    def fresh_checksum(self) -> str:
+        """SHA-256 over ``doughs/fresh_dough``: kept apart from ``checksum`` (module docstring)."""
+        fresh = [self.fresh_of(d) for d in range(self.n_doughs)]
+        return hashlib.sha256(json.dumps(fresh).encode()).hexdigest()
+
     def checksum(self) -> str:
-        """SHA-256 over every array, the end reasons and the metadata."""
+        """SHA-256 over every array, the end reasons and the metadata (not ``dough_fresh``)."""
         h = hashlib.sha256()
         for name, arr in sorted(self.arrays().items()):
             a = np.ascontiguousarray(arr, dtype=_ARRAYS[name][0])
@@ -386,7 +412,13 @@ def dataset_image(dataset: PressDataset) -> bytes:
             data=np.array(dataset.dough_end_reason, dtype=object),
             dtype=h5py.string_dtype(),
         )
+        f.create_dataset(
+            "doughs/fresh_dough",
+            data=np.array([dataset.fresh_of(d) for d in range(dataset.n_doughs)], dtype=object),
+            dtype=h5py.string_dtype(),
+        )
         f.attrs["checksum_sha256"] = dataset.checksum()
+        f.attrs["fresh_dough_sha256"] = dataset.fresh_checksum()
         f.flush()
         return bytes(f.id.get_file_image())
 
@@ -463,9 +495,9 @@ def _read(f: Any, path: Path) -> PressDataset:
         arrays[name] = a.astype(dtype, copy=False)
     if "doughs/end_reason" not in f:
         raise InputError(f"{path}: missing field 'doughs/end_reason' (corrupt or foreign file)")
-    reasons = tuple(
-        r.decode() if isinstance(r, bytes) else str(r) for r in f["doughs/end_reason"][()]
-    )
+    reasons = _strings(f["doughs/end_reason"][()])
+    # optional (module docstring): a file from before it has none, every dough's entry is ""
+    fresh = _strings(f["doughs/fresh_dough"][()]) if "doughs/fresh_dough" in f else ()
     meta = DatasetMeta(
         seed=int(f.attrs["seed"]),
         presses_requested=int(f.attrs["presses_requested"]),
@@ -490,6 +522,7 @@ def _read(f: Any, path: Path) -> PressDataset:
         dough_ids=arrays["doughs/dough_id"],
         dough_end_reason=reasons,
         T_board_camera=arrays["doughs/T_board_camera"],
+        dough_fresh=fresh,
     )
     _check_consistent(ds, path)
     if ds.checksum() != str(f.attrs["checksum_sha256"]):
@@ -497,7 +530,18 @@ def _read(f: Any, path: Path) -> PressDataset:
             f"{path}: corrupt dataset (checksum mismatch); re-collect it, or "
             "'pinsa collect --resume' if it came from an interrupted collection"
         )
+    if "doughs/fresh_dough" in f and ds.fresh_checksum() != str(
+        f.attrs.get("fresh_dough_sha256", "")
+    ):
+        raise InputError(
+            f"{path}: corrupt dataset (doughs/fresh_dough checksum mismatch); re-collect it, or "
+            "'pinsa collect --resume' if it came from an interrupted collection"
+        )
     return ds
+
+
+def _strings(values: Any) -> tuple[str, ...]:
+    return tuple(v.decode() if isinstance(v, bytes) else str(v) for v in values)
 
 
 def _check_consistent(ds: PressDataset, path: Path) -> None:
@@ -521,6 +565,8 @@ def _check_consistent(ds: PressDataset, path: Path) -> None:
         problems.append("per-sample fields differ in length")
     if len(ds.dough_end_reason) != d:
         problems.append("doughs/end_reason has the wrong length")
+    if ds.dough_fresh and len(ds.dough_fresh) != d:
+        problems.append("doughs/fresh_dough has the wrong length")
     for name, idx in (("cloud_before", ds.cloud_before), ("cloud_after", ds.cloud_after)):
         if n and (idx.min() < 0 or idx.max() >= c):
             problems.append(f"samples/{name} points outside /clouds")

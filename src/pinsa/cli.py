@@ -221,6 +221,8 @@ def _cmd_collect(args: argparse.Namespace) -> int:
             progress=not args.quiet,
             force=args.force,
             world=args.world,
+            fresh_dough_confirmed_by=args.fresh_dough_confirmed_by,
+            one_dough=args.one_dough,
         )
     )
     _say(result.summary())
@@ -619,7 +621,7 @@ def build_parser() -> argparse.ArgumentParser:
     _quiet(p)
     p.set_defaults(func=_cmd_run)
 
-    p = sub.add_parser("collect", help="collect a press-effect dataset on the simulated station")
+    p = sub.add_parser("collect", help="collect a press-effect dataset on the station")
     p.add_argument("--out", required=True, help="dataset file (.h5)")
     p.add_argument("--presses", type=_positive_int, default=2000, help="presses to record")
     p.add_argument("--seed", type=_seed, default=0, help="seed of the doughs and the press choice")
@@ -628,6 +630,19 @@ def build_parser() -> argparse.ArgumentParser:
         "--force",
         action="store_true",
         help="replace a dataset at --out that holds more presses (refused without it)",
+    )
+    fresh = p.add_mutually_exclusive_group()
+    fresh.add_argument(
+        "--fresh-dough-confirmed-by",
+        metavar="NAME",
+        default=None,
+        help="hardware station, no prompt: NAME placed a fresh dough; press it and stop "
+        "(--resume adds the next)",
+    )
+    fresh.add_argument(
+        "--one-dough",
+        action="store_true",
+        help="hardware station, no prompt: every press is of one dough (recorded as one)",
     )
     _station(p)
     _world(p)

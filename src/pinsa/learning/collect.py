@@ -21,11 +21,25 @@ Backends: ``station`` (the default: the station the station file names, opened b
 exactly what the loop sees; the simulated station by default) and ``model`` (the dough model of
 ``pinsa.dough`` alone, the cloud taken from the true height field's cells; no camera, for fast
 ablations and tests). Both end a dough by the same rules (``pinsa.task.Task``).
+
+A fresh dough for every dough id: the simulated station draws one itself. On a hardware station
+(a ``kinect`` or ``replay`` camera) only the operator can swap it, and a dough pressed twice under
+two ids would let ``pinsa fit`` hold out its own training dough. So before each new dough (the
+first included) the operator is asked on the terminal, with the arm at Home, to place a fresh dough
+and answer with their name or initials (``y``: the OS user); the answer, who gave it and when go to
+the dataset (``doughs/fresh_dough``, ``FreshDough``). ``n``, end of input or Ctrl-C at the prompt
+ends the collection cleanly: the doughs so far are written as a valid dataset that ``--resume``
+extends. Without a terminal it is refused before anything opens, unless the operator declares
+instead ``--fresh-dough-confirmed-by NAME`` (NAME has placed a fresh dough for this run's one
+dough: one dough per run, a script or a dough feeder between runs, ``--resume`` extends) or
+``--one-dough`` (the whole dataset is one dough, one id, which ``fit`` cannot split). A dry-run
+robot (``[robot] backend = "none"``) never presses, so it is refused at once.
 """
 
 from __future__ import annotations
 
 import dataclasses
+import getpass
 import json
 import shutil
 import sys
@@ -33,6 +47,7 @@ import time
 from collections import Counter
 from collections.abc import Callable
 from dataclasses import dataclass, field
+from datetime import UTC, datetime
 from pathlib import Path
 from typing import Any
 
@@ -65,6 +80,12 @@ MAX_EMPTY_DOUGHS = 10
 #: A low estimate of the disk a press takes in a dataset (a cloud, gzipped: the paper's dough
 #: takes 25-31 KiB on the model backend, ~54 KiB on the station), for the check before the work.
 MIN_BYTES_PER_PRESS = 8 * 1024
+#: Answers at the fresh-dough prompt that stop the collection (as do end of input and Ctrl-C).
+STOP_ANSWERS = ("n", "no", "q", "quit", "stop")
+#: Answers that confirm as the OS user; any other answer is the confirming operator's name.
+YES_ANSWERS = ("y", "yes")
+#: The longest name the dataset records for the operator who confirmed a fresh dough.
+MAX_NAME_CHARS = 64
 
 
 @dataclass(frozen=True)
@@ -88,6 +109,11 @@ class CollectJob:
             never shrinks a dataset, with or without it.
         world: a named simulated world (``pinsa worlds``; None: the station file's
             ``[world]``); stored with the station in the dataset.
+        fresh_dough_confirmed_by: hardware station without the prompt: this operator vouches a
+            fresh dough is on the board for this run's dough; the run presses that one dough
+            and stops (``resume`` adds the next fresh dough in the next run).
+        one_dough: hardware station without the prompt: every press is of one dough, recorded
+            as one dough id (refused on a dataset that holds doughs already).
     """
 
     out_path: str | Path
@@ -102,6 +128,8 @@ class CollectJob:
     timing: str = "paper"
     force: bool = False
     world: str | None = None
+    fresh_dough_confirmed_by: str | None = None
+    one_dough: bool = False
 
     def settings(self) -> dict[str, Any]:
         """What fixes the sample stream besides the station (stored as ``collection_json``)."""
@@ -131,6 +159,17 @@ class CollectJob:
         if self.backend not in BACKENDS:
             raise InputError(
                 f"collect: unknown backend {self.backend!r}; known: {', '.join(BACKENDS)}"
+            )
+        if self.one_dough and self.fresh_dough_confirmed_by is not None:
+            raise InputError(
+                "collect: --one-dough (one dough for every press) and --fresh-dough-confirmed-by "
+                "(a fresh dough for this run) contradict each other; give one"
+            )
+        name = self.fresh_dough_confirmed_by
+        if name is not None and not _valid_name(name.strip()):
+            raise InputError(
+                f"collect: --fresh-dough-confirmed-by {name!r}: expected the operator's name or "
+                f"initials (1 to {MAX_NAME_CHARS} printable characters)"
             )
 
 
@@ -165,6 +204,99 @@ class CollectResult:
             lines.append(f"  resumed        {self.resumed_samples} presses were already committed")
         lines += [f"  note           {n}" for n in self.notes]
         return "\n".join(lines)
+
+
+@dataclass(frozen=True)
+class FreshDough:
+    """How a dough is known to be a fresh one: a dataset's ``doughs/fresh_dough`` entry.
+
+    Attributes:
+        how: ``simulated`` or ``model`` (the collection drew the dough itself), ``terminal``
+            (the operator answered the prompt), ``--fresh-dough-confirmed-by`` or
+            ``--one-dough`` (declared on the command line).
+        by: who confirmed it (the name given, or the OS user).
+        answer: what was answered at the prompt, as typed.
+        at: when, ISO 8601 UTC.
+        os_user: the OS user running the collection.
+    """
+
+    how: str
+    by: str = ""
+    answer: str = ""
+    at: str = ""
+    os_user: str = ""
+
+    def to_json(self) -> str:
+        """The entry as stored: JSON of the fields that are set."""
+        return json.dumps({k: v for k, v in dataclasses.asdict(self).items() if v}, sort_keys=True)
+
+    @classmethod
+    def declared(cls, how: str, by: str | None = None) -> FreshDough:
+        """A command-line declaration, made now by ``by`` (None: the OS user)."""
+        user = os_user()
+        return cls(how=how, by=by if by is not None else user, at=_now(), os_user=user)
+
+
+#: Asks for the next dough: (dough id, presses committed, presses wanted) -> how it is fresh, or
+#: None to stop the collection cleanly.
+AskFresh = Callable[[int, int, int], FreshDough | None]
+
+
+def os_user() -> str:
+    """The OS user running the collection ("unknown" where there is none to name)."""
+    try:
+        return getpass.getuser()
+    except (OSError, KeyError, ImportError):  # no login name and no passwd entry (a container)
+        return "unknown"
+
+
+def _now() -> str:
+    return datetime.now(UTC).isoformat(timespec="seconds")
+
+
+def _valid_name(name: str) -> bool:
+    return 0 < len(name) <= MAX_NAME_CHARS and name.isprintable()
+
+
+def ask_for_fresh_dough(dough_id: int, committed: int, target: int) -> FreshDough | None:
+    """Ask the operator on the terminal to place a fresh dough before dough ``dough_id``.
+
+    The question goes to stderr (stdout may be a file); an empty answer asks again.
+
+    Returns:
+        Who confirmed it and when (``y`` confirms as the OS user, any other answer is the
+        operator's name), or None for ``n`` (``STOP_ANSWERS``), end of input or Ctrl-C: stop.
+    """
+    user = os_user()
+    print(file=sys.stderr)
+    print(
+        f"pinsa collect: dough {dough_id} next ({committed} of {target} presses committed). "
+        "The arm is at Home and waits for your answer.",
+        file=sys.stderr,
+    )
+    print(
+        "  Place a FRESH dough on the board (never one pressed before) and step clear.",
+        file=sys.stderr,
+    )
+    while True:
+        sys.stderr.write(
+            f"  your name or initials to confirm ('y': as {user}; 'n': stop, keeping what is "
+            "collected): "
+        )
+        sys.stderr.flush()
+        try:
+            answer = input()
+        except (EOFError, KeyboardInterrupt):
+            print(file=sys.stderr)
+            return None
+        text = answer.strip()
+        if text.lower() in STOP_ANSWERS:
+            return None
+        by = user if text.lower() in YES_ANSWERS else text
+        if _valid_name(by):
+            return FreshDough(how="terminal", by=by, answer=text, at=_now(), os_user=user)
+        if text:
+            print(f"  a name or initials, at most {MAX_NAME_CHARS} characters", file=sys.stderr)
 
 
 class MixStrategy(Strategy):
@@ -424,6 +556,86 @@ def station_json(config: StationConfig) -> str:
     return json.dumps(dataclasses.asdict(config), sort_keys=True)
 
 
+def is_hardware(job: CollectJob, config: StationConfig) -> bool:
+    """Whether the collection presses real doughs (a hardware camera), which only a person swaps."""
+    return job.backend == "station" and config.camera.backend != "sim"
+
+
+def _stdin_is_a_terminal() -> bool:
+    try:
+        return sys.stdin is not None and sys.stdin.isatty()
+    except (AttributeError, ValueError):  # replaced by an object without a descriptor, or closed
+        return False
+
+
+def _check_station(job: CollectJob, config: StationConfig) -> None:
+    """Refuse, before anything opens, a station this collection cannot press fresh doughs on."""
+    where = str(job.station_path) if job.station_path is not None else "the default station"
+    if job.backend == "station" and config.robot.backend == "none":
+        # a dry run plans and never presses: every dough would end with no sample
+        raise InputError(
+            f'collect: {where} has [robot] backend = "none", a dry run that never presses, so '
+            'no press would be recorded; collect with a robot that presses ("sim" or "doosan")'
+        )
+    declared = "--one-dough" if job.one_dough else None
+    if job.fresh_dough_confirmed_by is not None:
+        declared = "--fresh-dough-confirmed-by"
+    if not is_hardware(job, config):
+        if declared is not None:
+            raise InputError(
+                f"collect: {declared} is for a hardware station (a kinect or replay camera); "
+                "the simulated station draws a fresh dough itself"
+            )
+        return
+    if declared is None and not _stdin_is_a_terminal():
+        raise InputError(
+            "collect: on a hardware station the operator confirms a fresh dough before each "
+            "dough, on a terminal, and stdin is not one: run it in a terminal, or declare "
+            "--fresh-dough-confirmed-by NAME (this run presses one fresh dough; --resume adds "
+            "the next) or --one-dough (every press of one dough)"
+        )
+
+
+def _fresh_source(job: CollectJob, config: StationConfig) -> AskFresh:
+    """Where each new dough's ``FreshDough`` comes from (None from it: stop the collection)."""
+    if not is_hardware(job, config):
+        simulated = FreshDough("simulated" if job.backend == "station" else "model")
+        return lambda dough_id, committed, target: simulated
+    if not job.one_dough and job.fresh_dough_confirmed_by is None:
+        # looked up when asked, so a test can script the operator's answers
+        return lambda dough_id, committed, target: ask_for_fresh_dough(dough_id, committed, target)
+    # a declaration covers one dough: the first asked for, then the run stops
+    if job.one_dough:
+        declared = FreshDough.declared("--one-dough")
+    else:
+        name = str(job.fresh_dough_confirmed_by).strip()
+        declared = FreshDough.declared("--fresh-dough-confirmed-by", name)
+    given: list[FreshDough] = []
+
+    def once(dough_id: int, committed: int, target: int) -> FreshDough | None:
+        if given:
+            return None
+        given.append(declared)
+        return declared
+
+    return once
+
+
+def _stop_note(job: CollectJob, dough_id: int) -> str:
+    """What the summary says when the collection stopped before dough ``dough_id``."""
+    if job.one_dough:
+        return "--one-dough: the dataset is that one dough (fit needs more than one)"
+    if job.fresh_dough_confirmed_by is not None:
+        return (
+            "--fresh-dough-confirmed-by confirms one dough: place the next fresh dough and run "
+            "the same command with --resume"
+        )
+    return (
+        f"stopped by the operator before dough {dough_id}: the doughs so far are kept; add "
+        "more with the same command and --resume"
+    )
+
+
 def run_collect(job: CollectJob) -> CollectResult:
     """Collect (or resume) a press-effect dataset.
 
@@ -432,10 +644,16 @@ def run_collect(job: CollectJob) -> CollectResult:
     press of the finished file, and says so), and a full disk ends the collection with one line
     naming the file, the committed doughs kept for ``--resume`` and no temporary file left.
 
+    On a hardware station each new dough is confirmed fresh first (the module docstring);
+    stopping there writes the doughs so far as the dataset (a stop before any new dough leaves
+    every file as it was).
+
     Raises:
         InputError: bad settings, an output that cannot be written (checked first), a dataset
             that would be shrunk, an interrupted collection found without ``--resume``, a resume
-            with different settings, or a full disk.
+            with different settings, a full disk; a dry-run robot, a hardware station without a
+            terminal to confirm fresh doughs on (and no declaration instead), or ``one_dough``
+            over a dataset that holds doughs (all before anything opens).
         PerceptionError: many doughs in a row gave no press (the station cannot see the dough).
     """
     from pinsa.atomic import check_output_path, write_error, write_json_atomic
@@ -455,6 +673,7 @@ def run_collect(job: CollectJob) -> CollectResult:
         force=job.force,
     )
     config = with_options(load_station(job.station_path), job.world)
+    _check_station(job, config)
     parts = parts_dir_for(out)
     meta = DatasetMeta(
         seed=job.seed,
@@ -493,12 +712,19 @@ def run_collect(job: CollectJob) -> CollectResult:
         _refuse_to_shrink(out, job)
         kept, next_id, done = [], 0, False
         resumed = 0
+    if job.one_dough and kept:
+        raise InputError(
+            f"collect: --one-dough: {out.name} already holds {len(kept)} dough(s), and "
+            "--one-dough makes a dataset of one; choose another --out, or extend it with fresh "
+            "doughs without --one-dough"
+        )
     records = list(kept)
     total = resumed
     new_doughs = 0
     new_samples = 0
     empty_in_a_row = 0
     parts_existed = parts.exists()
+    stopped = False
     if not done:
         try:
             parts.mkdir(parents=True, exist_ok=True)
@@ -510,6 +736,7 @@ def run_collect(job: CollectJob) -> CollectResult:
             raise write_error(exc, str(parts), parts.parent) from None
         bar = _progress_bar(job, min(total, target))
         press_dough = _PRESS_DOUGH[job.backend]
+        ask_fresh = _fresh_source(job, config)
         shown = [min(total, target)]
 
         def on_press() -> None:
@@ -521,8 +748,17 @@ def run_collect(job: CollectJob) -> CollectResult:
             dough_id = next_id
             while total < target:
                 if bar is not None:
+                    bar.clear()  # the prompt, if any, gets clean lines
+                fresh = ask_fresh(dough_id, total, target)
+                if fresh is None:
+                    stopped = True
+                    notes.append(_stop_note(job, dough_id))
+                    break
+                if bar is not None:
                     bar.set_postfix(dough=dough_id)
-                rec = press_dough(config, job, dough_id, on_press)
+                rec = dataclasses.replace(
+                    press_dough(config, job, dough_id, on_press), fresh_dough=fresh.to_json()
+                )
                 # commit: the part is complete on disk before the next dough starts
                 try:
                     write_dataset(
@@ -559,6 +795,12 @@ def run_collect(job: CollectJob) -> CollectResult:
     final = PressDataset.from_records(final_meta, _cut(records, target))
     # resumed with nothing to add: the file already holds exactly this, leave it untouched
     unchanged = done and not parts.exists() and out.exists()
+    if stopped and not new_doughs and not any(parts.glob("dough_*.h5")):
+        # stopped before the first new dough with nothing waiting in the parts: nothing to write
+        _drop_new_parts(parts, parts_existed)
+        unchanged = True
+        if not out.exists() or not job.resume:
+            notes.append(f"nothing collected: {out} was not written")
     if not unchanged:
         try:
             write_dataset(out, final)

@@ -206,8 +206,16 @@ def test_one_dough_is_one_dough_id_and_is_not_added_to_other_doughs(
     ds = load_dataset(out)
     assert res.n_doughs == 1 and ds.dough_ids.tolist() == [0] and set(ds.dough_id) == {0}
     assert _fresh(out)[0]["how"] == "--one-dough" and _fresh(out)[0]["by"] == getpass.getuser()
+    # resumed, its one dough is there already: nothing is added
+    image = out.read_bytes()
+    assert run_collect(_job(hardware, out, resume=True, one_dough=True)).new_doughs == 0
+    assert out.read_bytes() == image
+    # over doughs confirmed fresh one by one, --one-dough cannot say which dough it presses
+    monkeypatch.setattr(sys, "stdin", Operator("ab", "n"))
+    fresh = tmp_path / "fresh.h5"
+    run_collect(_job(hardware, fresh))
     with pytest.raises(InputError, match="already holds 1 dough"):
-        run_collect(_job(hardware, out, resume=True, one_dough=True))
+        run_collect(_job(hardware, fresh, resume=True, one_dough=True))
 
 
 @pytest.mark.parametrize(

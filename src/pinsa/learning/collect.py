@@ -596,8 +596,11 @@ def _check_station(job: CollectJob, config: StationConfig) -> None:
         )
 
 
-def _fresh_source(job: CollectJob, config: StationConfig) -> AskFresh:
-    """Where each new dough's ``FreshDough`` comes from (None from it: stop the collection)."""
+def _fresh_source(job: CollectJob, config: StationConfig, declared_before: bool) -> AskFresh:
+    """Where each new dough's ``FreshDough`` comes from (None from it: stop the collection).
+
+    ``declared_before``: the declaration's one dough is committed already (a resume).
+    """
     if not is_hardware(job, config):
         simulated = FreshDough("simulated" if job.backend == "station" else "model")
         return lambda dough_id, committed, target: simulated
@@ -610,7 +613,7 @@ def _fresh_source(job: CollectJob, config: StationConfig) -> AskFresh:
     else:
         name = str(job.fresh_dough_confirmed_by).strip()
         declared = FreshDough.declared("--fresh-dough-confirmed-by", name)
-    given: list[FreshDough] = []
+    given: list[FreshDough] = [declared] if declared_before else []
 
     def once(dough_id: int, committed: int, target: int) -> FreshDough | None:
         if given:
@@ -619,6 +622,17 @@ def _fresh_source(job: CollectJob, config: StationConfig) -> AskFresh:
         return declared
 
     return once
+
+
+def _one_dough_done(kept: list[DoughRecord]) -> bool:
+    """Whether ``kept`` is the one dough of an earlier ``--one-dough`` run of this collection."""
+    if len(kept) != 1:
+        return False
+    try:
+        how = json.loads(kept[0].fresh_dough or "{}").get("how")
+    except (json.JSONDecodeError, AttributeError):
+        return False
+    return bool(how == "--one-dough")
 
 
 def _stop_note(job: CollectJob, dough_id: int) -> str:
@@ -712,7 +726,7 @@ def run_collect(job: CollectJob) -> CollectResult:
         _refuse_to_shrink(out, job)
         kept, next_id, done = [], 0, False
         resumed = 0
-    if job.one_dough and kept:
+    if job.one_dough and kept and not _one_dough_done(kept):
         raise InputError(
             f"collect: --one-dough: {out.name} already holds {len(kept)} dough(s), and "
             "--one-dough makes a dataset of one; choose another --out, or extend it with fresh "
@@ -736,7 +750,8 @@ def run_collect(job: CollectJob) -> CollectResult:
             raise write_error(exc, str(parts), parts.parent) from None
         bar = _progress_bar(job, min(total, target))
         press_dough = _PRESS_DOUGH[job.backend]
-        ask_fresh = _fresh_source(job, config)
+        # a resumed --one-dough collection whose dough was committed: only its file to write
+        ask_fresh = _fresh_source(job, config, declared_before=job.one_dough and bool(kept))
         shown = [min(total, target)]
 
         def on_press() -> None:

@@ -39,8 +39,8 @@ failing never pays: with C > 0,
 
 as a flat episode takes at most N steps, each charged at most C (a step that does not end the
 episode presses once, a failed press counting in N_a as in the loop, and the N-th press ends
-it). Time alone paid for failing: pressing empty board until the stall rule ended the episode
-returned -87 s on the model, Greedy, which flattens, -245 to -269 s. C is the most one step
+it). Time alone would pay for failing: pressing empty board until the stall rule ends the
+episode takes 87 s on the model, Greedy, which flattens, 245 to 269 s. C is the most one step
 takes: on the model ``press_s + scan_s``, what every step takes; on the station
 ``station_step_bound_s`` (32 s on the shipped station, whose steps take 7.5-9 s), derived from
 the timing profile, which only time-scaled motions, injected faults or a measured processing
@@ -682,8 +682,8 @@ class DoughFlattenModelEnv(_DoughEnv):
     for a press the grid cannot hold once ``[task] max_press_failures`` such presses failed (each
     counts in N_a and is charged ``press_s``, and the model is scanned afresh after one the
     budget allows), with the loop's reasons: the simulated station fails such a press as well.
-    Every step is charged ``press_s + scan_s`` (``step_bound_s``; a failed press that ends the
-    episode, ``press_s``).
+    A step takes ``press_s + scan_s`` (``step_bound_s``), one whose failed press ends the episode
+    ``press_s``.
 
     Args:
         station_path: a station TOML file (None: the shipped station).

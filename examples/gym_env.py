@@ -59,8 +59,8 @@ def main() -> int:
                 f"  {name:8} {seed:4d} {ret:11.1f} {info['presses']:4d} "
                 f"{info['height_m'] * 1000:7.1f}  {info['outcome']}"
             )
-    # the return counts time only: a random policy that stalls early "wins" it unflattened
-    print("  (random stalls before the dough is flat; the return counts time only)")
+    # a stall is charged the rest of the press budget: it returns less than any flat episode
+    print("  (random stalls before the dough is flat: charged the rest of the budget, -(N+1) C)")
     args.out.mkdir(parents=True, exist_ok=True)
     frame = env.render()
     env.close()

@@ -202,7 +202,7 @@ def simulate_episode(
         InputError: unknown strategy or timing profile, or a missing model for nn-greedy.
         ConfigError: the station has no ground truth to report (it is not simulated).
     """
-    context = _context(config, model_path)
+    context = strategy_context(config, model_path)
     if dough_model is not None:
         context = replace(context, dough=dough_model)
     strategy = make_strategy(strategy_name, context)
@@ -253,7 +253,17 @@ def _press_line(k: int, p: PressPoint) -> str:
     )
 
 
-def _context(config: StationConfig, model_path: str | Path | None) -> StrategyContext:
+def strategy_context(
+    config: StationConfig, model_path: str | Path | None = None
+) -> StrategyContext:
+    """What a strategy is given on this station: its workspace, aim, models and search.
+
+    The aim is H_th less the flat rule's margin (``Task.aim_m``), so every planner aims where
+    the episode's end rule will accept it.
+
+    Raises:
+        InputError: a ``[model] dough_model`` that cannot be read or is on another grid.
+    """
     dough_model = None
     if config.model.dough_model:
         from pinsa.dough.model import check_same_grid
@@ -294,7 +304,7 @@ def run_on_station(
             f"strategy {strategy_name} plans on the simulator's true dough and runs only on the "
             "simulated station; pick another strategy for this station"
         )
-    strategy = make_strategy(strategy_name, _context(config, model_path))
+    strategy = make_strategy(strategy_name, strategy_context(config, model_path))
     rng = np.random.default_rng(seed)
     station = open_station(config, rng)
     perception = None

@@ -70,7 +70,9 @@ def test_a_file_that_is_no_dataset_is_not_overwritten(tmp_path, monkeypatch):
     path = tmp_path / "notes.h5"
     path.write_bytes(b"my notes, not a dataset\n")
     monkeypatch.setitem(collect._PRESS_DOUGH, "model", _no_press)
-    with pytest.raises(InputError, match=r"exists and is not a pinsa dataset .*--force to replace"):
+    # pinsa.outputs: told by its content, the file is no dataset (not even HDF5)
+    not_ours = r"exists and is a file pinsa did not write, not a press dataset .*--force to replace"
+    with pytest.raises(InputError, match=not_ours):
         run_collect(_job(path, 3))
     assert path.read_bytes() == b"my notes, not a dataset\n"
 

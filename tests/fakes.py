@@ -2,6 +2,9 @@
 
 from __future__ import annotations
 
+import os
+from pathlib import Path
+
 import numpy as np
 
 from pinsa.errors import HardwareError, PerceptionError
@@ -20,6 +23,25 @@ from pinsa.types import (
 )
 
 WORKSPACE = (-0.19, 0.19, -0.19, 0.19)
+
+#: The fake ``pyk4a`` package (``tests/station/fake_pyk4a``): the Azure Kinect SDK's surface.
+FAKE_PYK4A = Path(__file__).resolve().parent / "station" / "fake_pyk4a"
+
+
+def recorded_kinect(recording: str | Path) -> tuple[str, dict[str, str]]:
+    """A live camera for a ``pinsa`` subprocess that shows ``recording``: the fake Kinect.
+
+    A replayed camera never drives an arm that moves (``pinsa.station.factory``), so a test
+    that drives the fake Doosan end to end does it from the Kinect backend, the fake pyk4a
+    plugged in with the recording's frames (``pyk4a.RecordedDevice``).
+
+    Returns:
+        The station file's ``[camera]`` section, and the environment to run the subprocess in.
+    """
+    env = dict(os.environ)
+    env["PYTHONPATH"] = os.pathsep.join(p for p in (str(FAKE_PYK4A), env.get("PYTHONPATH")) if p)
+    env["FAKE_PYK4A_RECORDING"] = str(recording)
+    return '[camera]\nbackend = "kinect"\n', env
 
 
 class FakeCamera(Camera):

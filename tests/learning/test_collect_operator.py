@@ -1,10 +1,10 @@
 """``pinsa collect`` on a hardware station: a fresh dough per dough id, confirmed by the operator.
 
-The station file names a replayed camera and the Doosan; the doughs are pressed by the dough
+The station file names the Kinect and the Doosan; the doughs are pressed by the dough
 model in place of the station (``_PRESS_DOUGH``), and ``open_station`` fails if anything reaches
 it, so these tests check the collection's logic around the station: when it asks, what it
 records, when it refuses. One test drives the real thing: the CLI in its own process on a pseudo
-terminal, the recorded camera and the fake rosbridge Doosan.
+terminal, the fake Kinect showing a recording and the fake rosbridge Doosan.
 """
 
 from __future__ import annotations
@@ -23,6 +23,7 @@ import h5py
 import numpy as np
 import pytest
 
+from fakes import recorded_kinect
 from pinsa.cli import main
 from pinsa.errors import InputError
 from pinsa.learning import collect
@@ -56,7 +57,7 @@ class Operator(io.StringIO):
         return f"{answer}\n"
 
 
-def _station_file(tmp_path: Path, robot: str = "doosan", camera: str = "replay") -> Path:
+def _station_file(tmp_path: Path, robot: str = "doosan", camera: str = "kinect") -> Path:
     path = tmp_path / "station.toml"
     cam = f'backend = "{camera}"\n'
     if camera == "replay":
@@ -77,7 +78,7 @@ def nothing_opens(monkeypatch):
 
 @pytest.fixture
 def hardware(tmp_path, monkeypatch, nothing_opens) -> Path:
-    """A replay + Doosan station file; its doughs pressed by the dough model instead."""
+    """A Kinect + Doosan station file; its doughs pressed by the dough model instead."""
     monkeypatch.setitem(collect._PRESS_DOUGH, "station", collect.press_dough_on_model)
     return _station_file(tmp_path)
 
@@ -288,19 +289,21 @@ def _read_until(fd: int, text: bytes, process: subprocess.Popen, timeout_s: floa
 
 
 @pytest.mark.usefixtures("need_gl")
-def test_on_a_replayed_camera_and_the_fake_doosan_the_cli_asks_on_its_terminal(
+def test_on_the_fake_kinect_and_the_fake_doosan_the_cli_asks_on_its_terminal(
     tmp_path, recording, monkeypatch
 ):
     monkeypatch.syspath_prepend(str(STATION_TESTS))
     from fake_rosbridge import FakeRosbridge
+
+    # the live camera (a replayed one never drives a moving arm), showing the recording
+    camera, env = recorded_kinect(recording)
 
     out = tmp_path / "d.h5"
     with FakeRosbridge(time_factor=0.02) as fake:
         station = tmp_path / "station.toml"
         # the recording never changes: two scans without a drop end each dough after one press
         station.write_text(
-            f'[camera]\nbackend = "replay"\nreplay_path = "{recording}"\n'
-            f'[robot]\nbackend = "doosan"\n[robot.doosan]\nport = {fake.port}\n'
+            f'{camera}[robot]\nbackend = "doosan"\n[robot.doosan]\nport = {fake.port}\n'
             "connect_timeout_s = 5.0\nforce_poll_s = 0.005\n[task]\nstall_scans = 2\n"
         )
         primary, secondary = os.openpty()
@@ -310,6 +313,7 @@ def test_on_a_replayed_camera_and_the_fake_doosan_the_cli_asks_on_its_terminal(
             stdin=secondary,
             stdout=secondary,
             stderr=secondary,
+            env=env,
         )
         os.close(secondary)
         try:

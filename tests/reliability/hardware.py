@@ -1,7 +1,8 @@
 """RELIABILITY.md section 5: hardware faults on the real station's adapters, without hardware.
 
-The Doosan faults run ``pinsa run`` end to end (a replayed recording, the Doosan adapter) against
-the fake rosbridge robot; the Kinect faults open the adapter on the fake pyk4a device. Each row
+The Doosan faults run ``pinsa run`` end to end (the Kinect adapter on the fake pyk4a showing a
+recording: a replayed camera never drives a moving arm; the Doosan adapter) against the fake
+rosbridge robot; the Kinect faults open the adapter on the fake pyk4a device. Each row
 says what the station did and checks what must hold: the episode ends with the reason, the arm is
 stopped (``move_stop`` attempted) when it was moving, and nothing is pressed after the fault.
 """
@@ -18,8 +19,11 @@ from typing import Any
 HERE = Path(__file__).resolve().parent
 STATION_TESTS = HERE.parent / "station"
 sys.path.insert(0, str(STATION_TESTS))
+sys.path.insert(0, str(HERE.parent))
 
 from fake_rosbridge import FakeRosbridge, Fault  # noqa: E402
+
+from fakes import recorded_kinect  # noqa: E402
 
 #: (name, what is injected, FakeRosbridge arguments)
 DOOSAN_FAULTS: list[tuple[str, str, dict[str, Any]]] = [
@@ -81,9 +85,9 @@ def _run(folder: Path, recording: Path, port: int, name: str) -> tuple[int, dict
     run = folder / f"hw_{name.replace(' ', '_')}"
     run.mkdir(exist_ok=True)
     station = run / "station.toml"
+    camera, env = recorded_kinect(recording)
     station.write_text(
-        f'[camera]\nbackend = "replay"\nreplay_path = "{recording}"\n'
-        f'[robot]\nbackend = "doosan"\n[robot.doosan]\nport = {port}\n'
+        f'{camera}[robot]\nbackend = "doosan"\n[robot.doosan]\nport = {port}\n'
         "connect_timeout_s = 5.0\nservice_timeout_s = 1.0\nmotion_timeout_s = 3.0\n"
         "force_poll_s = 0.005\n"
     )
@@ -93,6 +97,7 @@ def _run(folder: Path, recording: Path, port: int, name: str) -> tuple[int, dict
         capture_output=True,
         text=True,
         timeout=180,
+        env=env,
     )
     doc_path = run / "out" / "episode.json"
     doc = json.loads(doc_path.read_text()) if doc_path.exists() else {}

@@ -1144,7 +1144,8 @@ def _hardware_report(hw: dict[str, tuple[list[str], int, int]]) -> str:
         "",
         "The real station's adapters against fakes that behave like the devices "
         "(`tests/reliability/hardware.py`; the same faults are tests in `tests/station/`). "
-        "Doosan: `pinsa run --max-presses 2` on a replayed recording of the simulated station, "
+        "Doosan: `pinsa run --max-presses 2` on the Kinect adapter, the fake pyk4a showing a "
+        "recording of the simulated station (a replayed camera never drives a moving arm), "
         "the Doosan adapter talking to the fake rosbridge robot (`tests/station/fake_rosbridge.py`:"
         " rosbridge v2 JSON, motions that take time, a tool force that rises in the dough, "
         "faults). *Held*: the episode ended with the reason (or refused to start), `move_stop` "

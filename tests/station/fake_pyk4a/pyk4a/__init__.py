@@ -18,6 +18,7 @@ of the device: ``timeout_at``, ``unplug_at``, ``no_depth_at``, ``no_ir_at``, ``w
 
 from __future__ import annotations
 
+import os
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from enum import IntEnum
@@ -420,8 +421,41 @@ class FakeDevice:
         return depth, ir
 
 
+@dataclass
+class RecordedDevice(FakeDevice):
+    """A Kinect that shows what ``pinsa record`` recorded: its depth and IR, its pinhole lens.
+
+    For the tests that drive the fake Doosan from a live camera (a replayed camera never drives a
+    moving arm): the frames of a recording of the simulated station, in order and again, through
+    the SDK's surface. The IR image was recorded as uint8; the sensor's uint16 is that times 256.
+    """
+
+    recording: str = ""
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        with np.load(self.recording) as z:
+            self._depth = np.asarray(z["depth_mm"], dtype=np.uint16)
+            self._ir = np.asarray(z["image"], dtype=np.uint16) * 256
+            _, _, fx, fy, cx, cy = (float(v) for v in z["intrinsics"])
+        self.lens = Lens(fx, fy, cx, cy)
+        self._next = 0
+
+    def lens_for(self, mode: DepthMode) -> Lens:
+        if mode != DepthMode.NFOV_UNBINNED or SHAPES[mode] != self._depth.shape[1:]:
+            raise K4AException()  # recorded in the unbinned narrow mode only
+        return self.lens
+
+    def frame(self, mode: DepthMode) -> tuple[np.ndarray, np.ndarray]:
+        i = self._next % len(self._depth)
+        self._next += 1
+        return self._depth[i].copy(), self._ir[i].copy()
+
+
 #: What is plugged in, by device_id (the tests fill it).
 DEVICES: list[FakeDevice] = []
+#: A process started with this set (a CLI run in a subprocess) has that recording plugged in.
+RECORDING_ENV = "FAKE_PYK4A_RECORDING"
 
 
 def connected_device_count() -> int:
@@ -570,3 +604,6 @@ class PyK4A:
 
 #: Every PyK4A made since the module was imported (the tests check each was stopped).
 INSTANCES: list[PyK4A] = []
+
+if os.environ.get(RECORDING_ENV):
+    DEVICES.append(RecordedDevice(recording=os.environ[RECORDING_ENV]))

@@ -25,6 +25,13 @@ minutes where CMA-ES or differential evolution need several times more.
 
 Doughs, not presses, are split into training and held-out (``split_doughs``): presses of one
 dough share its material, so a press-level split would leak it.
+
+Whether a model's held-out error differs from another's (``compare_models``) is a paired
+bootstrap of the per-press differences: both models predict the same held-out presses, so the
+pairing removes what makes one press harder than another. It resamples doughs when there are
+``MIN_BOOTSTRAP_DOUGHS`` or more (presses of one dough share its shape and material, so they are
+not independent and resampling them alone makes the interval too narrow), presses otherwise
+(and says so).
 """
 
 from __future__ import annotations
@@ -58,6 +65,17 @@ FIT_PARAMETERS: tuple[tuple[str, str, float, float], ...] = (
 )
 #: A cell holds dough in a map or a prediction above this.
 FOOTPRINT_M = 0.0005
+#: The paired bootstrap of ``compare_models``: resamples, two-sided level and seed (fixed, so a
+#: report is reproducible: the same dataset and split give the same interval).
+BOOTSTRAP_RESAMPLES = 2000
+BOOTSTRAP_CONFIDENCE = 0.95
+BOOTSTRAP_SEED = 0
+#: Fewest held-out doughs to resample doughs rather than presses. 5 doughs make 126 distinct
+#: resamples (multisets), 4 only 35: too few for a 2.5 % tail to be more than the extremes.
+MIN_BOOTSTRAP_DOUGHS = 5
+#: ``PairedComparison.verdict``: the model's error is lower, higher, not told apart from the
+#: baseline's by the interval, or the same press for press.
+VERDICTS = ("better", "worse", "not distinguishable", "no difference")
 
 
 @dataclass(frozen=True, eq=False)
@@ -229,6 +247,186 @@ def k_step_error(model: DoughModel, doughs: Sequence[DoughPresses], k: int = 1) 
         mean_press_mae_m=float(np.mean(per_press)),
         n_presses=len(per_press),
     )
+
+
+def press_errors(model: DoughModel, doughs: Sequence[DoughPresses]) -> list[F64]:
+    """Per dough, the one-step MAE of each press over its footprint (NaN if that is empty).
+
+    The same presses in the same order for every model, so two models' errors pair up.
+    """
+    out = []
+    for d in doughs:
+        e = np.full(d.n_presses, np.nan)
+        for s in range(d.n_presses):
+            cells = map_abs_errors(
+                predict(model, d, s, 1),
+                d.maps_m[d.after[s]].astype(np.float64),
+                d.maps_m[d.before[s]].astype(np.float64),
+            )
+            if cells.size:
+                e[s] = cells.mean()
+        out.append(e)
+    return out
+
+
+@dataclass(frozen=True)
+class PairedComparison:
+    """A model's held-out per-press error against a baseline's, with a bootstrap interval.
+
+    Attributes:
+        mean_model_m: the model's mean per-press error.
+        mean_baseline_m: the baseline's, on the same presses.
+        mean_difference_m: model - baseline (negative: the model's error is lower).
+        interval_m: (low, high) percentile interval of that difference.
+        confidence: its two-sided level.
+        resamples: bootstrap resamples drawn.
+        seed: their seed.
+        resampled: ``"doughs"`` (all of a dough's presses drawn together) or ``"presses"``.
+        n_doughs: doughs the presses are on.
+        n_presses: paired presses.
+        verdict: one of ``VERDICTS``.
+    """
+
+    mean_model_m: float
+    mean_baseline_m: float
+    mean_difference_m: float
+    interval_m: tuple[float, float]
+    confidence: float
+    resamples: int
+    seed: int
+    resampled: str
+    n_doughs: int
+    n_presses: int
+    verdict: str
+
+    @property
+    def why_resampled(self) -> str:
+        """Why this unit was resampled, in words."""
+        if self.resampled == "doughs":
+            return (
+                "doughs resampled: presses of one dough share its shape and material, "
+                "so they are not independent"
+            )
+        return (
+            f"presses resampled: {self.n_doughs} held-out dough(s), fewer than "
+            f"{MIN_BOOTSTRAP_DOUGHS} to resample doughs; presses of one dough are not "
+            "independent, so the interval is too narrow"
+        )
+
+    def as_json(self) -> dict[str, Any]:
+        """Plain floats, ints and strings for the report."""
+        return {
+            "metric": "one-step map MAE per press, m (each press weighs the same)",
+            "mean_model_m": self.mean_model_m,
+            "mean_baseline_m": self.mean_baseline_m,
+            "mean_difference_m": self.mean_difference_m,
+            "interval_m": list(self.interval_m),
+            "confidence": self.confidence,
+            "method": "paired percentile bootstrap",
+            "resamples": self.resamples,
+            "seed": self.seed,
+            "resampled": self.resampled,
+            "why_resampled": self.why_resampled,
+            "n_doughs": self.n_doughs,
+            "n_presses": self.n_presses,
+            "verdict": self.verdict,
+        }
+
+
+def paired_bootstrap(
+    model_errors: Sequence[F64],
+    baseline_errors: Sequence[F64],
+    *,
+    resamples: int = BOOTSTRAP_RESAMPLES,
+    confidence: float = BOOTSTRAP_CONFIDENCE,
+    seed: int = BOOTSTRAP_SEED,
+    min_doughs: int = MIN_BOOTSTRAP_DOUGHS,
+) -> PairedComparison:
+    """The mean per-press difference model - baseline and its paired bootstrap interval.
+
+    Args:
+        model_errors: per dough, the model's error of each press (``press_errors``).
+        baseline_errors: the baseline's, on the same presses; a press either lacks (NaN) is
+            left out of both.
+        resamples: bootstrap resamples.
+        confidence: the interval's two-sided level.
+        seed: the resamples' seed (the same seed, the same interval).
+        min_doughs: resample whole doughs from this many on, presses below (module docstring).
+
+    Returns:
+        The comparison. Each resample's statistic is the mean over its presses, so with doughs
+        resampled a long dough weighs as its presses do, as in the observed mean.
+
+    Raises:
+        InputError: the two do not pair up, no press is left, or a setting is out of range.
+    """
+    if len(model_errors) != len(baseline_errors) or any(
+        np.shape(a) != np.shape(b) for a, b in zip(model_errors, baseline_errors, strict=True)
+    ):
+        raise InputError("paired_bootstrap: the two models' errors are not on the same presses")
+    if resamples < 1 or not 0.0 < confidence < 1.0:
+        raise InputError("paired_bootstrap: resamples must be >= 1, confidence in (0, 1)")
+    diffs, model_kept, base_kept = [], [], []
+    for a, b in zip(model_errors, baseline_errors, strict=True):
+        a, b = np.asarray(a, dtype=np.float64), np.asarray(b, dtype=np.float64)
+        ok = np.isfinite(a) & np.isfinite(b)
+        if ok.any():
+            diffs.append(a[ok] - b[ok])
+            model_kept.append(a[ok])
+            base_kept.append(b[ok])
+    if not diffs:
+        raise InputError("paired_bootstrap: no press both models were measured on")
+    flat = np.concatenate(diffs)
+    observed = float(flat.mean())
+    rng = np.random.default_rng(seed)
+    if len(diffs) >= min_doughs:
+        resampled = "doughs"
+        sums = np.array([d.sum() for d in diffs])
+        counts = np.array([d.size for d in diffs], dtype=np.float64)
+        pick = rng.integers(0, len(diffs), size=(resamples, len(diffs)))
+        stats = sums[pick].sum(axis=1) / counts[pick].sum(axis=1)
+    else:
+        resampled = "presses"
+        stats = flat[rng.integers(0, flat.size, size=(resamples, flat.size))].mean(axis=1)
+    tail = (1.0 - confidence) / 2.0
+    low, high = (float(v) for v in np.quantile(stats, [tail, 1.0 - tail]))
+    if not flat.any():
+        verdict = "no difference"
+    elif flat.size < 2:  # one press: the interval is that press, it tells nothing apart
+        verdict = "not distinguishable"
+    elif high < 0.0:
+        verdict = "better"
+    elif low > 0.0:
+        verdict = "worse"
+    else:
+        verdict = "not distinguishable"
+    return PairedComparison(
+        mean_model_m=float(np.concatenate(model_kept).mean()),
+        mean_baseline_m=float(np.concatenate(base_kept).mean()),
+        mean_difference_m=observed,
+        interval_m=(low, high),
+        confidence=confidence,
+        resamples=resamples,
+        seed=seed,
+        resampled=resampled,
+        n_doughs=len(diffs),
+        n_presses=int(flat.size),
+        verdict=verdict,
+    )
+
+
+def compare_models(
+    model: DoughModel, baseline: DoughModel, doughs: Sequence[DoughPresses], **kwargs: Any
+) -> PairedComparison:
+    """``paired_bootstrap`` of two models' one-step errors on ``doughs`` (held-out ones).
+
+    Args:
+        model: the model judged.
+        baseline: the model it is judged against.
+        doughs: the presses both predict.
+        **kwargs: ``paired_bootstrap``'s settings.
+    """
+    return paired_bootstrap(press_errors(model, doughs), press_errors(baseline, doughs), **kwargs)
 
 
 def k_step_curve(

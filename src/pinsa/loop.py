@@ -26,7 +26,9 @@ H_th on, every scan is such a burst: it decides by itself, for a few more frames
 
 The loop decides only from what the camera sees (through the marker calibration); the simulator's
 ground truth is never read here. Whatever happens, the robot ends at Home and the episode carries
-an explicit outcome.
+an explicit outcome. Ctrl-C is the exception to the first: nothing moves after it, and the episode
+so far comes with the ``KeyboardInterrupt`` (``EpisodeInterrupted``, outcome ``interrupted``),
+saying where the arm was left.
 """
 
 from __future__ import annotations
@@ -50,7 +52,7 @@ from pinsa.perception.pipeline import (
     roi_edge,
 )
 from pinsa.shape import Shape, shape_of_cloud
-from pinsa.station.base import Station
+from pinsa.station.base import Station, WallClock
 from pinsa.strategies.base import Strategy
 from pinsa.task import TASK_OUTCOMES, Task
 from pinsa.types import Calibration, DoughState, Frame, PressPoint
@@ -72,6 +74,26 @@ OUTCOME_EXIT_CODES: Mapping[str, int] = MappingProxyType(
         "dry_run": 0,
     }
 )
+
+#: The outcome of an episode cut short by Ctrl-C (``EpisodeInterrupted``). Not one of
+#: ``OUTCOMES``: ``run_episode`` never returns it, and ``pinsa run`` exits 130 as any command
+#: does on Ctrl-C.
+INTERRUPTED = "interrupted"
+
+#: Spacing of the capture retries on a station on the wall clock (hardware): the first retry
+#: waits ``CAPTURE_RETRY_DELAY_S``, each next one twice as long, at most
+#: ``CAPTURE_RETRY_MAX_DELAY_S``. A Kinect that timed out or dropped off the USB bus needs a
+#: moment; three captures in the same millisecond would fail alike. The simulated station
+#: charges its camera's timeout to its own clock and retries at once (its timings unchanged).
+CAPTURE_RETRY_DELAY_S = 0.25
+CAPTURE_RETRY_MAX_DELAY_S = 2.0
+
+#: A press the robot stopped short of the board (``stop_height_m``) stopped "near the board"
+#: within this of it: the fingertip was all but down, the force was the board's.
+NEAR_BOARD_M = 0.003
+#: ... and "above the dough" this far over the measured H: no part of the hand (the TCP is its
+#: lowest point) can have touched a dough that low, so the hand met something else.
+ABOVE_DOUGH_MARGIN_M = 0.002
 
 #: From a scan whose H is within this of H_th on, every scan is a confirming burst (``[task]
 #: confirm_frames``). Near H_th a press lowers H by 0.1-1 mm (Greedy, twin-search), so such a dough
@@ -141,6 +163,42 @@ class Event:
     message: str
 
 
+def capture_retry_delay_s(failures: int) -> float:
+    """How long to wait before the next capture after ``failures`` failed ones (>= 1).
+
+    Example:
+        >>> [capture_retry_delay_s(n) for n in (1, 2, 3, 4, 5)]
+        [0.25, 0.5, 1.0, 2.0, 2.0]
+    """
+    return min(CAPTURE_RETRY_MAX_DELAY_S, CAPTURE_RETRY_DELAY_S * 2.0 ** (failures - 1))
+
+
+def where_the_press_stopped(height_m: float, dough_height_m: float) -> str:
+    """What a press the robot stopped ``height_m`` above the board met, given the measured H.
+
+    Example:
+        >>> where_the_press_stopped(0.05, 0.03).split(":")[0]
+        "that is 20.0 mm above the dough's measured top (H = 30.0 mm)"
+    """
+    h_mm, top_mm = 1000.0 * height_m, 1000.0 * dough_height_m
+    if height_m <= NEAR_BOARD_M:
+        return (
+            f"that is near the board (within {1000 * NEAR_BOARD_M:.0f} mm): the fingertip was "
+            "all but down and the force was the board's; check the board calibration and "
+            "[robot.doosan] tcp_offset_m before raising max_contact_force_n"
+        )
+    if height_m > dough_height_m + ABOVE_DOUGH_MARGIN_M:
+        return (
+            f"that is {h_mm - top_mm:.1f} mm above the dough's measured top (H = {top_mm:.1f} "
+            "mm): the hand met something other than the dough (an object on the board, or a "
+            "camera or TCP calibration that is off); look at the station before pressing again"
+        )
+    return (
+        f"that is within the dough (measured H = {top_mm:.1f} mm): the dough is stiffer than "
+        "expected"
+    )
+
+
 @dataclass(frozen=True, eq=False)
 class Episode:
     """The result of one flattening run.
@@ -197,6 +255,22 @@ class Episode:
         return self.presses / self.duration_s if self.duration_s > 0 else 0.0
 
 
+class EpisodeInterrupted(KeyboardInterrupt):
+    """Ctrl-C during an episode, with the record of the episode up to it.
+
+    A ``KeyboardInterrupt``, so a caller that does not look for it stops as on any Ctrl-C;
+    ``pinsa run`` writes ``episode`` (``episode.json`` and ``.png``) first.
+
+    Attributes:
+        episode: the episode so far: outcome ``INTERRUPTED``, every press made (the one cut short
+            ``ok`` False), and a reason that says where the arm was left.
+    """
+
+    def __init__(self, episode: Episode) -> None:
+        super().__init__(episode.reason)
+        self.episode = episode
+
+
 def run_episode(
     station: Station,
     strategy: Strategy,
@@ -239,36 +313,35 @@ def run_episode(
 
     Returns:
         The episode; its ``outcome`` is one of ``OUTCOMES``. The robot is at Home afterwards
-        whenever it can move. On Ctrl-C (``KeyboardInterrupt``) nothing more is moved: the
-        interrupt propagates, and closing the station stops the arm.
+        whenever it can move.
+
+    Raises:
+        EpisodeInterrupted: Ctrl-C (a ``KeyboardInterrupt``). Nothing more is moved (closing
+            the station stops the arm; a real robot's adapter stops it at once), and the
+            exception carries the episode so far, outcome ``interrupted``.
     """
     run = _Run(station, strategy, config, rng, on_scan, perception or CameraPerception(config))
     run.confirm = confirm
+    outcome = ""
     try:
-        outcome, reason = run.execute()
-    except HardwareError as exc:
-        run.log("hardware_failed", str(exc))
-        outcome, reason = "aborted", f"hardware: {exc}"
-    except KeyboardInterrupt:
-        # Ctrl-C: never start a motion on the way out; closing the station stops the arm where
-        # it is (a real robot's adapter sends its stop command on close)
-        raise
-    except BaseException:
+        try:
+            outcome, reason = run.execute()
+        except HardwareError as exc:
+            run.log("hardware_failed", str(exc))
+            outcome, reason = "aborted", f"hardware: {exc}"
+        except KeyboardInterrupt:
+            # Ctrl-C: never start a motion on the way out; closing the station stops the arm
+            # where it is (a real robot's adapter sends its stop command at once)
+            raise
+        except BaseException:
+            run.ensure_home()
+            raise
         run.ensure_home()
-        raise
-    run.ensure_home()
-    return Episode(
-        strategy=strategy.name,
-        outcome=outcome,
-        reason=reason,
-        scans=tuple(run.scans),
-        calibration=run.calibration,
-        duration_s=station.clock.now_s() - run.t0_s,
-        events=_with_injected(run.events, station),
-        calibration_s=run.calibration_s,
-        calibration_source=run.calibration_source,
-        shape=measured_shape(run.scans, config),
-    )
+    except KeyboardInterrupt as exc:
+        why = run.interrupted(exc, outcome)
+        run.log("interrupted", why)
+        raise EpisodeInterrupted(run.episode(INTERRUPTED, why)) from exc
+    return run.episode(outcome, reason)
 
 
 def measured_shape(scans: list[ScanRecord], config: StationConfig) -> Shape | None:
@@ -334,9 +407,61 @@ class _Run:
         self.near_flat = False
         path = config.task.calibration_file
         self.store = CalibrationFile(path, config) if path else None
+        #: where a Ctrl-C caught the arm, when it was moving: "press" or "home"
+        self.cut_in = ""
+        #: the press a Ctrl-C cut short: its number (1 for the first) and the point
+        self.cut_press: tuple[int, PressPoint] | None = None
 
     def log(self, kind: str, message: str) -> None:
         self.events.append(Event(self.station.clock.now_s(), kind, message))
+
+    def episode(self, outcome: str, reason: str) -> Episode:
+        """The episode as it stands, ended with ``outcome``."""
+        return Episode(
+            strategy=self.strategy.name,
+            outcome=outcome,
+            reason=reason,
+            scans=tuple(self.scans),
+            calibration=self.calibration,
+            duration_s=self.station.clock.now_s() - self.t0_s,
+            events=_with_injected(self.events, self.station),
+            calibration_s=self.calibration_s,
+            calibration_source=self.calibration_source,
+            shape=measured_shape(self.scans, self.config),
+        )
+
+    def interrupted(self, exc: KeyboardInterrupt, outcome: str) -> str:
+        """Why an episode ended by Ctrl-C, saying where the arm was left and what to do.
+
+        Args:
+            exc: the interrupt; a robot that stopped the arm says how in its message
+                (``pinsa.station.doosan``: "the arm was stopped mid-press (move_stop sent)").
+            outcome: the outcome already reached when Ctrl-C came on the way Home ("" before).
+        """
+        robot = self.station.robot
+        said = str(exc)
+        after = f" after the episode ended {outcome}" if outcome else ""
+        if not robot.moves:
+            return f"Ctrl-C{after}: nothing was moving (a dry run moves nothing)"
+        if self.cut_in == "press" and self.cut_press is not None:
+            n, point = self.cut_press
+            x_mm, y_mm = (1000.0 * v for v in point.xy_m)
+            return (
+                f"Ctrl-C during press {n} at ({x_mm:+.1f}, {y_mm:+.1f}) mm: "
+                f"{said or 'the arm was stopped mid-press'}; the hand may be in the dough: jog "
+                "it clear (straight up, then Home) on the teach pendant before the next run"
+            )
+        if self.cut_in == "home":
+            return (
+                f"Ctrl-C on the way Home{after}: {said or 'the arm was stopped short of Home'}; "
+                "jog it Home on the teach pendant before the next run"
+            )
+        if robot.at_home:
+            return f"Ctrl-C{after} with the arm at Home: nothing was moving"
+        return (
+            f"Ctrl-C{after} between motions: the arm was not moving, and is not at Home; bring "
+            "it Home on the teach pendant before the next run"
+        )
 
     def execute(self) -> tuple[str, str]:
         task = self.config.task
@@ -431,7 +556,11 @@ class _Run:
         return self.task.outcome(heights, self.n_presses, record.state.height_se_m, record.frames)
 
     def go_home(self) -> float:
-        result = self.station.robot.home()
+        try:
+            result = self.station.robot.home()
+        except KeyboardInterrupt:
+            self.cut_in = "home"
+            raise
         if not result.ok:
             raise HardwareError(f"robot could not reach Home: {result.message}")
         return result.duration_s
@@ -488,13 +617,30 @@ class _Run:
         return kept
 
     def capture(self) -> Frame:
+        """One frame, retried up to ``capture_retries`` times (spaced on the wall clock).
+
+        Raises:
+            PerceptionError: no frame; the message ends with the camera's last error (the
+                device's cause: a timeout, a device lost from the USB bus...).
+        """
         retries = self.config.task.capture_retries
+        # hardware only: the simulated camera's timeouts are charged to its own clock
+        spaced = isinstance(self.station.clock, WallClock)
+        last: HardwareError | None = None
         for attempt in range(retries + 1):
             try:
                 return self.station.camera.capture()
             except HardwareError as exc:
-                self.log("capture_failed", f"attempt {attempt + 1}/{retries + 1}: {exc}")
-        raise PerceptionError(f"no frame from the camera after {retries + 1} attempts")
+                last = exc
+                wait_s = capture_retry_delay_s(attempt + 1) if spaced and attempt < retries else 0
+                self.log(
+                    "capture_failed",
+                    f"attempt {attempt + 1}/{retries + 1}: {exc}"
+                    + (f"; trying again in {wait_s:g} s" if wait_s else ""),
+                )
+                if wait_s:
+                    time.sleep(wait_s)
+        raise PerceptionError(f"no frame from the camera after {retries + 1} attempts: {last}")
 
     def scan(self, home_s: float) -> tuple[ScanRecord, float]:
         """Capture and measure, retrying unusable frames; confirm an H that says flat.
@@ -639,11 +785,31 @@ class _Run:
             if self.attempts != measured_after + len(records):
                 # a press failed since this state was measured: never press from it
                 raise AssertionError("pinsa bug: a press from a stale state")
+            t_press = self.station.clock.now_s()
             try:
                 result = self.station.robot.press(point)
             except SafetyError as exc:
                 self.log("target_refused", str(exc))
                 continue
+            except KeyboardInterrupt as exc:
+                # Ctrl-C cut the press short: it reached the robot, so it stays in the record
+                self.attempts += 1
+                self.n_presses += 1
+                self.cut_in, self.cut_press = "press", (self.n_presses, point)
+                said = str(exc) or "the arm was stopped mid-press"
+                records.append(
+                    PressRecord(
+                        point.xy_m,
+                        point.yaw_rad,
+                        point.source,
+                        point.note,
+                        False,
+                        self.station.clock.now_s() - t_press,
+                        f"interrupted (Ctrl-C): {said}",
+                    )
+                )
+                self.scans[-1] = replace(self.scans[-1], presses=tuple(records))
+                raise
             except HardwareError as exc:
                 # the press reached the robot and failed there: it stays in the log, then the
                 # episode ends (``run_episode`` turns the error into ``aborted``)
@@ -658,6 +824,12 @@ class _Run:
                 raise
             self.attempts += 1
             self.n_presses += 1
+            message = result.message
+            # a robot that stopped the press short of the board may say where (a force guard);
+            # this loop measured the dough, so it says what the hand met there
+            stopped_m = getattr(result, "stop_height_m", None)
+            if not result.ok and isinstance(stopped_m, float) and np.isfinite(stopped_m):
+                message += ": " + where_the_press_stopped(stopped_m, self.scans[-1].height_m)
             records.append(
                 PressRecord(
                     point.xy_m,
@@ -666,17 +838,17 @@ class _Run:
                     point.note,
                     result.ok,
                     result.duration_s,
-                    result.message,
+                    message,
                 )
             )
             if not result.ok:
-                self.log("press_failed", result.message)
+                self.log("press_failed", message)
                 if k + 1 < len(plan):
                     self.log(
                         "plan_discarded",
                         f"{len(plan) - k - 1} planned presses dropped: their state is stale",
                     )
-                return tuple(records), f"press failed: {result.message}"
+                return tuple(records), f"press failed: {message}"
         if not records:
             return (), "every planned target was refused by the safety envelope"
         return tuple(records), None
@@ -690,5 +862,8 @@ class _Run:
         except PinsaError as exc:
             self.log("home_failed", str(exc))
             return
+        except KeyboardInterrupt:
+            self.cut_in = "home"
+            raise
         if not result.ok:
             self.log("home_failed", result.message)

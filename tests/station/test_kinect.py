@@ -362,3 +362,44 @@ def test_markers_seen_through_the_distorted_lens_calibrate_the_camera(k4a):
     pinhole = replace(frame.intrinsics, distortion=())
     with pytest.raises(PerceptionError, match="board has MOVED"):
         calibrate(frame.image, pinhole, config.markers, config.board)
+
+
+# -- lost mid-episode ----------------------------------------------------------------------
+
+
+def test_a_kinect_lost_mid_episode_ends_it_with_the_devices_cause_after_spaced_retries(k4a):
+    from fakes import FakeRobot, ScriptedPerception
+    from pinsa.config import TaskConfig
+    from pinsa.loop import capture_retry_delay_s, run_episode
+    from pinsa.station.base import Station, WallClock
+    from pinsa.strategies import StrategyContext, make_strategy
+
+    class Clock(WallClock):
+        def advance(self, dt_s: float) -> None:  # FakeRobot's: real time passes by itself
+            pass
+
+    k4a.DEVICES[0].unplug_at = 2  # the calibration's frame and the first scan's, then gone
+    clock = Clock()
+    camera = KinectCamera(KinectConfig(warmup_frames=0, depth_mode="NFOV_2X2BINNED"), clock)
+    robot = FakeRobot(clock, press_s=0.0)
+    config = StationConfig(task=TaskConfig(capture_retries=2))
+    with Station(camera, robot, clock) as station:
+        ep = run_episode(
+            station,
+            make_strategy("greedy", StrategyContext(workspace_m=(-0.19, 0.19, -0.19, 0.19))),
+            config,
+            np.random.default_rng(0),
+            perception=ScriptedPerception(robot),
+        )
+    assert ep.outcome == "perception_failed" and len(robot.pressed) == 1
+    # the summary's reason says what the device said, not only that no frame came
+    assert ep.reason.startswith("no frame from the camera after 3 attempts: Azure Kinect 0 ")
+    assert "lost while reading a frame (K4AException): unplugged or powered off?" in ep.reason
+    failed = [e for e in ep.events if e.kind == "capture_failed"]
+    assert len(failed) == 3
+    waits = [capture_retry_delay_s(1), capture_retry_delay_s(2)]
+    for event, wait in zip(failed, waits, strict=False):
+        assert event.message.endswith(f"; trying again in {wait:g} s")
+    assert "trying again" not in failed[-1].message  # no wait after the last attempt
+    gaps = np.diff([e.time_s for e in failed])
+    assert all(gap >= wait for gap, wait in zip(gaps, waits, strict=True)), gaps

@@ -92,7 +92,8 @@ def _error(exc: BaseException) -> dict[str, Any]:
 
 
 def _press_result(result: Any) -> dict[str, Any]:
-    return {"ok": result.ok, "message": result.message, "duration_s": result.duration_s}
+    out = {"ok": result.ok, "message": result.message, "duration_s": result.duration_s}
+    return out | {"stop_height_m": getattr(result, "stop_height_m", None)}
 
 
 def _episode(config: StationConfig, options: dict[str, Any]) -> dict[str, Any]:

@@ -18,12 +18,17 @@ services the adapter uses, and behaves like the robot:
   the way rosbridge refuses it (``result: false``), an implausible value (metres sent as mm,
   radians as degrees, a speed beyond the A0509) or a motion the robot cannot make now is answered
   ``success: false``; the reason is kept in the call's record;
-- it records every call (``calls``) and every other operation (``other_ops``).
+- it records every call (``calls``) and every other operation (``other_ops``), and hands each
+  call to ``on_call`` as it arrives (a test interrupts the client at a chosen call).
 
 Faults (``Fault``) hit the n-th call of a service: ``result_false``, ``success_false``,
 ``silent`` (never answers), ``drop`` (aborts the connection; a motion call starts its motion
-first and drops halfway through it), ``stall`` (an async move_line halts at ``at_z_mm``, as a
-protective stop would). ``robot_state`` starts the robot in another state (5 = SAFE_STOP...).
+first and drops halfway through it), ``lose`` (as ``drop``, and the server stops listening: the
+whole rosbridge is gone, no new connection can reach the robot, and a motion already started goes
+on), ``shutdown`` (rosbridge stopped: as ``lose``, but a WebSocket close frame goes out first and
+the TCP connection stays up, unread, for ``SHUTDOWN_LINGER_S``: the client's sends meanwhile go
+out on a closing protocol), ``stall`` (an async move_line halts at ``at_z_mm``, as a protective
+stop would). ``robot_state`` starts the robot in another state (5 = SAFE_STOP...).
 """
 
 from __future__ import annotations
@@ -34,6 +39,7 @@ import json
 import math
 import threading
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from types import TracebackType
 from typing import Any, Self
@@ -45,6 +51,10 @@ from websockets.exceptions import ConnectionClosed
 JOINT_LIMITS_DEG = ((-360, 360), (-360, 360), (-150, 150), (-360, 360), (-135, 135), (-360, 360))
 HOME_POSX_MM = (300.0, 0.0, 450.0, 0.0, 180.0, 180.0)
 START_POSJ_DEG = (0.0, 0.0, 90.0, 0.0, 90.0, 0.0)
+#: How long a ``shutdown`` fault keeps the TCP connection up after its close frame.
+SHUTDOWN_LINGER_S = 0.5
+#: A server's WebSocket close frame (unmasked), code 1001 "going away".
+_CLOSE_GOING_AWAY = b"\x88\x02\x03\xe9"
 
 F64, I8, I32, STR = "float64", "int8", "int32", "string"
 
@@ -214,8 +224,9 @@ def _implausible(service: str, a: dict[str, Any]) -> str | None:
 class Fault:
     """A fault on the ``nth`` call (1 = the first) of ``service``.
 
-    ``kind``: ``result_false``, ``success_false``, ``silent``, ``drop`` or ``stall``
-    (an async move_line halting at ``at_z_mm``).
+    ``kind``: ``result_false``, ``success_false``, ``silent``, ``drop``, ``lose`` (``drop``, and
+    no new connection is accepted), ``shutdown`` (``lose`` after a close frame) or ``stall`` (an
+    async move_line halting at ``at_z_mm``).
     """
 
     service: str
@@ -315,6 +326,8 @@ class FakeRosbridge:
         dough_stiffness_n_per_mm: newtons per mm of compression.
         faults: the faults to inject.
         hard_timeout_s: the server stops by itself after this long.
+        on_call: called with each call as it arrives (in the server's thread), before it is
+            answered.
     """
 
     def __init__(
@@ -327,6 +340,7 @@ class FakeRosbridge:
         dough_stiffness_n_per_mm: float = 1.0,
         faults: tuple[Fault, ...] = (),
         hard_timeout_s: float = 60.0,
+        on_call: Callable[[Call], None] | None = None,
     ) -> None:
         self.namespace = namespace
         self.time_factor = time_factor
@@ -334,6 +348,7 @@ class FakeRosbridge:
         self.dough_stiffness_n_per_mm = dough_stiffness_n_per_mm
         self.faults = faults
         self.hard_timeout_s = hard_timeout_s
+        self.on_call = on_call
         self.robot = _Robot(state=robot_state)
         self.calls: list[Call] = []
         self.other_ops: list[dict[str, Any]] = []
@@ -345,6 +360,7 @@ class FakeRosbridge:
         self._started = threading.Event()
         self._loop: asyncio.AbstractEventLoop | None = None
         self._stop: asyncio.Event | None = None
+        self._server: Any = None  # the websockets server, while it runs
         self._thread = threading.Thread(target=self._run, name="fake-rosbridge", daemon=True)
         self._error: BaseException | None = None
 
@@ -376,6 +392,7 @@ class FakeRosbridge:
         async with serve(
             self._serve, "127.0.0.1", 0, ping_interval=None, close_timeout=1, compression=None
         ) as server:
+            self._server = server
             self.port = next(iter(server.sockets)).getsockname()[1]
             self._started.set()
             try:
@@ -434,6 +451,8 @@ class FakeRosbridge:
         args = msg.get("args", {})
         call = Call(name, args, self._now(), connection, msg.get("type"))
         self.calls.append(call)
+        if self.on_call is not None:
+            self.on_call(call)
 
         async def answer(values: Any, result: bool = True) -> None:
             reply = {"op": "service_response", "service": full, "values": values, "result": result}
@@ -459,11 +478,19 @@ class FakeRosbridge:
                 await answer(f"injected fault on {name}", result=False)
             elif fault.kind == "success_false":
                 await answer({"success": False})
-            elif fault.kind == "drop":
+            elif fault.kind in ("drop", "lose", "shutdown"):
                 if name in ("motion/move_line", "motion/move_joint") and rejection is None:
                     motion = self._start_motion(name, args)
                     if isinstance(motion, _Motion):
                         await asyncio.sleep(motion.duration_s / 2)
+                if fault.kind != "drop":  # rosbridge is gone: stop listening, keep the robot
+                    self._server.close(close_connections=False)
+                if fault.kind == "shutdown":
+                    # a close frame, then nothing: the client's close reply is never read, so
+                    # its protocol stays closing (not closed) until the TCP connection goes
+                    ws.transport.write(_CLOSE_GOING_AWAY)
+                    ws.transport.pause_reading()
+                    await asyncio.sleep(SHUTDOWN_LINGER_S)
                 ws.transport.abort()  # a lost network: no close handshake
             return  # silent: never answers
         if rejection is not None:

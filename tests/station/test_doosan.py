@@ -312,6 +312,9 @@ def test_describe_reports_state_mode_tcp_and_tool(healthy):
     assert d["tcp"] == "pinsa_fingertip" and d["tool"] == "pinsa_hand"
     assert "[0.0, 0.0, 190.0] mm" in d["tcp_set"] and "0.9 kg" in d["tool_set"]
     assert f"127.0.0.1:{fake.port}" in d["robot"] and d["fault"] == "none"
+    # what connecting changed on the controller (`pinsa station --check` says it first)
+    assert "re-creates TCP 'pinsa_fingertip' and tool 'pinsa_hand'" in d["on_connect"]
+    assert "MANUAL mode" in d["on_connect"] and "AUTONOMOUS" in d["on_connect"]
 
 
 def test_home_is_one_sync_move_joint_in_degrees(healthy):
@@ -448,11 +451,30 @@ def test_a_connection_dropped_mid_descent_is_stopped_over_a_new_connection():
     press = steps["press"]
     assert "the connection to rosbridge at 127.0.0.1" in press["error"]
     assert "was lost (move_stop sent on a new connection)" in press["error"]
+    assert "may still be moving" not in press["error"]  # it was stopped
     stop = fake.calls_to(STOP[0])
     assert len(stop) == 1 and stop[0].connection == 2 and stop[0].outcome == "ok"
     # the arm was stopped well above the board, not left to finish the unguarded descent
     assert fake.robot.motion is None and fake.robot.posx[2] > 20.0
     _assert_latched(steps, fake)
+
+
+@pytest.mark.parametrize("kind", ["lose", "shutdown"])
+def test_a_lost_rosbridge_mid_descent_says_the_arm_may_still_be_moving(kind):
+    # rosbridge gone for good (its process killed, or stopped with a close frame): no move_stop
+    # can reach the controller, which goes on with the descent
+    steps, fake = scenario(
+        "connect,press,home",
+        faults=(Fault("aux_control/get_tool_force", kind, nth=2),),
+        time_factor=0.3,
+    )
+    error = steps["press"]["error"]
+    assert "move_stop not sent: rosbridge at 127.0.0.1" in error and "does not answer" in error
+    assert "the arm may still be moving: stop it at the teach pendant" in error
+    assert "\n" not in error
+    assert fake.calls_to(STOP[0]) == []
+    assert fake.robot.motion is None or not fake.robot.motion.stopped  # nothing stopped it
+    _assert_latched(steps, fake, after="aux_control/get_tool_force")
 
 
 def test_a_descent_the_controller_ends_above_the_board_is_a_fault():
@@ -481,6 +503,8 @@ def test_ctrl_c_during_a_motion_stops_the_arm_and_latches():
     steps, fake = scenario("connect,sigint_mid_press,home")
     assert steps["sigint_mid_press"]["error_type"] == "KeyboardInterrupt"
     assert steps["sigint_mid_press"]["fault"] == "interrupted (Ctrl-C) during a motion"
+    # the interrupt says what became of the stop, for the loop's record of the episode
+    assert steps["sigint_mid_press"]["error"] == "the arm was stopped mid-press (move_stop sent)"
     (stop,) = fake.calls_to(STOP[0])
     assert stop.outcome == "ok" and fake.robot.posx[2] > 20.0  # stopped on the way down
     _assert_latched(steps, fake)
@@ -496,11 +520,14 @@ def test_stiff_dough_trips_the_force_guard_stops_clears_and_may_go_home():
     press = steps["press"]
     assert press["ok"] is False and press["fault"] is None
     msg = press["message"]
-    assert "passed the 80 N limit" in msg and "the dough is stiffer than expected" in msg
+    # where the hand stopped, not a guess at why: the robot does not know the dough (the loop
+    # does, and says what the hand met: test_loop_faults)
+    assert "passed the 80 N limit with the TCP " in msg and "dough" not in msg
     force_n = float(msg.split("contact force ")[1].split(" N")[0])
-    height_mm = float(msg.split("stopped ")[1].split(" mm above the board")[0])
+    height_mm = float(msg.split("with the TCP ")[1].split(" mm above the board")[0])
     assert 80.0 < force_n < 200.0
     assert 8.0 <= height_mm <= 22.0  # the force passes 80 N 22 mm above the board
+    assert press["stop_height_m"] == pytest.approx(height_mm / 1000, abs=1e-4)
     after_stop = _after(fake.calls, STOP[0])
     _assert_calls(after_stop, [POSX, REACH, *HOME])  # where it stopped, clear, then Home
     assert steps["home"]["ok"] and steps["home"]["at_home"]

@@ -26,8 +26,15 @@ time (a force reading during the descent: within ``force_read_timeout_s``), a dr
 Ctrl-C or ``close()`` during a motion, and a descent the controller ended above the board:
 ``move_stop`` is attempted (on a fresh connection when the old one is gone or does not deliver
 it), the fault is latched (every later motion, Home included, is refused) and a
-``HardwareError`` says what happened. A force-guard trip is not a fault: the press comes back
-``ok=False`` and the loop moves Home and stops.
+``HardwareError`` says what happened; when no ``move_stop`` got through during a motion (rosbridge
+gone), it says the arm may still be moving and must be stopped at the teach pendant. On Ctrl-C the
+``KeyboardInterrupt`` goes on with what became of the stop as its message. A force-guard trip is
+not a fault: the press comes back ``ok=False`` (a ``StoppedPress`` that says how high above the
+board the TCP stopped) and the loop moves Home and stops.
+
+roslibpy, twisted and autobahn log through Python's ``logging``; their records (a send on a
+closing connection is a traceback each) go to this module's logger at DEBUG, never to the
+terminal: the adapter's own one-line error says what happened.
 
 twisted's reactor (roslibpy's event loop) runs in a daemon thread and is never stopped, because
 it cannot be restarted within one process: closing the robot closes its connection only.
@@ -47,6 +54,7 @@ import math
 import threading
 import time
 from collections.abc import Iterator, Sequence
+from dataclasses import dataclass
 from types import ModuleType
 from typing import Any, NoReturn
 
@@ -136,6 +144,11 @@ STOP_QUICK = 1  # DR_QSTOP: quick stop, stop category 2 (the servo stays on)
 MOTION_IDLE = 0  # CheckMotion: DR_STATE_IDLE
 #: The descent counts as having reached the board within this distance of it.
 REACHED_TOL_M = 0.001
+#: Python loggers of roslibpy and the libraries under it: twisted's log reaches ``logging`` as
+#: "twisted" (roslibpy starts a ``PythonLoggingObserver``), autobahn and txaio log through it.
+LIBRARY_LOGGERS = ("roslibpy", "twisted", "autobahn", "txaio")
+#: Said when no move_stop got through while the arm may be moving.
+STILL_MOVING = "the arm may still be moving: stop it at the teach pendant (or the emergency stop)"
 ROSBRIDGE_HINT = (
     "is rosbridge_server running? (ros2 launch rosbridge_server rosbridge_websocket_launch.xml)"
 )
@@ -204,6 +217,72 @@ def robot_state_problem(state: int) -> str | None:
     name = ROBOT_STATES[state] if 0 <= state < len(ROBOT_STATES) else "UNKNOWN"
     advice = _STATE_ADVICE.get(state, "it must be STANDBY; check the teach pendant")
     return f"{name} ({state}): {advice}"
+
+
+@dataclass(frozen=True)
+class StoppedPress(PressResult):
+    """A press the force guard stopped short of the board (``ok`` False).
+
+    Attributes:
+        stop_height_m: the TCP's height above the board where the descent stopped, along the
+            approach (the loop compares it with the dough's measured height).
+    """
+
+    stop_height_m: float = math.nan
+
+
+def stop_got_through(stop: str) -> bool:
+    """Whether ``DoosanRobot._latch``'s account of the stop says a move_stop was accepted."""
+    return "move_stop sent" in stop or stop == "move_stop already sent"
+
+
+class _LibraryLog(logging.Handler):
+    """Takes the records of ``LIBRARY_LOGGERS`` off the terminal, into this module's DEBUG log.
+
+    Without a handler of their own, Python's last-resort handler prints their warnings and errors
+    on stderr: a lost connection gives several twisted "Unhandled Error" tracebacks
+    (``autobahn.exception.Disconnected: Attempt to send on a closed protocol``) around the one
+    line pinsa says about it. A debug log configured with ``logging`` still gets them.
+    """
+
+    def emit(self, record: logging.LogRecord) -> None:
+        try:
+            text = record.getMessage()
+        except Exception:  # a library's malformed record must not break the adapter
+            text = str(record.msg)
+        log.debug("%s: %s", record.name, text, exc_info=record.exc_info)
+
+
+_twisted_log_begun = False
+
+
+def _quiet_libraries() -> None:
+    """Keep roslibpy's, twisted's and autobahn's records off the terminal (idempotent).
+
+    ``_LibraryLog`` goes on their Python loggers. Twisted itself prints its critical events (an
+    error in a reactor callback, with its traceback) straight to stderr until its logging
+    "begins"; roslibpy's ``PythonLoggingObserver`` hands every event to Python's logging
+    already, so twisted's logging begins here with no observer of its own. Called once roslibpy
+    (and so twisted) imported, before a connection starts the reactor.
+    """
+    global _twisted_log_begun
+    for name in LIBRARY_LOGGERS:
+        logger = logging.getLogger(name)
+        if not any(isinstance(h, _LibraryLog) for h in logger.handlers):
+            logger.addHandler(_LibraryLog())
+        logger.propagate = False
+    if _twisted_log_begun:
+        return
+    _twisted_log_begun = True
+    import warnings
+
+    from twisted.logger import globalLogBeginner
+
+    shown = warnings.showwarning
+    nothing: list[Any] = [lambda event: None]  # an ILogObserver is any one-argument callable
+    globalLogBeginner.beginLoggingTo(nothing, discardBuffer=True, redirectStandardIO=False)
+    # beginning twisted's logging also hands Python's warnings to it: they are not its to take
+    warnings.showwarning = shown
 
 
 class _CallError(Exception):
@@ -365,6 +444,7 @@ class DoosanRobot(Robot):
             raise HardwareError(
                 "the doosan robot needs roslibpy: pip install 'pinsa[ros]'"
             ) from None
+        _quiet_libraries()  # before the first connection starts the reactor
         cfg = self.config
         self._roslibpy = roslibpy
         self._bridge = _Bridge(roslibpy, cfg.host, cfg.port, cfg.namespace, cfg.connect_timeout_s)
@@ -432,6 +512,7 @@ class DoosanRobot(Robot):
             "tool_set": f"{cfg.tool_name}: {cfg.tool_mass_kg:g} kg, centre of mass at "
             f"{[_mm(v) for v in cfg.tool_cog_m]} mm",
             "force_guard": f"{cfg.max_contact_force_n:g} N, read every {cfg.force_poll_s:g} s",
+            "on_connect": self.changes_on_connect(),
         }
         if self._bridge is None or not self.connected:
             info["state"] = "not connected"
@@ -472,6 +553,16 @@ class DoosanRobot(Robot):
         )
         return info
 
+    def changes_on_connect(self) -> str:
+        """What ``connect`` changes on the controller (``pinsa station --check`` says it first)."""
+        cfg = self.config
+        return (
+            f"switches the robot to {ROBOT_MODES[MODE_MANUAL]} mode, re-creates TCP "
+            f"{cfg.tcp_name!r} and tool {cfg.tool_name!r} on the controller (deleting any kept "
+            f"under those names) and makes them current, then switches to "
+            f"{ROBOT_MODES[MODE_AUTONOMOUS]}; it moves nothing"
+        )
+
     # -- motions --------------------------------------------------------------------------------
 
     def _home(self) -> MotionResult:
@@ -490,7 +581,7 @@ class DoosanRobot(Robot):
             "blend_type": BLEND_DUPLICATE,
             "sync_type": SYNC,
         }
-        with self._motion():
+        with self._motion("on its way Home"):
             self._call("motion/move_joint", args, cfg.motion_timeout_s)
         self._at_home = True
         return MotionResult(ok=True, duration_s=self.clock.now_s() - t0)
@@ -507,13 +598,14 @@ class DoosanRobot(Robot):
         t0 = self.clock.now_s()
         approach = posx_from_world(approach_world, yaw_world_rad, cfg.hand_yaw_offset_deg)
         bottom = posx_from_world(bottom_world, yaw_world_rad, cfg.hand_yaw_offset_deg)
-        with self._motion():
+        with self._motion("mid-press"):
             self._line(approach, cfg.approach_speed_m_s, cfg.approach_accel_m_s2, SYNC)
             tripped = self._descend(bottom, np.asarray(approach_world), np.asarray(bottom_world))
             self._line(approach, cfg.approach_speed_m_s, cfg.approach_accel_m_s2, SYNC)
         duration_s = self.clock.now_s() - t0
         if tripped is not None:
-            return PressResult(point, ok=False, duration_s=duration_s, message=tripped)
+            message, height_m = tripped
+            return StoppedPress(point, False, duration_s, message, stop_height_m=height_m)
         return PressResult(point, ok=True, duration_s=duration_s)
 
     def _line(self, posx: list[float], speed_m_s: float, accel_m_s2: float, sync: int) -> None:
@@ -536,11 +628,13 @@ class DoosanRobot(Robot):
 
     def _descend(
         self, bottom_posx: list[float], approach_world: np.ndarray, bottom_world: np.ndarray
-    ) -> str | None:
+    ) -> tuple[str, float] | None:
         """Go down to the board under the force guard.
 
         Returns:
-            None when the TCP reached the board; why the press stopped when the guard tripped.
+            None when the TCP reached the board; when the guard tripped, why the press stopped
+            and the TCP's height above the board there (metres). What the hand met is the loop's
+            to say: it knows how high the dough was measured.
         """
         cfg = self.config
         up = approach_world - bottom_world
@@ -558,11 +652,12 @@ class DoosanRobot(Robot):
             force = self._tool_force_n(read_s)
             if force > limit:
                 self._call("motion/move_stop", {"stop_mode": STOP_QUICK})
-                height_mm = 1000.0 * self._height_m(bottom_world, up)
+                height_m = self._height_m(bottom_world, up)
                 return (
-                    f"contact force {force:.1f} N passed the {limit:.0f} N limit; the hand "
-                    f"stopped {height_mm:.1f} mm above the board: the dough is stiffer than "
-                    "expected (the descent was stopped and the hand cleared)"
+                    f"contact force {force:.1f} N passed the {limit:.0f} N limit with the TCP "
+                    f"{1000.0 * height_m:.1f} mm above the board (the descent was stopped and "
+                    "the hand cleared)",
+                    height_m,
                 )
             if not busy:
                 height = self._height_m(bottom_world, up)
@@ -618,16 +713,26 @@ class DoosanRobot(Robot):
             self._fail(str(exc))
 
     @contextlib.contextmanager
-    def _motion(self) -> Iterator[None]:
-        """While the arm may move: anything unexpected that escapes stops it and latches."""
+    def _motion(self, where: str) -> Iterator[None]:
+        """While the arm may move: anything unexpected that escapes stops it and latches.
+
+        Args:
+            where: where a stop leaves the arm ("mid-press"), for the Ctrl-C message.
+        """
         self._moving = True
         self._at_home = False
         try:
             yield
         except (HardwareError, SafetyError):
             raise  # a fault was already handled, or nothing was sent
-        except KeyboardInterrupt:
-            self._latch("interrupted (Ctrl-C) during a motion")
+        except KeyboardInterrupt as exc:
+            stop = self._latch("interrupted (Ctrl-C) during a motion")
+            # the interrupt goes on, saying what became of the stop: the loop's record of the
+            # episode tells the operator whether the arm stands still
+            if stop_got_through(stop):
+                exc.args = (f"the arm was stopped {where} ({stop})",)
+            else:
+                exc.args = (f"{stop}: {STILL_MOVING}",)
             raise
         except BaseException as exc:
             self._latch(f"{type(exc).__name__} during a motion: {exc}")
@@ -643,7 +748,13 @@ class DoosanRobot(Robot):
 
     def _fail(self, what: str) -> NoReturn:
         """Stop the arm (best effort), latch the fault and raise it."""
+        moving = self._moving
         stop = self._latch(what)
+        if moving and not stop_got_through(stop):
+            raise HardwareError(
+                f"Doosan robot: {what} ({stop}); {STILL_MOVING}, then check the arm and restart "
+                "pinsa"
+            )
         raise HardwareError(f"Doosan robot: {what} ({stop}); check the arm, then restart pinsa")
 
     def _latch(self, what: str) -> str:
@@ -706,6 +817,7 @@ __all__ = [
     "ROBOT_STATES",
     "SERVICES",
     "DoosanRobot",
+    "StoppedPress",
     "open_doosan",
     "posx_from_world",
     "robot_state_problem",

@@ -2,7 +2,8 @@
 
 Each opens what the station file names (the simulated station by default, an Azure Kinect or a
 recording, a Doosan arm), does one thing and closes it again. None of them moves the robot:
-``check`` connects it (state, mode, TCP and tool are set) and reads it, nothing else.
+``check`` connects it (state, mode, TCP and tool are set: it says so first) and reads it,
+nothing else.
 
 Example:
     >>> import tempfile, pathlib
@@ -16,6 +17,9 @@ Example:
 from __future__ import annotations
 
 import json
+import sys
+import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -33,12 +37,17 @@ from pinsa.types import Calibration, Frame
 
 
 def _capture(camera: Camera, attempts: int) -> Frame:
+    """One frame in ``attempts`` tries, spaced as the loop spaces them on hardware."""
+    from pinsa.loop import capture_retry_delay_s
+
     last: HardwareError | None = None
-    for _ in range(attempts):
+    for attempt in range(1, attempts + 1):
         try:
             return camera.capture()
         except HardwareError as exc:
             last = exc
+            if attempt < attempts:
+                time.sleep(capture_retry_delay_s(attempt))
     raise HardwareError(f"no frame from the camera in {attempts} attempts: {last}")
 
 
@@ -55,12 +64,24 @@ def _describe_frame(frame: Frame) -> dict[str, str]:
     }
 
 
+def _on_stderr(line: str) -> None:
+    print(line, file=sys.stderr, flush=True)
+
+
 @dataclass(frozen=True)
 class CheckJob:
-    """``pinsa station --check``: open every device of the station and say what was found."""
+    """``pinsa station --check``: open every device of the station and say what was found.
+
+    Attributes:
+        config: the station file.
+        seed: the simulated station's dough and noise.
+        say: told, before the robot connects, what connecting changes on its controller (a
+            Doosan's modes, TCP and tool); stderr by default, None: nothing said.
+    """
 
     config: StationConfig
     seed: int = 0
+    say: Callable[[str], None] | None = _on_stderr
 
 
 @dataclass(frozen=True)
@@ -81,6 +102,9 @@ class CheckResult:
 def check_station(job: CheckJob) -> CheckResult:
     """Connect the camera (one frame) and the robot (its state), move nothing.
 
+    Connecting a robot may change its controller's settings (a Doosan's modes, TCP and tool,
+    its ``describe()["on_connect"]``): ``job.say`` is told so before it connects.
+
     Raises:
         HardwareError: a device did not open or answer (the message says which and why).
         ConfigError: the station file names no such station.
@@ -94,6 +118,12 @@ def check_station(job: CheckJob) -> CheckResult:
     if robot is None:
         found["robot (sim)"] = {"robot": "the simulated arm (shares the simulated camera's scene)"}
     else:
+        # say it before it happens: the operator may not expect a check to change the controller
+        changes = robot.describe().get("on_connect")
+        if changes and job.say is not None:
+            job.say(
+                f"pinsa station --check: connecting the robot ({config.robot.backend}) {changes}"
+            )
         with robot:
             found[f"robot ({config.robot.backend})"] = robot.describe()
     return CheckResult(found)

@@ -9,6 +9,7 @@ against the safety envelope and drawn, nothing moved.
 from __future__ import annotations
 
 import math
+import signal
 import sys
 from collections.abc import Callable
 from dataclasses import dataclass, replace
@@ -20,8 +21,8 @@ import numpy as np
 from pinsa.atomic import check_output_path, json_bytes, write_files_atomic
 from pinsa.config import StationConfig, load_station, station_inputs, with_options
 from pinsa.dough import DoughParams
-from pinsa.errors import ConfigError, InputError
-from pinsa.loop import Confirm, Episode, ScanRecord, run_episode
+from pinsa.errors import ConfigError, InputError, PinsaError
+from pinsa.loop import Confirm, Episode, EpisodeInterrupted, ScanRecord, run_episode
 from pinsa.outputs import EPISODE, PNG, RERUN
 from pinsa.shape import Shape, shape_of
 from pinsa.station.factory import open_station
@@ -318,8 +319,13 @@ def run_on_station(
         )
     if recorder is not None:
         recorder.finish(episode)
-    name = f"camera {config.camera.backend}, robot {config.robot.backend}"
-    return StationEpisode(episode=episode, seed=seed, timing="wall clock", station=name)
+    return StationEpisode(
+        episode=episode, seed=seed, timing="wall clock", station=_station_name(config)
+    )
+
+
+def _station_name(config: StationConfig) -> str:
+    return f"camera {config.camera.backend}, robot {config.robot.backend}"
 
 
 def ask_on_terminal(state: DoughState, plan: list[PressPoint]) -> bool:
@@ -377,15 +383,21 @@ def run_flattening(job: RunJob) -> RunResult:
                 recorder=recorder,
             )
         else:
-            sim = run_on_station(
-                config,
-                job.strategy,
-                job.seed,
-                job.model_path,
-                on_scan=on_scan,
-                confirm=ask_on_terminal if job.confirm else None,
-                recorder=recorder,
-            )
+            try:
+                sim = run_on_station(
+                    config,
+                    job.strategy,
+                    job.seed,
+                    job.model_path,
+                    on_scan=on_scan,
+                    confirm=ask_on_terminal if job.confirm else None,
+                    recorder=recorder,
+                )
+            except EpisodeInterrupted as stop:
+                # Ctrl-C on hardware: the presses made and where the arm was left must not be
+                # lost with the interrupt, which goes on afterwards (exit 130)
+                _keep_interrupted(job, config, out_dir, stop.episode)
+                raise
         if recorder is not None:
             recorder.linger()
     finally:
@@ -399,6 +411,43 @@ def run_flattening(job: RunJob) -> RunResult:
         picture = episode_png(sim.episode, config)
         write_files_atomic({out_dir / "episode.json": log, out_dir / "episode.png": picture})
     return result
+
+
+def _keep_interrupted(
+    job: RunJob, config: StationConfig, out_dir: Path | None, episode: Episode
+) -> None:
+    """Write an interrupted hardware episode's episode.json and .png, and say where the arm is.
+
+    The summary goes to stderr (its outcome line says where the arm was left and what to do);
+    a record that cannot be written is one more line there, never in place of the interrupt.
+    """
+    # one Ctrl-C was enough: another while the record is written would lose it (as the CLI,
+    # which ignores it on its way out)
+    try:
+        previous = signal.signal(signal.SIGINT, signal.SIG_IGN)
+    except ValueError:  # not the main thread: the signal is not ours to set
+        previous = None
+    try:
+        if job.progress:
+            print(file=sys.stderr)
+        sim = StationEpisode(
+            episode=episode, seed=job.seed, timing="wall clock", station=_station_name(config)
+        )
+        written = out_dir
+        if out_dir is not None:
+            try:
+                log = json_bytes(episode_to_dict(sim))
+                picture = episode_png(episode, config)
+                write_files_atomic(
+                    {out_dir / "episode.json": log, out_dir / "episode.png": picture}
+                )
+            except PinsaError as exc:
+                print(f"pinsa run: the episode's record was not written: {exc}", file=sys.stderr)
+                written = None
+        print(RunResult(job=job, sim=sim, out_dir=written).summary(), file=sys.stderr, flush=True)
+    finally:
+        if previous is not None:
+            signal.signal(signal.SIGINT, previous)
 
 
 def _rerun_recorder(

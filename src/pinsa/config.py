@@ -946,7 +946,8 @@ def check_station_file(cfg: StationConfig, where: str) -> None:
     sweeps), the ROI on the board and above the tallest dough, the board workspace within the
     arm's reach (``pinsa.station.arm.REACH_M``, ``MIN_REACH_M``: the safety envelope's), and the
     arm at Home out of the camera's view of the ROI and the markers (the A0509 model of
-    ``pinsa.station.arm`` seen through the nominal ``[camera]``). ``load_station`` calls it, so
+    ``pinsa.station.arm`` seen through the nominal ``[camera]``), and a Doosan's TCP offset at
+    least the hand's height in front of its flange. ``load_station`` calls it, so
     ``pinsa station``, ``run``, ``bench`` and ``collect`` fail before any work.
 
     Args:
@@ -960,6 +961,7 @@ def check_station_file(cfg: StationConfig, where: str) -> None:
     _check_roi_on_board(cfg, where)
     _check_target_on_board(cfg, where)
     _check_reach(cfg, where)
+    _check_tcp_offset(cfg, where)
     _check_arm_out_of_view(cfg, where)
 
 
@@ -1064,6 +1066,34 @@ def _check_reach(cfg: StationConfig, where: str) -> None:
                 "envelope); move [board] origin_world_m away from the robot or shrink "
                 "workspace_m"
             )
+
+
+def _check_tcp_offset(cfg: StationConfig, where: str) -> None:
+    """A Doosan's TCP (the middle fingertip) lies in front of the flange by at least the hand.
+
+    The hand hangs from the flange with its middle fingertip, the TCP, lowest: along the tool
+    axis (the flange's z, out of the flange face) the fingertip lies at least the hand's height
+    (``[hand]``: its top above that fingertip) from the flange. An offset behind the flange or
+    shorter than that makes the controller put the real fingertip lower than pinsa asks: into
+    the board. Only a station that drives the Doosan is checked (``[robot] backend``).
+    """
+    if cfg.robot.backend != "doosan":
+        return
+    z = float(cfg.robot.doosan.tcp_offset_m[2])
+    key = f"{where}: [robot.doosan] tcp_offset_m"
+    if z <= 0.0:
+        raise ConfigError(
+            f"{key} has z = {z:g} m: the fingertip behind the flange (z runs along the tool "
+            "axis, out of the flange face); measure the middle fingertip from the flange, z > 0"
+        )
+    hand = hand_profile(cfg.hand)
+    height = max(max(c.a_m[2], c.b_m[2]) + c.radius_m for c in hand.capsules)
+    if z < height:
+        raise ConfigError(
+            f"{key} has z = {z:g} m, shorter than the hand: [hand] stands {height:.3f} m above "
+            "its middle fingertip, so the fingertip lies at least that far from the flange; "
+            "measure it (a TCP too short drives the fingers into the board)"
+        )
 
 
 def _check_arm_out_of_view(cfg: StationConfig, where: str) -> None:

@@ -81,7 +81,8 @@ def test_ctrl_c_mid_press_writes_the_record_and_says_to_jog_the_arm_clear(tmp_pa
             sent.set()
             child["pinsa"].send_signal(signal.SIGINT)
 
-    with FakeRosbridge(time_factor=0.3, on_call=on_call) as fake:
+    # slow enough that the interrupt lands in the descent even on a loaded machine (1.2 s)
+    with FakeRosbridge(time_factor=0.6, on_call=on_call) as fake:
         argv, env = _pinsa(
             tmp_path, recording, fake.port, *_run_argv(tmp_path), "--max-presses", "3"
         )

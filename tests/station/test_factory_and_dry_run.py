@@ -21,11 +21,27 @@ CTX = StrategyContext(workspace_m=(-0.19, 0.19, -0.19, 0.19))
 DRY = StationConfig(robot=RobotConfig(backend="none"))
 
 
-def test_every_hardware_camera_pairs_with_every_hardware_robot_and_the_sim_with_its_own():
+def test_the_live_camera_pairs_with_every_robot_a_replay_only_with_none_the_sim_with_its_own():
     pairs = set(known_stations())
     assert {("sim", "sim"), ("sim", "none")} <= pairs
-    assert {(c, r) for c in ("kinect", "replay") for r in ("doosan", "none")} <= pairs
+    assert {("kinect", "doosan"), ("kinect", "none"), ("replay", "none")} <= pairs
     assert ("sim", "doosan") not in pairs and ("kinect", "sim") not in pairs
+    assert ("replay", "doosan") not in pairs
+
+
+def test_a_replayed_camera_never_drives_a_moving_arm(monkeypatch):
+    # refused before anything opens: neither the recording nor rosbridge is touched
+    monkeypatch.setattr("pinsa.station.factory._load", pytest.fail)
+    cfg = StationConfig(
+        camera=CameraConfig(backend="replay", replay_path="r.npz"),
+        robot=RobotConfig(backend="doosan"),
+    )
+    for opening in (lambda: open_station(cfg, np.random.default_rng(0)), lambda: open_robot(cfg)):
+        with pytest.raises(ConfigError) as err:
+            opening()
+        message = str(err.value)
+        assert "never drives an arm that moves" in message and "\n" not in message
+        assert 'dry run ([robot] backend = "none")' in message
 
 
 @pytest.mark.parametrize(("camera", "robot"), [("sim", "doosan"), ("replay", "sim")])

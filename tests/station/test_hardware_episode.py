@@ -1,7 +1,9 @@
-"""``pinsa run`` on a hardware station: a recorded camera and the Doosan behind a fake rosbridge.
+"""``pinsa run`` on a hardware station: the Kinect showing a recording, the Doosan behind rosbridge.
 
 The episode runs in its own process (roslibpy's reactor cannot restart), exactly as a user runs
-it: the CLI, a station file naming ``replay`` and ``doosan``, and the fake robot on 127.0.0.1.
+it: the CLI, a station file naming ``kinect`` and ``doosan``, the fake pyk4a playing a recording
+of the simulated station (a replayed camera never drives a moving arm, so the live camera's
+backend does here) and the fake robot on 127.0.0.1.
 """
 
 from __future__ import annotations
@@ -15,6 +17,7 @@ import numpy as np
 import pytest
 from fake_rosbridge import FakeRosbridge, Fault
 
+from fakes import recorded_kinect
 from pinsa.config import StationConfig
 from pinsa.station.factory import open_camera
 from pinsa.station.recording import record_frames
@@ -33,9 +36,9 @@ def recording(tmp_path_factory) -> Path:
 
 def _run(tmp_path: Path, recording: Path, port: int, *extra: str) -> tuple[int, dict, str]:
     station = tmp_path / "station.toml"
+    camera, env = recorded_kinect(recording)
     station.write_text(
-        f'[camera]\nbackend = "replay"\nreplay_path = "{recording}"\n'
-        f'[robot]\nbackend = "doosan"\n[robot.doosan]\nport = {port}\n'
+        f'{camera}[robot]\nbackend = "doosan"\n[robot.doosan]\nport = {port}\n'
         "connect_timeout_s = 5.0\nforce_poll_s = 0.005\n"
     )
     out = tmp_path / "run"
@@ -45,12 +48,13 @@ def _run(tmp_path: Path, recording: Path, port: int, *extra: str) -> tuple[int, 
         capture_output=True,
         text=True,
         timeout=120,
+        env=env,
     )
     doc = json.loads((out / "episode.json").read_text()) if (out / "episode.json").exists() else {}
     return done.returncode, doc, done.stdout + done.stderr
 
 
-def test_a_short_episode_on_a_replayed_camera_presses_the_fake_doosan_and_ends_home(
+def test_a_short_episode_on_the_live_camera_presses_the_fake_doosan_and_ends_home(
     tmp_path, recording
 ):
     with FakeRosbridge(time_factor=0.02) as fake:
@@ -58,7 +62,7 @@ def test_a_short_episode_on_a_replayed_camera_presses_the_fake_doosan_and_ends_h
     assert rc == 0, out
     # the recording does not change, so the press budget ends it
     assert doc["outcome"] == "max_presses" and doc["presses"] == 2, doc["reason"]
-    assert doc["station"] == "camera replay, robot doosan" and "truth" not in doc
+    assert doc["station"] == "camera kinect, robot doosan" and "truth" not in doc
     assert "wall clock" in out
     services = [c.service for c in fake.calls]
     descents = [c for c in fake.calls_to("motion/move_line") if c.args["sync_type"] == 1]

@@ -6,8 +6,10 @@ simulator's MuJoCo, or a hardware SDK, loads only for the station that uses it).
 
 - ``[camera] backend = "sim"``: the simulated station; its camera and arm share one MuJoCo scene,
   so it pairs with the simulated arm, or with ``none`` (a dry run on the simulated camera).
-- ``kinect`` or ``replay`` cameras pair with the ``doosan`` arm or ``none``: a station on the wall
-  clock, with no ground truth.
+- the ``kinect`` camera pairs with the ``doosan`` arm or ``none``: a station on the wall clock, with
+  no ground truth. The ``replay`` camera pairs with ``none`` only: a recording is not the dough
+  on the board, and nothing but the live camera ever drives an arm that moves (replay is for dry
+  runs); ``replay`` with ``doosan`` is refused before anything opens.
 
 Example:
     >>> import numpy as np
@@ -48,11 +50,18 @@ _ROBOTS: dict[str, str] = {
     "doosan": "pinsa.station.doosan:open_doosan",
     "none": "pinsa.station.dryrun:open_dry_run",
 }
+#: The hardware cameras that see the board as it is now: the only ones a moving arm may follow.
+_LIVE_CAMERAS = frozenset({"kinect"})
+#: The robots that move (``none`` only draws its plan).
+_MOVING_ROBOTS = frozenset({"doosan"})
 
 
 def known_stations() -> list[tuple[str, str]]:
     """The (camera, robot) backend pairs ``open_station`` can build."""
-    return [*_SIM_STATIONS, *((c, r) for c in _CAMERAS for r in _ROBOTS)]
+    hardware = [
+        (c, r) for c in _CAMERAS for r in _ROBOTS if c in _LIVE_CAMERAS or r not in _MOVING_ROBOTS
+    ]
+    return [*_SIM_STATIONS, *hardware]
 
 
 def _load(target: str) -> Any:
@@ -62,6 +71,12 @@ def _load(target: str) -> Any:
 
 def _check_pair(config: StationConfig) -> tuple[str, str]:
     pair = (config.camera.backend, config.robot.backend)
+    if pair[0] in _CAMERAS and pair[0] not in _LIVE_CAMERAS and pair[1] in _MOVING_ROBOTS:
+        raise ConfigError(
+            f"[camera] backend {pair[0]!r} with [robot] backend {pair[1]!r}: a {pair[0]} camera "
+            "shows a recording, not the dough the arm would press, so it never drives an arm "
+            'that moves; use it for a dry run ([robot] backend = "none") or use the live camera'
+        )
     if pair not in known_stations():
         known = ", ".join(f"camera {c!r} with robot {r!r}" for c, r in known_stations())
         why = (
@@ -130,6 +145,8 @@ def open_robot(config: StationConfig) -> Robot | None:
     backend = config.robot.backend
     if backend == "sim":
         return None
+    if backend in _MOVING_ROBOTS:
+        _check_pair(config)  # not even a check connects an arm a replayed camera would drive
     if backend not in _ROBOTS:
         raise ConfigError(f"[robot] backend {backend!r}: unknown; known: sim, {', '.join(_ROBOTS)}")
     robot: Robot = _load(_ROBOTS[backend])(config, safety_envelope(config), WallClock())

@@ -159,13 +159,13 @@ def test_a_fitted_model_drives_the_twin_planner(stiff_data, tmp_path):
     args = ["fit", str(stiff_data), "--out", str(out), "--max-evaluations", "4", "--quiet"]
     assert main(args) == 0
     from pinsa.config import load_station, with_options
-    from pinsa.run import _context
+    from pinsa.run import strategy_context
     from pinsa.strategies.base import make_strategy
 
     cfg = with_options(load_station(None), None, out)
-    strategy = make_strategy("twin-search", _context(cfg, None))
+    strategy = make_strategy("twin-search", strategy_context(cfg))
     assert strategy.model.dough == load_physical_model(out).dough  # type: ignore[attr-defined]
     bad = with_options(load_station(None), None, tmp_path / "none.toml")
     with pytest.raises(ConfigError, match="not found"):
-        _context(bad, None)
+        strategy_context(bad)
     assert np.isfinite(strategy.model.dough.spring_back)  # type: ignore[attr-defined]

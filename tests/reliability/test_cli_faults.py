@@ -47,4 +47,5 @@ def test_bench_resume_refuses_a_journal_of_another_job(tmp_path, capsys):
         ]
     )
     err = capsys.readouterr().err
-    assert rc == 2 and "not a pinsa bench journal" in err and err.count("\n") == 1
+    # told by its content before any work (pinsa.outputs): not a journal, so not continued
+    assert rc == 2 and "not a benchmark journal" in err and err.count("\n") == 1

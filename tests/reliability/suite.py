@@ -1068,6 +1068,12 @@ def main(argv: list[str] | None = None) -> int:
         hw["disk full"] = disk_full.disk_full_cases(folder / "disk_full")
         hw["ctrl-c"] = interrupts.interrupt_cases(folder / "interrupts")
         timings["disk full and Ctrl-C"] = time.perf_counter() - t
+
+        import first_hour  # section 7
+
+        t = time.perf_counter()
+        hw["first hour"] = first_hour.run_cases(folder)
+        timings["first hour"] = time.perf_counter() - t
         print(
             "hardware: " + ", ".join(f"{k} {v[1]}/{v[2]} held" for k, v in hw.items()),
             file=sys.stderr,
@@ -1082,6 +1088,8 @@ def main(argv: list[str] | None = None) -> int:
         + _hardware_report(hw)
         + "\n"
         + _full_and_interrupt_report(hw)
+        + "\n"
+        + _first_hour_report(hw)
         + "\n## Not covered"
         + not_covered
     )
@@ -1099,6 +1107,26 @@ def main(argv: list[str] | None = None) -> int:
         or any(held != n for _, held, n in hw.values())
     )
     return 1 if bad else 0
+
+
+def _first_hour_report(hw: dict[str, tuple[list[str], int, int]]) -> str:
+    """Section 7: what a station owner and a researcher hit in their first hour (issue 22)."""
+    rows, held, n = hw["first hour"]
+    lines = [
+        "## 7. The first hour on a station",
+        "",
+        "The cases a new station owner and a researcher met in their first hour "
+        "(`tests/reliability/first_hour.py`): each has tests that failed on the code before its "
+        "fix, run here in a pytest process of their own. *Held*: every one of its tests passed.",
+        "",
+        "| case | what happens now | tests | passed | held |",
+        "|---|---|---|---|---|",
+        *rows,
+        "",
+        f"**{held} of {n} first-hour cases held.**",
+        "",
+    ]
+    return "\n".join(lines)
 
 
 def _full_and_interrupt_report(hw: dict[str, tuple[list[str], int, int]]) -> str:

@@ -82,7 +82,9 @@ def test_a_short_episode_on_the_live_camera_presses_the_fake_doosan_and_ends_hom
     ("server", "reason"),
     [
         ({"faults": (Fault("motion/move_line", "result_false", nth=2),)}, "motion/move_line"),
-        ({"dough_stiffness_n_per_mm": 8.0}, "stiffer than expected"),
+        # in real time: where the hand stops depends on the 5 ms force poll keeping up with the
+        # descent, which a loaded machine's scheduling would not promise 20x faster
+        ({"dough_stiffness_n_per_mm": 8.0, "time_factor": 1.0}, "stiffer than expected"),
         ({"robot_state": 5}, "SAFE_STOP"),
     ],
     ids=["refused-descent", "stiff-dough", "safe-stop"],
@@ -90,7 +92,7 @@ def test_a_short_episode_on_the_live_camera_presses_the_fake_doosan_and_ends_hom
 def test_a_hardware_fault_ends_the_run_aborted_with_the_reason_and_nothing_after(
     tmp_path, recording, server, reason
 ):
-    with FakeRosbridge(time_factor=0.02, **server) as fake:
+    with FakeRosbridge(**{"time_factor": 0.02, **server}) as fake:
         rc, doc, out = _run(tmp_path, recording, fake.port, "--max-presses", "3")
     services = [c.service for c in fake.calls]
     if server.get("robot_state") == 5:  # refused before anything: no episode

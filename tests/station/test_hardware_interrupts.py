@@ -147,7 +147,9 @@ def test_a_lost_rosbridge_is_one_line_without_library_tracebacks(tmp_path, recor
 
 
 def test_a_force_trip_says_where_the_hand_stopped_against_the_measured_dough(tmp_path, recording):
-    with FakeRosbridge(time_factor=0.05, dough_stiffness_n_per_mm=8.0) as fake:
+    # in real time: where the hand stops depends on the 5 ms force poll keeping up with the
+    # descent, which a loaded machine's scheduling would not promise 20x faster
+    with FakeRosbridge(time_factor=1.0, dough_stiffness_n_per_mm=8.0) as fake:
         argv, env = _pinsa(
             tmp_path, recording, fake.port, *_run_argv(tmp_path), "--max-presses", "3"
         )

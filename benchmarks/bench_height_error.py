@@ -20,9 +20,8 @@ import numpy as np
 
 from pinsa.config import load_station
 from pinsa.loop import ScanRecord, run_episode
-from pinsa.run import strategy_context
 from pinsa.station.factory import open_station
-from pinsa.strategies import make_strategy
+from pinsa.strategies import StrategyContext, make_strategy
 
 SEEDS = range(20, 30)
 #: "near the threshold": the true top within this of H_th, where the flat decision is made.
@@ -42,7 +41,7 @@ def scan_errors() -> tuple[np.ndarray, np.ndarray]:
     errors, truths = [], []
     for seed in SEEDS:
         rng = np.random.default_rng(seed)
-        strategy = make_strategy("greedy", strategy_context(config))
+        strategy = make_strategy("greedy", StrategyContext.of(config))
         station = open_station(config, rng)
         assert station.truth is not None
 

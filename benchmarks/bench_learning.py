@@ -162,9 +162,7 @@ def label_noise() -> dict[str, float]:
             others = [geometric_median(np.delete(Q, i, 0)) for i in range(len(Q))]
             floor.append(float(np.mean([np.linalg.norm(Q[i] - m) for i, m in enumerate(others)])))
 
-        context = StrategyContext(
-            workspace_m=cfg.board.workspace_m, height_threshold_m=cfg.task.height_threshold_m
-        )
+        context = StrategyContext.of(cfg)
         with station:
             run_episode(station, Greedy(context), cfg, rng, on_scan=on_scan)
     return {

@@ -207,3 +207,15 @@ def test_a_station_file_loads_and_prints_without_the_simulator_or_opencv(tmp_pat
     )
     assert done.returncode == 0, done.stderr
     assert done.stdout.split(" ", 1)[1].strip() == "[]"
+
+
+def test_the_strategy_context_is_built_in_one_place():
+    """``StrategyContext.of`` builds it (the aim, the models, the search); nothing else does."""
+    BENCHMARKS = SRC.parents[1] / "benchmarks"
+    builders = []
+    for path in [*MODULES.values(), *sorted(BENCHMARKS.glob("*.py"))]:
+        for node in ast.walk(ast.parse(path.read_text(encoding="utf-8"))):
+            call = node.func if isinstance(node, ast.Call) else None
+            if isinstance(call, ast.Name) and call.id == "StrategyContext":
+                builders.append(f"{path.name}:{node.lineno}")
+    assert builders == []

@@ -497,7 +497,7 @@ class DoughFlattenEnv(_DoughEnv):
         station = open_station(cfg, rng, timing=self.timing)
         station.__enter__()
         self._station = station
-        context = StrategyContext(cfg.board.workspace_m, cfg.task.height_threshold_m)
+        context = StrategyContext.of(cfg)
         run = _Run(station, _ActionStrategy(context), cfg, rng, None, CameraPerception(cfg))
         self._run = run
         self._guarded(self._begin)

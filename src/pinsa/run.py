@@ -27,7 +27,6 @@ from pinsa.outputs import EPISODE, PNG, RERUN
 from pinsa.shape import Shape, shape_of
 from pinsa.station.factory import open_station
 from pinsa.strategies import StrategyContext, make_strategy, simulation_only
-from pinsa.task import Task
 from pinsa.types import DoughState, PressPoint
 
 if TYPE_CHECKING:
@@ -257,10 +256,7 @@ def _press_line(k: int, p: PressPoint) -> str:
 def strategy_context(
     config: StationConfig, model_path: str | Path | None = None
 ) -> StrategyContext:
-    """What a strategy is given on this station: its workspace, aim, models and search.
-
-    The aim is H_th less the flat rule's margin (``Task.aim_m``), so every planner aims where
-    the episode's end rule will accept it.
+    """What a strategy is given on this station, its ``[model] dough_model`` loaded.
 
     Raises:
         InputError: a ``[model] dough_model`` that cannot be read or is on another grid.
@@ -272,17 +268,7 @@ def strategy_context(
 
         dough_model = load_dough_model(config.model.dough_model)
         check_same_grid(dough_model, config.dough, f"dough model {config.model.dough_model}")
-    return StrategyContext(
-        workspace_m=config.board.workspace_m,
-        # the height a plan aims for: H_th less the flat rule's margin (``Task.aim_m``)
-        height_threshold_m=Task(config.task).aim_m(),
-        model_path=Path(model_path) if model_path is not None else None,
-        dough=config.dough,
-        hand=config.hand,
-        dough_model=dough_model,
-        planner=config.planner,
-        target_ellipse_m=tuple(config.task.target_ellipse_m),
-    )
+    return StrategyContext.of(config, model_path, dough_model)
 
 
 def run_on_station(

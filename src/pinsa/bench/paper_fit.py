@@ -234,12 +234,7 @@ class ModelEpisode:
 
 def make_world_strategy(name: str, world: World, config: StationConfig) -> Strategy:
     """The registered strategy ``name`` for ``world`` (Human-like gets the world's areas)."""
-    context = StrategyContext(
-        workspace_m=config.board.workspace_m,
-        height_threshold_m=config.task.height_threshold_m,
-        dough=world.dough,
-        hand=world.hand,
-    )
+    context = StrategyContext.of(config, dough=world.dough, hand=world.hand)
     strategy = make_strategy(name, context)
     if name == "human-like":
         world.human_like.apply(strategy)

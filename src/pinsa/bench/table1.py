@@ -980,7 +980,7 @@ def pressing_areas(strategy: str, state: DoughState, config: StationConfig) -> l
         from pinsa.strategies import StrategyContext
         from pinsa.strategies.human_like import HumanLike
 
-        hl = HumanLike(StrategyContext(workspace_m=config.board.workspace_m))
+        hl = HumanLike(StrategyContext.of(config))
         axis = np.asarray(state.axis_xy, dtype=float)
         along = axis * hl.jitter_m / 2
         across = np.array([-axis[1], axis[0]]) * hl.lateral_half_range_m(state)

@@ -361,11 +361,7 @@ def model_cloud(h_m: np.ndarray, x_m: np.ndarray, y_m: np.ndarray, min_z_m: floa
 
 
 def _strategy(config: StationConfig, job: CollectJob) -> MixStrategy:
-    context = StrategyContext(
-        workspace_m=config.board.workspace_m,
-        height_threshold_m=config.task.height_threshold_m,
-    )
-    return MixStrategy(context, job.highest_fraction)
+    return MixStrategy(StrategyContext.of(config), job.highest_fraction)
 
 
 def press_dough_on_station(

@@ -15,7 +15,7 @@ from pinsa.types import DoughState, PressPoint
 
 if TYPE_CHECKING:
     # only annotations here: `pinsa --help` lists the strategies without loading the dough model
-    from pinsa.config import PlannerConfig
+    from pinsa.config import PlannerConfig, StationConfig
     from pinsa.dough import Dough, DoughParams, HandParams
     from pinsa.dough.model import DoughModel
 
@@ -46,6 +46,43 @@ class StrategyContext:
     dough_model: DoughModel | None = None
     planner: PlannerConfig | None = None
     target_ellipse_m: tuple[float, ...] = ()
+
+    @classmethod
+    def of(
+        cls,
+        config: StationConfig,
+        model_path: str | Path | None = None,
+        dough_model: DoughModel | None = None,
+        *,
+        dough: DoughParams | None = None,
+        hand: HandParams | None = None,
+    ) -> StrategyContext:
+        """What a strategy on the station ``config`` is given: the one place it is built.
+
+        The aim is H_th less the flat rule's margin (``Task.aim_m``), so a planner aims where the
+        episode's end rule will accept the dough; the models are the station's ``[dough]`` and
+        ``[hand]`` (or, for a world that is not the station's, ``dough`` and ``hand``).
+
+        Args:
+            config: the station file.
+            model_path: a predictor file, for the strategies that read one.
+            dough_model: the loaded ``[model] dough_model`` (``pinsa.run.strategy_context``
+                loads it; a strategy does not read files).
+            dough: the dough the twin planners simulate, instead of ``[dough]``.
+            hand: its hand, instead of ``[hand]``.
+        """
+        from pinsa.task import Task
+
+        return cls(
+            workspace_m=config.board.workspace_m,
+            height_threshold_m=Task(config.task).aim_m(),
+            model_path=Path(model_path) if model_path is not None else None,
+            dough=dough if dough is not None else config.dough,
+            hand=hand if hand is not None else config.hand,
+            dough_model=dough_model,
+            planner=config.planner,
+            target_ellipse_m=tuple(config.task.target_ellipse_m),
+        )
 
 
 class Strategy(abc.ABC):

@@ -5,16 +5,21 @@
     DATA.h5 --press_maps--> doughs --split_doughs(--split-seed)--> train | held-out
     physical: fit_physical(train) -> OUT (dough_model.toml)
     learned:  fit_physical(train) (or --base), then train_learned(train, that) -> OUT (.pt)
-    OUT.json: n_train_presses, heldout_after_map_mae_m, k_step_mae_m {default, fitted[, learned]}
+    OUT.json: n_train_presses, heldout_after_map_mae_m, k_step_mae_m {default, fitted[, learned]},
+              heldout_comparison (paired bootstrap against default), warnings
 
 The *default* model is the physics with the ``[dough]`` and ``[hand]`` the dataset was collected
 with (what the twin planners would press without a fit); every error is measured on held-out
-doughs only (``pinsa.learning.fit``). The model and its report land together or not at all.
+doughs only (``pinsa.learning.fit``). Whether a model beats the default is said only where the
+paired bootstrap interval of the difference excludes zero (``pinsa.learning.fit.paired_bootstrap``);
+a training set below ``MIN_TRAIN_PRESSES`` presses or ``MIN_TRAIN_DOUGHS`` doughs is warned about
+on stderr and in the report. The model and its report land together or not at all.
 """
 
 from __future__ import annotations
 
 import json
+import sys
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -31,10 +36,13 @@ from pinsa.learning.fit import (
     DoughPresses,
     FitResult,
     MapError,
+    PairedComparison,
     first_presses,
     fit_physical,
     k_step_curve,
     model_values,
+    paired_bootstrap,
+    press_errors,
     press_maps,
     split_doughs,
 )
@@ -43,6 +51,19 @@ from pinsa.learning.model_file import load_physical_model, physical_model_toml
 KINDS = ("physical", "learned")
 #: the training sizes of the learning curve (presses); "all" is added
 CURVE_PRESSES = (25, 100, 400)
+#: Below either, ``pinsa fit`` warns that its values are not settled. Measured with
+#: ``benchmarks/fit_minimum.py`` on the simulated station (800 presses, a third of the doughs
+#: held out): fits on up to 4 disjoint sets of d doughs x their first p presses, "settled" when
+#: every set's spring_back, max_slope and axial_flow lie within a fifth of how far the fit on
+#: the whole pool (16 doughs, 555 presses) moved each from the shipped value. In the default
+#: world (the truth is the shipped values, but what the camera and segmentation do to the maps
+#: moves the fit to spring_back 0.20, max_slope 1.5 on any amount of data; on the exact maps of
+#: the model backend 10 presses give 0.150-0.157) 4 doughs pressed to their end (107-160 presses)
+#: settle; 1 or 2 doughs at any length, or 4 cut to 10-20 presses each (40-80 presses), do not
+#: (a dough's late presses on flatter dough pin max_slope). In ``--world varied`` (each dough
+#: its own material) it takes 8 doughs (243-309 presses): the minimum is a floor.
+MIN_TRAIN_PRESSES = 100
+MIN_TRAIN_DOUGHS = 4
 
 
 @dataclass(frozen=True)
@@ -116,6 +137,7 @@ class FitReport:
     out_path: Path
     wall_s: float
     notes: tuple[str, ...] = field(default=())
+    warnings: tuple[str, ...] = field(default=())
 
     def summary(self) -> str:
         """The lines ``pinsa fit`` prints."""
@@ -141,6 +163,7 @@ class FitReport:
                 f"{row['heldout_after_map_mae_m'] * 1000:.2f} mm, 3-step "
                 f"{_mm(row['k3_mae_m'])} mm"
             )
+        lines += [_comparison_line(c) for c in r.get("heldout_comparison", [])]
         lines += [f"  note           {n}" for n in self.notes]
         out = self.out_path
         lines.append(f"  wrote          {out}, {out}.json ({self.wall_s:.0f} s)")
@@ -149,6 +172,62 @@ class FitReport:
 
 def _mm(v: float | None) -> str:
     return "-" if v is None else f"{v * 1000:.2f}"
+
+
+#: How the summary says each ``PairedComparison.verdict``: "better" only where the interval
+#: excludes zero.
+_VERDICT_WORDS = {
+    "better": "significantly better",
+    "worse": "significantly worse",
+    "not distinguishable": "not distinguishable (the interval includes 0)",
+    "no difference": "no difference (the same error on every press)",
+}
+
+
+def _plural(n: int, one: str, many: str) -> str:
+    return f"{n} {one if n == 1 else many}"
+
+
+def _comparison_line(c: dict[str, Any]) -> str:
+    lo, hi = (v * 1000 for v in c["interval_m"])
+    head = (
+        f"  {c['model']} vs {c['baseline']}: {c['mean_difference_m'] * 1000:+.3f} mm per press, "
+        f"{c['confidence']:.0%} interval [{lo:+.3f}, {hi:+.3f}]"
+    )
+    if c["resampled"] == "doughs" or c["verdict"] == "no difference":
+        over = f" over the {c['n_doughs']} held-out doughs" if c["resampled"] == "doughs" else ""
+        return f"{head}{over}: {_VERDICT_WORDS[c['verdict']]}"
+    # said where it is read: an interval over one dough's presses ignores how doughs differ
+    verdict = {"better": "better", "worse": "worse"}.get(c["verdict"], _VERDICT_WORDS[c["verdict"]])
+    doughs = _plural(c["n_doughs"], "held-out dough", "held-out doughs")
+    return (
+        f"{head}: {verdict} on these {c['n_presses']} presses, but they are of {doughs}, too "
+        "few to resample doughs, so the interval is too narrow"
+    )
+
+
+def data_warning(n_presses: int, n_doughs: int) -> str | None:
+    """The one-line warning for a training set below the minimum (None when it is not).
+
+    Args:
+        n_presses: training presses.
+        n_doughs: distinct training doughs (one dough cannot tell its own shape and material
+            from the station's).
+    """
+    if n_presses >= MIN_TRAIN_PRESSES and n_doughs >= MIN_TRAIN_DOUGHS:
+        return None
+    return (
+        f"pinsa fit: warning: {_plural(n_presses, 'training press', 'training presses')} on "
+        f"{_plural(n_doughs, 'dough', 'doughs')}, below the {MIN_TRAIN_PRESSES} presses on "
+        f"{MIN_TRAIN_DOUGHS} doughs a fit needs to settle (fits on fewer doughs of one simulated "
+        "station scatter by more than a fifth of how far they move the values): do not trust "
+        "this model yet; collect more doughs (the collect command that made the dataset, with "
+        "--resume and a larger --presses) and fit again"
+    )
+
+
+def _to_stderr(line: str) -> None:
+    print(line, file=sys.stderr, flush=True)
 
 
 def dataset_model(dataset: PressDataset, where: str) -> PhysicalModel:
@@ -179,12 +258,18 @@ def _world_of(dataset: PressDataset) -> Any:
         return None
 
 
-def run_fit(job: FitJob, say: Callable[[str], None] | None = None) -> FitReport:
+def run_fit(
+    job: FitJob,
+    say: Callable[[str], None] | None = None,
+    warn: Callable[[str], None] | None = _to_stderr,
+) -> FitReport:
     """Fit (and measure) a dough model; write OUT and OUT.json together.
 
     Args:
         job: what to do.
         say: progress lines (None: silent).
+        warn: warnings, before the work (default: stderr, ``--quiet`` or not; None: only in
+            the report and ``FitReport.warnings``).
 
     Raises:
         InputError: bad settings, an unreadable dataset, too few doughs, an output that
@@ -216,6 +301,10 @@ def run_fit(job: FitJob, say: Callable[[str], None] | None = None) -> FitReport:
     doughs = press_maps(dataset, default.dough)
     train, held = split_doughs(doughs, job.heldout_fraction, job.split_seed)
     notes: list[str] = []
+    warnings = [w for w in [data_warning(sum(d.n_presses for d in train), len(train))] if w]
+    if warn is not None:
+        for w in warnings:
+            warn(w)
     if sum(d.n_presses for d in held) < 2 * job.k_max:
         notes.append(
             f"only {sum(d.n_presses for d in held)} held-out presses: the errors are rough"
@@ -263,6 +352,9 @@ def run_fit(job: FitJob, say: Callable[[str], None] | None = None) -> FitReport:
         "k_step_p95_m": {n: [None if e is None else e.p95_m for e in c] for n, c in curves.items()},
         "default_values": model_values(default),
         "fitted_values": model_values(base),
+        "heldout_comparison": _comparisons(models, held),
+        "training_minimum": {"presses": MIN_TRAIN_PRESSES, "doughs": MIN_TRAIN_DOUGHS},
+        "warnings": warnings,
     }
     if fit is not None:
         report["fit"] = {
@@ -275,7 +367,20 @@ def run_fit(job: FitJob, say: Callable[[str], None] | None = None) -> FitReport:
     files: dict[str | Path, bytes] = {out: _model_bytes(job, base, learned, report)}
     files[out.with_name(out.name + ".json")] = json_bytes(report)
     write_files_atomic(files)
-    return FitReport(job, report, out, time.perf_counter() - t0, tuple(notes))
+    return FitReport(job, report, out, time.perf_counter() - t0, tuple(notes), tuple(warnings))
+
+
+def _comparisons(models: dict[str, DoughModel], held: list[DoughPresses]) -> list[dict[str, Any]]:
+    """Each model against the default, and a learned one against the physics it corrects."""
+    pairs = [(name, "default") for name in models if name != "default"]
+    if "learned" in models and "fitted" in models:
+        pairs.append(("learned", "fitted"))
+    errors = {name: press_errors(m, held) for name, m in models.items()}
+    out = []
+    for name, baseline in pairs:
+        c: PairedComparison = paired_bootstrap(errors[name], errors[baseline])
+        out.append({"model": name, "baseline": baseline, **c.as_json()})
+    return out
 
 
 def _first(curve: list[MapError | None]) -> MapError:

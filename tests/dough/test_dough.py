@@ -68,6 +68,10 @@ def test_impossible_values_give_a_config_error_naming_them(table: dict, needle: 
         ({"finger_length_m": [0.06, 0.07, 0.08]}, "finger_length_m"),
         ({"tilt_deg": 1.0}, "tilt_deg"),
         ({"finger_length_m": [0.06, 0.072, 0.05, 0.075, 0.06]}, "middle fingertip"),
+        # found by the reliability suite's fuzzing: a palm 1e9 times too long asked for 596 GiB
+        ({"palm_v_m": [-0.04, 4e7]}, r"palm_v_m .* within 0.3 m of the fingertip"),
+        ({"finger_length_m": [0.06, 0.07, 7e7, 0.07, 0.06]}, "finger_length_m"),
+        ({"finger_base_u_m": [0.0, 0.0, float("inf"), 0.0, 0.0]}, "finite"),
     ],
 )
 def test_impossible_hands_give_a_config_error_naming_them(table: dict, needle: str) -> None:

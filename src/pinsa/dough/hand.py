@@ -33,6 +33,9 @@ from pinsa.geometry import rot_y
 Array = NDArray[np.float64]
 
 FINGER_NAMES = ("thumb", "index", "middle", "ring", "little")
+#: The farthest any part of the hand may lie from its middle fingertip (the TCP): a human hand
+#: spans ~0.2 m, and the board's working area is 0.4 m across.
+MAX_HAND_EXTENT_M = 0.3
 
 
 @dataclass(frozen=True)
@@ -92,6 +95,24 @@ class HandParams:
             if len(getattr(self, name)) != len(FINGER_NAMES):
                 raise ValueError(
                     f"{name} needs {len(FINGER_NAMES)} values ({', '.join(FINGER_NAMES)})"
+                )
+        # the profile is rasterised over the hand's extent: a size without bound is a grid
+        # without bound (a palm 1e9 times too long asked for 596 GiB)
+        for name in (
+            "finger_base_u_m",
+            "finger_base_v_m",
+            "finger_length_m",
+            "finger_radius_m",
+            "palm_u_m",
+            "palm_v_m",
+            "palm_edge_radius_m",
+        ):
+            values = getattr(self, name)
+            values = values if isinstance(values, tuple | list) else (values,)
+            if not all(math.isfinite(v) and abs(v) <= MAX_HAND_EXTENT_M for v in values):
+                raise ValueError(
+                    f"{name} {tuple(values)}: every size must be finite and within "
+                    f"{MAX_HAND_EXTENT_M} m of the fingertip (a hand, not a board)"
                 )
         if min(self.finger_radius_m) <= 0 or any(
             ln <= 2 * r for ln, r in zip(self.finger_length_m, self.finger_radius_m, strict=True)

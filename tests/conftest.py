@@ -32,3 +32,20 @@ def need_gl(gl_ok: bool) -> None:
     """Skip a test that renders when no GL context is available."""
     if not gl_ok:
         pytest.skip("no headless OpenGL context (set MUJOCO_GL=egl)")
+
+
+@pytest.fixture(scope="session")
+def recording(tmp_path_factory, gl_ok: bool):
+    """Three frames of the simulated station's first dough (seed 0), as ``pinsa record`` does.
+
+    Read only: the replay camera and the fake Kinect (``fakes.recorded_kinect``) play it.
+    """
+    if not gl_ok:
+        pytest.skip("no headless OpenGL context (set MUJOCO_GL=egl)")
+    from pinsa.station.factory import open_camera
+    from pinsa.station.recording import record_frames
+
+    path = tmp_path_factory.mktemp("rec") / "rec.npz"
+    with open_camera(StationConfig(), np.random.default_rng(0)) as camera:
+        record_frames(camera, 3, path)
+    return path

@@ -258,19 +258,6 @@ def test_the_simulated_path_records_simulated_and_an_older_file_still_loads(tmp_
         load_dataset(old)
 
 
-@pytest.fixture(scope="module")
-def recording(tmp_path_factory) -> Path:
-    """Three frames of the simulated station's first dough (seed 0), as `pinsa record` does."""
-    from pinsa.config import StationConfig
-    from pinsa.station.factory import open_camera
-    from pinsa.station.recording import record_frames
-
-    path = tmp_path_factory.mktemp("rec") / "rec.npz"
-    with open_camera(StationConfig(), np.random.default_rng(0)) as camera:
-        record_frames(camera, 3, path)
-    return path
-
-
 def _read_until(fd: int, text: bytes, process: subprocess.Popen, timeout_s: float = 120) -> bytes:
     """What the terminal shows until ``text`` appears (or the process ends, or the time is up)."""
     seen = b""

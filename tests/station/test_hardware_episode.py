@@ -18,20 +18,8 @@ import pytest
 from fake_rosbridge import FakeRosbridge, Fault
 
 from fakes import recorded_kinect
-from pinsa.config import StationConfig
-from pinsa.station.factory import open_camera
-from pinsa.station.recording import record_frames
 
 pytestmark = pytest.mark.usefixtures("need_gl")
-
-
-@pytest.fixture(scope="module")
-def recording(tmp_path_factory) -> Path:
-    """Three frames of the simulated station's first dough (seed 0), as `pinsa record` does."""
-    path = tmp_path_factory.mktemp("rec") / "rec.npz"
-    with open_camera(StationConfig(), np.random.default_rng(0)) as camera:
-        record_frames(camera, 3, path)
-    return path
 
 
 def _run(tmp_path: Path, recording: Path, port: int, *extra: str) -> tuple[int, dict, str]:

@@ -14,14 +14,10 @@ import sys
 import threading
 from pathlib import Path
 
-import numpy as np
 import pytest
 from fake_rosbridge import Call, FakeRosbridge, Fault
 
 from fakes import recorded_kinect
-from pinsa.config import StationConfig
-from pinsa.station.factory import open_camera
-from pinsa.station.recording import record_frames
 
 pytestmark = pytest.mark.usefixtures("need_gl")
 
@@ -32,15 +28,6 @@ PINSA_WITH_CTRL_C = (
     "from pinsa.cli import main; sys.exit(main(sys.argv[1:]))"
 )
 MOTIONS = ("motion/move_line", "motion/move_joint")
-
-
-@pytest.fixture(scope="module")
-def recording(tmp_path_factory) -> Path:
-    """Three frames of the simulated station's first dough (seed 0), as `pinsa record` does."""
-    path = tmp_path_factory.mktemp("rec") / "rec.npz"
-    with open_camera(StationConfig(), np.random.default_rng(0)) as camera:
-        record_frames(camera, 3, path)
-    return path
 
 
 def _pinsa(

@@ -127,3 +127,30 @@ def check_transform(T: ArrayLike, name: str, tol: float = 1e-3) -> Array:
     if not np.allclose(R @ R.T, np.eye(3), atol=tol) or np.linalg.det(R) < 0:
         raise InputError(f"{name}: the 3x3 block is not a rotation (orthonormal, det +1)")
     return T
+
+
+def principal_axis(xy: ArrayLike) -> tuple[tuple[float, float], tuple[float, float]]:
+    """Mean and major principal axis of 2-D points (PCA): the dough's spine.
+
+    The one spine function: the measured cloud's (``pinsa.perception.measure``) and the dough
+    model's footprint (``pinsa.dough.heightfield``) both come here. The axis sign is fixed so
+    that ``ux > 0``, or ``uy > 0`` when ``ux == 0``: it points toward board +x and its yaw lies
+    in (-90°, 90°].
+
+    Returns:
+        ``((cx, cy), (ux, uy))`` with a unit axis.
+
+    Example:
+        >>> centre, axis = principal_axis([[0.0, 0.0], [2.0, 1.0], [4.0, 2.0]])
+        >>> centre, [round(v, 6) for v in axis]  # along (2, 1) / sqrt(5)
+        ((2.0, 1.0), [0.894427, 0.447214])
+    """
+    pts = np.asarray(xy, dtype=np.float64)
+    mean = pts.mean(axis=0)
+    d = pts - mean
+    _, vecs = np.linalg.eigh(d.T @ d)
+    ux, uy = vecs[:, 1]  # eigenvector of the largest eigenvalue
+    if ux < -1e-12 or (abs(ux) <= 1e-12 and uy < 0):
+        ux, uy = -ux, -uy
+    norm = float(np.hypot(ux, uy))
+    return (float(mean[0]), float(mean[1])), (float(ux / norm), float(uy / norm))

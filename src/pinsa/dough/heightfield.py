@@ -61,6 +61,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 from scipy import ndimage
 
+from pinsa import geometry
 from pinsa.dough.grid import bin_heights
 from pinsa.dough.hand import HandParams, HandProfile, hand_profile
 from pinsa.dough.params import DoughParams
@@ -513,7 +514,10 @@ def _fill(total: float, weight: Array, room: Array) -> Array:
 def principal_axis(
     dough: Dough, min_height_m: float = 0.0005
 ) -> tuple[tuple[float, float], tuple[float, float]]:
-    """Centroid and principal axis (PCA) of the dough's footprint.
+    """Centroid and principal axis (PCA) of the dough's footprint: the spine of its cells.
+
+    ``pinsa.geometry.principal_axis`` of the cells taller than ``min_height_m``, the same spine
+    the camera's cloud is measured with.
 
     Sign convention: the returned axis has x > 0 (y > 0 when it is along y); callers that need a
     direction relative to a point flip it (see ``press_yaw_rad``).
@@ -531,16 +535,7 @@ def principal_axis(
     i, j = np.nonzero(dough.h_m > min_height_m)
     if i.size == 0:
         raise InputError(f"principal_axis: no dough above {min_height_m} m")
-    x = dough.x_m[j]
-    y = dough.y_m[i]
-    cx, cy = float(x.mean()), float(y.mean())
-    dx, dy = x - cx, y - cy
-    cov = np.array([[np.dot(dx, dx), np.dot(dx, dy)], [np.dot(dx, dy), np.dot(dy, dy)]])
-    _, vecs = np.linalg.eigh(cov)
-    ax, ay = float(vecs[0, 1]), float(vecs[1, 1])
-    if ax < 0 or (ax == 0 and ay < 0):
-        ax, ay = -ax, -ay
-    return (cx, cy), (ax, ay)
+    return geometry.principal_axis(np.column_stack([dough.x_m[j], dough.y_m[i]]))
 
 
 def press_yaw_rad(dough: Dough, xy_m: tuple[float, float], min_height_m: float = 0.0005) -> float:

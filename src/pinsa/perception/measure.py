@@ -39,6 +39,7 @@ from numpy.typing import NDArray
 from scipy import ndimage
 
 from pinsa.errors import InputError, PerceptionError
+from pinsa.geometry import principal_axis
 from pinsa.types import DoughCloud, DoughState
 
 #: Cell size of the height estimate: about 2-3 pixels across at the camera's ~0.9 m.
@@ -317,25 +318,6 @@ def footprint(
     pts = np.asarray(points_m, dtype=float)
     tops = _cell_tops(pts, HEIGHT_CELL_M) if viewpoint_m is not None else None
     return _footprint(pts[:, :2], cell_m, viewpoint_m, tops)
-
-
-def principal_axis(xy: NDArray[np.float64]) -> tuple[tuple[float, float], tuple[float, float]]:
-    """Mean and major principal axis of 2-D points (PCA).
-
-    The axis sign is fixed so that ``ux > 0``, or ``uy > 0`` when ``ux == 0``: the axis points
-    toward board +x and its yaw lies in (-90°, 90°].
-
-    Returns:
-        ``((cx, cy), (ux, uy))`` with a unit axis.
-    """
-    mean = xy.mean(axis=0)
-    d = xy - mean
-    _, vecs = np.linalg.eigh(d.T @ d)
-    ux, uy = vecs[:, 1]  # eigenvector of the largest eigenvalue
-    if ux < -1e-12 or (abs(ux) <= 1e-12 and uy < 0):
-        ux, uy = -ux, -uy
-    norm = float(np.hypot(ux, uy))
-    return (float(mean[0]), float(mean[1])), (float(ux / norm), float(uy / norm))
 
 
 def measure(cloud: DoughCloud) -> DoughState:

@@ -26,6 +26,7 @@ from typing import Any, TypeVar
 
 import numpy as np
 
+from pinsa import tomlout
 from pinsa.dough.hand import HandParams, hand_profile
 from pinsa.dough.params import DoughParams
 from pinsa.errors import ConfigError, InputError
@@ -1189,31 +1190,6 @@ def _check_camera_view(cfg: StationConfig, where: str) -> None:
         )
 
 
-def _toml_value(v: Any) -> str:
-    if isinstance(v, bool):
-        return "true" if v else "false"
-    if isinstance(v, int | float):
-        return repr(v)
-    if isinstance(v, str):
-        return '"' + v.replace("\\", "\\\\").replace('"', '\\"') + '"'
-    if isinstance(v, tuple | list):
-        return "[" + ", ".join(_toml_value(x) for x in v) + "]"
-    raise TypeError(f"cannot write {type(v).__name__} to TOML")
-
-
-def _toml_table(obj: Any, name: str, out: list[str]) -> None:
-    scalars: list[tuple[str, Any]] = []
-    tables: list[tuple[str, Any]] = []
-    for f in dataclasses.fields(obj):
-        v = getattr(obj, f.name)
-        (tables if dataclasses.is_dataclass(v) else scalars).append((f.name, v))
-    out.append(f"[{name}]")
-    out.extend(f"{k} = {_toml_value(v)}" for k, v in scalars)
-    out.append("")
-    for k, v in tables:
-        _toml_table(v, f"{name}.{k}", out)
-
-
 def to_toml(cfg: StationConfig) -> str:
     """The station file for ``cfg``; ``load_station`` of it gives ``cfg`` back.
 
@@ -1222,10 +1198,10 @@ def to_toml(cfg: StationConfig) -> str:
         >>> tomllib.loads(to_toml(StationConfig()))["task"]["height_threshold_m"]
         0.025
     """
-    out = ["# pinsa station file: every section and key, with the shipped defaults.", ""]
-    for f in dataclasses.fields(cfg):
-        _toml_table(getattr(cfg, f.name), f.name, out)
-    return "\n".join(out)
+    doc = {f.name: dataclasses.asdict(getattr(cfg, f.name)) for f in dataclasses.fields(cfg)}
+    return tomlout.dumps(
+        doc, "pinsa station file: every section and key, with the shipped defaults."
+    )
 
 
 __all__ = [

@@ -333,36 +333,11 @@ def _settings(n: int) -> Any:
     )
 
 
-def _toml_value(v: Any) -> str:
-    if isinstance(v, bool):
-        return "true" if v else "false"
-    if isinstance(v, float):
-        if math.isnan(v):
-            return "nan"
-        if math.isinf(v):
-            return "inf" if v > 0 else "-inf"
-        return repr(v)
-    if isinstance(v, int):
-        return str(v)
-    if isinstance(v, str):
-        return json.dumps(v)
-    if isinstance(v, list | tuple):
-        return "[" + ", ".join(_toml_value(x) for x in v) + "]"
-    if isinstance(v, dict):
-        return "{" + ", ".join(f"{json.dumps(k)} = {_toml_value(x)}" for k, x in v.items()) + "}"
-    raise TypeError(type(v))
-
-
 def _toml(doc: dict[str, Any]) -> str:
-    """A TOML document: one table per section, nested tables and generated dicts inline."""
-    out: list[str] = []
-    for name, t in doc.items():
-        if isinstance(t, dict):
-            out.append(f"[{json.dumps(name)}]")
-            out += [f"{json.dumps(k)} = {_toml_value(v)}" for k, v in t.items()]
-        else:
-            out.append(f"{json.dumps(name)} = {_toml_value(t)}")
-    return "\n".join(out) + "\n"
+    """A TOML document: one table per section, nested tables and generated dicts as tables."""
+    from pinsa.tomlout import dumps
+
+    return dumps(doc) + "\n"
 
 
 def fuzz_station_files(n: int, folder: Path) -> tuple[Tally, Tally]:

@@ -124,19 +124,21 @@ class World:
         A station file holding only these loads as the default station with this world's dough
         and hand (missing keys keep their defaults). The Human-like areas have no section.
         """
-        lines: list[str] = []
+        from pinsa.tomlout import dumps
+
+        doc = {}
         for name, value, default in (
             ("dough", self.dough, DoughParams()),
             ("hand", self.hand, HandParams()),
         ):
-            changed = [
-                f"{f.name} = {getattr(value, f.name)!r}"
+            changed = {
+                f.name: getattr(value, f.name)
                 for f in dataclasses.fields(value)
                 if getattr(value, f.name) != getattr(default, f.name)
-            ]
+            }
             if changed:
-                lines += [f"[{name}]", *changed, ""]
-        return "\n".join(lines)
+                doc[name] = changed
+        return dumps(doc)
 
 
 @dataclass(frozen=True)

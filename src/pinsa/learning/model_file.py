@@ -16,6 +16,7 @@ import tomllib
 from pathlib import Path
 from typing import Any
 
+from pinsa import tomlout
 from pinsa.config import from_table
 from pinsa.dough import DoughParams, HandParams
 from pinsa.dough.model import PhysicalModel
@@ -27,18 +28,6 @@ MODEL_FORMAT_VERSION = 1
 def _tables_checksum(dough: dict[str, Any], hand: dict[str, Any]) -> str:
     text = json.dumps({"dough": dough, "hand": hand}, sort_keys=True)
     return hashlib.sha256(text.encode()).hexdigest()
-
-
-def _toml_value(v: Any) -> str:
-    if isinstance(v, bool):
-        return "true" if v else "false"
-    if isinstance(v, int | float):
-        return repr(v)
-    if isinstance(v, str):
-        return json.dumps(v)
-    if isinstance(v, tuple | list):
-        return "[" + ", ".join(_toml_value(x) for x in v) + "]"
-    raise TypeError(f"cannot write {type(v).__name__} to TOML")
 
 
 def _plain(obj: Any) -> dict[str, Any]:
@@ -61,12 +50,8 @@ def physical_model_toml(model: PhysicalModel, header: dict[str, Any] | None = No
         **(header or {}),
         "checksum_sha256": _tables_checksum(dough, hand),
     }
-    out = ["# pinsa dough model: the height-field physics with these values (pinsa fit)", ""]
-    for name, table in (("model", head), ("dough", dough), ("hand", hand)):
-        out.append(f"[{name}]")
-        out.extend(f"{k} = {_toml_value(v)}" for k, v in table.items())
-        out.append("")
-    return "\n".join(out)
+    comment = "pinsa dough model: the height-field physics with these values (pinsa fit)"
+    return tomlout.dumps({"model": head, "dough": dough, "hand": hand}, comment)
 
 
 def parse_physical_model(text: str, where: str) -> PhysicalModel:

@@ -793,54 +793,25 @@ class _Run:
                 continue
             except KeyboardInterrupt as exc:
                 # Ctrl-C cut the press short: it reached the robot, so it stays in the record
-                self.attempts += 1
-                self.n_presses += 1
-                self.cut_in, self.cut_press = "press", (self.n_presses, point)
                 said = str(exc) or "the arm was stopped mid-press"
-                records.append(
-                    PressRecord(
-                        point.xy_m,
-                        point.yaw_rad,
-                        point.source,
-                        point.note,
-                        False,
-                        self.station.clock.now_s() - t_press,
-                        f"interrupted (Ctrl-C): {said}",
-                    )
-                )
+                elapsed_s = self.station.clock.now_s() - t_press
+                self._reached(records, point, False, elapsed_s, f"interrupted (Ctrl-C): {said}")
+                self.cut_in, self.cut_press = "press", (self.n_presses, point)
                 self.scans[-1] = replace(self.scans[-1], presses=tuple(records))
                 raise
             except HardwareError as exc:
                 # the press reached the robot and failed there: it stays in the log, then the
                 # episode ends (``run_episode`` turns the error into ``aborted``)
-                self.attempts += 1
-                self.n_presses += 1
-                records.append(
-                    PressRecord(
-                        point.xy_m, point.yaw_rad, point.source, point.note, False, 0.0, str(exc)
-                    )
-                )
+                self._reached(records, point, False, 0.0, str(exc))
                 self.scans[-1] = replace(self.scans[-1], presses=tuple(records))
                 raise
-            self.attempts += 1
-            self.n_presses += 1
             message = result.message
             # a robot that stopped the press short of the board may say where (a force guard);
             # this loop measured the dough, so it says what the hand met there
             stopped_m = getattr(result, "stop_height_m", None)
             if not result.ok and isinstance(stopped_m, float) and np.isfinite(stopped_m):
                 message += ": " + where_the_press_stopped(stopped_m, self.scans[-1].height_m)
-            records.append(
-                PressRecord(
-                    point.xy_m,
-                    point.yaw_rad,
-                    point.source,
-                    point.note,
-                    result.ok,
-                    result.duration_s,
-                    message,
-                )
-            )
+            self._reached(records, point, result.ok, result.duration_s, message)
             if not result.ok:
                 self.log("press_failed", message)
                 if k + 1 < len(plan):
@@ -852,6 +823,16 @@ class _Run:
         if not records:
             return (), "every planned target was refused by the safety envelope"
         return tuple(records), None
+
+    def _reached(
+        self, records: list[PressRecord], point: PressPoint, ok: bool, duration_s: float, said: str
+    ) -> None:
+        """Count a press that reached the robot, whatever became of it, and record it."""
+        self.attempts += 1
+        self.n_presses += 1
+        records.append(
+            PressRecord(point.xy_m, point.yaw_rad, point.source, point.note, ok, duration_s, said)
+        )
 
     def ensure_home(self) -> None:
         robot = self.station.robot

@@ -44,6 +44,20 @@ def _pinsa(
     return [str(station) if a == "{station}" else a for a in argv], env
 
 
+def _run_pinsa(
+    tmp_path: Path, recording: Path, port: int, *argv: str, timeout_s: float = 120
+) -> subprocess.CompletedProcess:
+    """``pinsa ARGV`` in its own process on the fake Kinect and the fake Doosan at ``port``."""
+    argv_, env = _pinsa(tmp_path, recording, port, *argv)
+    return subprocess.run(
+        [sys.executable, "-m", "pinsa.cli", *argv_],
+        capture_output=True,
+        text=True,
+        timeout=timeout_s,
+        env=env,
+    )
+
+
 def _run_argv(tmp_path: Path) -> list[str]:
     return ["run", "--station", "{station}", "--out", str(tmp_path / "run"), "--quiet"]
 
@@ -112,15 +126,8 @@ def test_a_lost_rosbridge_is_one_line_without_library_tracebacks(tmp_path, recor
     # rosbridge stopped mid-descent: a close frame, then nothing; no move_stop can be sent
     fault = Fault("aux_control/get_tool_force", "shutdown", nth=2)
     with FakeRosbridge(time_factor=0.3, faults=(fault,)) as fake:
-        argv, env = _pinsa(
+        done = _run_pinsa(
             tmp_path, recording, fake.port, *_run_argv(tmp_path), "--max-presses", "3"
-        )
-        done = subprocess.run(
-            [sys.executable, "-m", "pinsa.cli", *argv],
-            capture_output=True,
-            text=True,
-            timeout=120,
-            env=env,
         )
     out = done.stdout + done.stderr
     doc = _episode_json(tmp_path)
@@ -137,15 +144,8 @@ def test_a_force_trip_says_where_the_hand_stopped_against_the_measured_dough(tmp
     # in real time: where the hand stops depends on the 5 ms force poll keeping up with the
     # descent, which a loaded machine's scheduling would not promise 20x faster
     with FakeRosbridge(time_factor=1.0, dough_stiffness_n_per_mm=8.0) as fake:
-        argv, env = _pinsa(
+        done = _run_pinsa(
             tmp_path, recording, fake.port, *_run_argv(tmp_path), "--max-presses", "3"
-        )
-        done = subprocess.run(
-            [sys.executable, "-m", "pinsa.cli", *argv],
-            capture_output=True,
-            text=True,
-            timeout=120,
-            env=env,
         )
     doc = _episode_json(tmp_path)
     assert done.returncode == 12 and doc["outcome"] == "aborted", done.stderr
@@ -160,13 +160,8 @@ def test_a_force_trip_says_where_the_hand_stopped_against_the_measured_dough(tmp
 
 def test_station_check_says_it_sets_up_the_controller_before_it_does(tmp_path, recording):
     with FakeRosbridge(time_factor=0.02) as fake:
-        argv, env = _pinsa(tmp_path, recording, fake.port, "station", "--station", "{station}")
-        done = subprocess.run(
-            [sys.executable, "-m", "pinsa.cli", *argv, "--check"],
-            capture_output=True,
-            text=True,
-            timeout=60,
-            env=env,
+        done = _run_pinsa(
+            tmp_path, recording, fake.port, "station", "--station", "{station}", "--check"
         )
     assert done.returncode == 0, done.stderr
     assert done.stderr.startswith(

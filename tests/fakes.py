@@ -122,6 +122,9 @@ def make_state(height_m: float, highest=(0.0, 0.0), n: int = 200) -> DoughState:
 class ScriptedPerception:
     """Height falls by ``drop_m`` per executed press, floored at ``floor_m``."""
 
+    #: the markers seen decide, as a camera's (``pinsa.perception.pipeline.Perception``)
+    calibration_source = ""
+
     def __init__(
         self,
         robot: FakeRobot,

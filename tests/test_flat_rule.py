@@ -16,9 +16,9 @@ import pytest
 from fakes import FakeRobot, ScriptedPerception, fake_station, make_state
 from pinsa.config import StationConfig, TaskConfig, load_station
 from pinsa.errors import ConfigError, PerceptionError
-from pinsa.loop import NEAR_FLAT_BAND_M, run_episode
+from pinsa.loop import run_episode
 from pinsa.strategies import StrategyContext, make_strategy
-from pinsa.task import Task
+from pinsa.task import NEAR_FLAT_BAND_M, Task
 
 CTX = StrategyContext(workspace_m=(-0.19, 0.19, -0.19, 0.19))
 FUSED_XY = (0.01, 0.02)

@@ -33,6 +33,7 @@ from pinsa.errors import ConfigError, InputError
 from pinsa.geometry import apply, invert
 from pinsa.station.arm import MIN_REACH_M, REACH_M, sample_spheres, solids_world
 from pinsa.station.layout import (
+    SIMULATED_CAMERAS,
     BoardConfig,
     CameraConfig,
     MarkerConfig,
@@ -266,8 +267,9 @@ MAX_PATH_SAMPLES = 1000
 MAX_AVERAGE_FRAMES = 30
 
 #: The robot backends a station file may name (``pinsa.station.factory`` opens them): the
-#: simulated arm, a Doosan over its ROS 2 driver, and ``none`` (a dry run: plans, never moves).
-ROBOT_BACKENDS = ("sim", "doosan", "none")
+#: simulated arm, a Doosan over its ROS 2 driver, ``none`` (a dry run: plans, never moves) and
+#: the model station's hand that presses the dough model directly (``pinsa.sim.model``).
+ROBOT_BACKENDS = ("sim", "doosan", "none", "model")
 #: A0509 datasheet limits the configurable speeds may not exceed.
 A0509_JOINT_SPEED_DEG_S = (180.0, 180.0, 180.0, 360.0, 360.0, 360.0)
 A0509_TCP_SPEED_M_S = 1.0
@@ -894,6 +896,21 @@ def station_inputs(
     return found
 
 
+def model_station(cfg: StationConfig, height_noise_m: float = 0.0) -> StationConfig:
+    """``cfg`` on the camera-free model station (``pinsa.sim.model``).
+
+    The same dough, world, task and strategy settings; the model camera (with
+    ``height_noise_m``) and the model robot.
+
+    Example:
+        >>> cfg = model_station(StationConfig())
+        >>> cfg.camera.backend, cfg.robot.backend
+        ('model', 'model')
+    """
+    camera = dataclasses.replace(cfg.camera, backend="model", height_noise_m=height_noise_m)
+    return cfg.replace(camera=camera, robot=dataclasses.replace(cfg.robot, backend="model"))
+
+
 def with_options(
     cfg: StationConfig, world: str | None = None, dough_model: str | Path | None = None
 ) -> StationConfig:
@@ -904,7 +921,7 @@ def with_options(
             station that is not the simulated one (a real dough is the world there).
     """
     if world is not None:
-        if cfg.camera.backend != "sim":
+        if cfg.camera.backend not in SIMULATED_CAMERAS:
             raise InputError(
                 f"--world {world}: a simulated world, and this station's camera is "
                 f"{cfg.camera.backend!r} (the dough on its board is the world); drop --world"

@@ -34,7 +34,7 @@ saying where the arm was left.
 from __future__ import annotations
 
 import time
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field, replace
 from types import MappingProxyType
 
@@ -46,9 +46,10 @@ from pinsa.geometry import invert
 from pinsa.perception.pipeline import (
     CalibrationFile,
     CalibrationMismatchError,
-    CameraPerception,
     FrameRejectedError,
+    Perception,
     check_state,
+    perception_for,
     roi_edge,
 )
 from pinsa.shape import Shape, shape_of_cloud
@@ -94,12 +95,6 @@ NEAR_BOARD_M = 0.003
 #: ... and "above the dough" this far over the measured H: no part of the hand (the TCP is its
 #: lowest point) can have touched a dough that low, so the hand met something else.
 ABOVE_DOUGH_MARGIN_M = 0.002
-
-#: From a scan whose H is within this of H_th on, every scan is a confirming burst (``[task]
-#: confirm_frames``). Near H_th a press lowers H by 0.1-1 mm (Greedy, twin-search), so such a dough
-#: is a few presses from flat and its single frames would each need a confirmation: a burst scan
-#: costs 4 more frames (0.13 s) where a confirmation costs another capture and its processing.
-NEAR_FLAT_BAND_M = 0.002
 
 #: Asked before the first press of an episode with the state and the plan; False declines it.
 Confirm = Callable[[DoughState, list[PressPoint]], bool]
@@ -277,12 +272,14 @@ def run_episode(
     config: StationConfig,
     rng: np.random.Generator,
     on_scan: Callable[[ScanRecord, int], None] | None = None,
-    perception: CameraPerception | None = None,
+    perception: Perception | None = None,
     confirm: Confirm | None = None,
 ) -> Episode:
     """Flatten the dough on ``station`` with ``strategy`` until an outcome is reached.
 
-    Faults are met with bounded responses (DESIGN.md 6), each logged in ``Episode.events``:
+    ``Flattening``'s steps in a loop: ``begin()``, ``press(plan)`` with each scan's plan until
+    the episode is ``done``, ``finish()``. Faults are met with bounded responses (DESIGN.md 6),
+    each logged in ``Episode.events``:
 
     - no frame: up to ``capture_retries`` more captures, then ``perception_failed``;
     - a frame that is empty, partly dropped or too noisy, or whose board plane disagrees with
@@ -307,7 +304,7 @@ def run_episode(
         config: the station file (task thresholds, perception, markers, board).
         rng: the one generator for perception and the strategy.
         on_scan: called after each scan with the record and the presses so far (progress display).
-        perception: frame -> calibration and state (default: ``CameraPerception(config)``).
+        perception: frame -> calibration and state (default: ``perception_for(config)``).
         confirm: asked once, before the first press reaches a robot that moves; False ends the
             episode ``aborted`` with nothing pressed (``pinsa run --confirm``).
 
@@ -320,28 +317,13 @@ def run_episode(
             the station stops the arm; a real robot's adapter stops it at once), and the
             exception carries the episode so far, outcome ``interrupted``.
     """
-    run = _Run(station, strategy, config, rng, on_scan, perception or CameraPerception(config))
-    run.confirm = confirm
-    outcome = ""
-    try:
-        try:
-            outcome, reason = run.execute()
-        except HardwareError as exc:
-            run.log("hardware_failed", str(exc))
-            outcome, reason = "aborted", f"hardware: {exc}"
-        except KeyboardInterrupt:
-            # Ctrl-C: never start a motion on the way out; closing the station stops the arm
-            # where it is (a real robot's adapter sends its stop command at once)
-            raise
-        except BaseException:
-            run.ensure_home()
-            raise
-        run.ensure_home()
-    except KeyboardInterrupt as exc:
-        why = run.interrupted(exc, outcome)
-        run.log("interrupted", why)
-        raise EpisodeInterrupted(run.episode(INTERRUPTED, why)) from exc
-    return run.episode(outcome, reason)
+    run = Flattening(
+        station, config, rng, strategy, on_scan=on_scan, perception=perception, confirm=confirm
+    )
+    run.begin()
+    while not run.done:
+        run.press(run.plan)
+    return run.finish()
 
 
 def measured_shape(scans: list[ScanRecord], config: StationConfig) -> Shape | None:
@@ -376,21 +358,65 @@ def _with_injected(events: list[Event], station: Station) -> tuple[Event, ...]:
     return tuple(e for *_, e in sorted(both, key=lambda t: t[:3]))
 
 
-class _Run:
-    """State of one episode while it runs (kept out of the public API)."""
+class Flattening:
+    """One episode on a station, step by step: the engine under every driver.
+
+    ``begin()`` goes Home, calibrates and takes the first scan; ``press(plan)`` presses a plan
+    made from the last scan, goes Home and scans again; after each scan the end rules
+    (``pinsa.task.Task``, the ROI's side) decide, and once the episode is ``done``
+    ``finish()`` gives the ``Episode``. With a ``strategy`` each scan is planned at once (its
+    time charged with the scan's processing) and ``plan`` holds it; without one (a Gymnasium
+    env, whose actions plan) the caller passes each plan, and only perception is charged.
+
+    Each step handles what it raises as ``run_episode`` does: a ``HardwareError`` ends the
+    episode ``aborted``; Ctrl-C raises ``EpisodeInterrupted`` with the episode so far; anything
+    else sends the arm Home and propagates. An outcome reached also sends the arm Home.
+
+    Example:
+        >>> import numpy as np
+        >>> from pinsa.config import StationConfig, model_station
+        >>> from pinsa.station.factory import open_station
+        >>> from pinsa.strategies import StrategyContext, make_strategy
+        >>> cfg = model_station(StationConfig())
+        >>> rng = np.random.default_rng(0)
+        >>> greedy = make_strategy("greedy", StrategyContext.of(cfg))
+        >>> with open_station(cfg, rng) as station:
+        ...     run = Flattening(station, cfg, rng, greedy)
+        ...     run.begin()
+        ...     run.press(run.plan)
+        ...     run.presses, run.done
+        (1, False)
+    """
 
     def __init__(
         self,
         station: Station,
-        strategy: Strategy,
         config: StationConfig,
         rng: np.random.Generator,
-        on_scan: Callable[[ScanRecord, int], None] | None,
-        perception: CameraPerception,
+        strategy: Strategy | None = None,
+        *,
+        name: str = "",
+        on_scan: Callable[[ScanRecord, int], None] | None = None,
+        perception: Perception | None = None,
+        confirm: Confirm | None = None,
     ) -> None:
+        """Set up the episode; nothing moves before ``begin``.
+
+        Args:
+            station: a connected station.
+            config: the station file.
+            rng: the one generator for perception and the strategy.
+            strategy: plans each scan (None: the caller passes every plan to ``press``).
+            name: the episode's strategy name (default: the strategy's).
+            on_scan: called after each scan with the record and the presses so far.
+            perception: frame -> calibration and state (default: ``perception_for(config)``).
+            confirm: asked once, before the first press reaches a robot that moves.
+        """
         self.station, self.strategy, self.config, self.rng = station, strategy, config, rng
-        self.perception = perception
+        self.name = name or (strategy.name if strategy is not None else "")
+        self.perception = perception if perception is not None else perception_for(config)
         self.on_scan = on_scan
+        self.confirm = confirm
         self.scans: list[ScanRecord] = []
         self.events: list[Event] = []
         self.calibration: Calibration | None = None
@@ -400,10 +426,11 @@ class _Run:
         self.press_failures = 0
         #: press attempts that reached the robot; a state measured before the last one is stale
         self.attempts = 0
+        #: ``attempts`` when the last scan was measured
+        self.measured_after = 0
         self.calibration_s = 0.0
         self.task = Task(config.task)
-        self.confirm: Confirm | None = None
-        #: a scan came within NEAR_FLAT_BAND_M of H_th: every later scan is a confirming burst
+        #: a scan came near H_th (``Task.near_flat``): every later scan is a confirming burst
         self.near_flat = False
         path = config.task.calibration_file
         self.store = CalibrationFile(path, config) if path else None
@@ -411,14 +438,62 @@ class _Run:
         self.cut_in = ""
         #: the press a Ctrl-C cut short: its number (1 for the first) and the point
         self.cut_press: tuple[int, PressPoint] | None = None
+        self.outcome = ""
+        self.reason = ""
+        self._begun = False
+
+    @property
+    def done(self) -> bool:
+        """Whether the episode reached its outcome (``finish`` may be called)."""
+        return bool(self.outcome)
+
+    @property
+    def presses(self) -> int:
+        """N_a so far: presses that reached the robot."""
+        return self.n_presses
+
+    @property
+    def plan(self) -> list[PressPoint]:
+        """The presses planned from the last scan (empty before it, or without a strategy)."""
+        return list(self.scans[-1].plan) if self.scans else []
+
+    @property
+    def state(self) -> DoughState | None:
+        """The last scan's measured state (None before the first scan)."""
+        return self.scans[-1].state if self.scans else None
 
     def log(self, kind: str, message: str) -> None:
+        """Add an event to the episode's log, stamped with the station clock."""
         self.events.append(Event(self.station.clock.now_s(), kind, message))
 
-    def episode(self, outcome: str, reason: str) -> Episode:
+    def begin(self) -> None:
+        """Home, the calibration, the board frame, the first scan (and its end rules)."""
+        if self._begun:
+            raise AssertionError("pinsa bug: Flattening.begin() called twice")
+        self._begun = True
+        self._guarded(self._begin)
+
+    def press(self, plan: Sequence[PressPoint]) -> None:
+        """Press ``plan`` (made from the last scan), go Home, scan, and apply the end rules.
+
+        The plan is cut to the press budget left. A refused target is skipped; a failed press
+        drops the rest of the plan, goes Home and scans afresh (the ``max_press_failures``-th
+        ends the episode ``aborted``). An empty plan ends the episode ``aborted``.
+        """
+        if not self._begun or self.done:
+            raise AssertionError("pinsa bug: Flattening.press() before begin() or after the end")
+        self._guarded(lambda: self._press(list(plan)))
+
+    def finish(self) -> Episode:
+        """The episode, once ``done`` (the arm already at Home where it can move)."""
+        if not self.done:
+            raise AssertionError("pinsa bug: Flattening.finish() before the episode ended")
+        return self._episode(self.outcome, self.reason)
+
+    def _episode(self, outcome: str, reason: str) -> Episode:
         """The episode as it stands, ended with ``outcome``."""
         return Episode(
-            strategy=self.strategy.name,
+            strategy=self.name,
             outcome=outcome,
             reason=reason,
             scans=tuple(self.scans),
@@ -430,7 +505,33 @@ class _Run:
             shape=measured_shape(self.scans, self.config),
         )
 
-    def interrupted(self, exc: KeyboardInterrupt, outcome: str) -> str:
+    def _guarded(self, step: Callable[[], None]) -> None:
+        """Run one step with ``run_episode``'s handling of what it raises (class docstring)."""
+        try:
+            try:
+                step()
+            except HardwareError as exc:
+                self.log("hardware_failed", str(exc))
+                self._end("aborted", f"hardware: {exc}")
+            except KeyboardInterrupt:
+                # Ctrl-C: never start a motion on the way out; closing the station stops the arm
+                # where it is (a real robot's adapter sends its stop command at once)
+                raise
+            except BaseException:
+                self._ensure_home()
+                raise
+        except KeyboardInterrupt as exc:
+            why = self._interrupted(exc, self.outcome)
+            self.log("interrupted", why)
+            self.outcome, self.reason = INTERRUPTED, why
+            raise EpisodeInterrupted(self._episode(INTERRUPTED, why)) from exc
+
+    def _end(self, outcome: str, reason: str) -> None:
+        """Reach the outcome, then bring the arm Home (where it can move)."""
+        self.outcome, self.reason = outcome, reason
+        self._ensure_home()
+
+    def _interrupted(self, exc: KeyboardInterrupt, outcome: str) -> str:
         """Why an episode ended by Ctrl-C, saying where the arm was left and what to do.
 
         Args:
@@ -463,83 +564,104 @@ class _Run:
             "it Home on the teach pendant before the next run"
         )
 
-    def execute(self) -> tuple[str, str]:
-        task = self.config.task
-        home_s = self.go_home()
+    def _begin(self) -> None:
+        home_s = self._go_home()
         t_cal = self.station.clock.now_s()
         try:
-            self.calibration = self.calibrate()
+            self.calibration = self._calibrate()
         except PerceptionError as exc:
             self.calibration_s = self.station.clock.now_s() - t_cal
             self.log("calibration_failed", str(exc))
-            return "perception_failed", f"calibration: {exc}"
+            self._end("perception_failed", f"calibration: {exc}")
+            return
         self.calibration_s = self.station.clock.now_s() - t_cal
         T_world_board = self.calibration.T_world_camera @ invert(self.calibration.T_board_camera)
         self.station.robot.set_board_frame(T_world_board)
-        while True:
-            if not self.station.robot.at_home:
-                # never look with the arm in the camera's view
-                self.log("not_home", "the arm is not at Home before a scan: moving it there")
-                home_s += self.go_home()
-            try:
-                record, perception_s = self.scan(home_s)
-            except PerceptionError as exc:
-                self.log("perception_failed", str(exc))
-                return "perception_failed", str(exc)
-            measured_after = self.attempts
-            ended = self.ended(record)
-            plan: list[PressPoint] = []
-            t_plan = time.perf_counter()
-            if ended is None:
-                budget = task.max_presses - self.n_presses
-                plan = self.strategy.safe_plan(record.state, self.rng)[:budget]
-            # one charge per scan: perception and planning are the scan's processing (a
-            # confirmation's processing came on top, already charged in the record)
-            charged = self.station.clock.charge_processing(
-                perception_s + time.perf_counter() - t_plan
-            )
-            record = replace(record, processing_s=record.processing_s + charged, plan=tuple(plan))
-            self.scans.append(record)
-            if self.on_scan is not None:
-                self.on_scan(record, self.n_presses)
-            if ended is not None:
-                return ended
-            if not plan:
-                return "aborted", f"strategy {self.strategy.name} planned no press"
-            moves = self.station.robot.moves
-            if moves and self.confirm is not None and self.n_presses == 0:
-                if not self.confirm(record.state, plan):
-                    self.log("declined", "the operator declined the first press")
-                    return "aborted", "the operator declined the first press; nothing was pressed"
-                self.confirm = None
-            presses, failure = self.press_all(plan, measured_after)
-            self.scans[-1] = replace(record, presses=presses)
-            if not moves and presses:
-                return "dry_run", (
-                    f"dry run: {len(presses)} of {len(plan)} planned presses passed the safety "
-                    "envelope; nothing moved" + (f" ({failure})" if failure else "")
-                )
-            if failure is None:
-                home_s = self.go_home()
-                continue
-            if not presses:  # nothing reached the robot: every target was refused
-                return "aborted", failure
-            # a press failed part-way: stop, go Home, and only then decide
-            self.press_failures += 1
-            home_s = self.go_home()
-            self.log("press_recovered", f"arm moved Home after the failed press ({home_s:.1f} s)")
-            if self.press_failures >= task.max_press_failures:
-                return "aborted", (
-                    f"press failed ({self.press_failures} of {task.max_press_failures} "
-                    f"allowed): {failure.removeprefix('press failed: ')}"
-                )
-            self.log(
-                "press_retry",
-                f"failure {self.press_failures} of {task.max_press_failures} allowed: the state "
-                "before it is stale, scanning afresh",
-            )
+        self._look(home_s)
 
-    def ended(self, record: ScanRecord) -> tuple[str, str] | None:
+    def _look(self, home_s: float) -> None:
+        """Scan (Home first if need be), apply the end rules, plan, charge the processing."""
+        if not self.station.robot.at_home:
+            # never look with the arm in the camera's view
+            self.log("not_home", "the arm is not at Home before a scan: moving it there")
+            home_s += self._go_home()
+        try:
+            record, perception_s = self._scan(home_s)
+        except PerceptionError as exc:
+            self.log("perception_failed", str(exc))
+            self._end("perception_failed", str(exc))
+            return
+        self.measured_after = self.attempts
+        ended = self._ended(record)
+        plan: list[PressPoint] = []
+        t_plan = time.perf_counter()
+        if ended is None and self.strategy is not None:
+            budget = self.config.task.max_presses - self.n_presses
+            plan = self.strategy.safe_plan(record.state, self.rng)[:budget]
+        planning_s = time.perf_counter() - t_plan if self.strategy is not None else 0.0
+        # one charge per scan: perception and planning are the scan's processing (a
+        # confirmation's processing came on top, already charged in the record)
+        charged = self.station.clock.charge_processing(perception_s + planning_s)
+        record = replace(record, processing_s=record.processing_s + charged, plan=tuple(plan))
+        self.scans.append(record)
+        if self.on_scan is not None:
+            self.on_scan(record, self.n_presses)
+        if ended is not None:
+            self._end(*ended)
+        elif self.strategy is not None and not plan:
+            self._end("aborted", f"strategy {self.name} planned no press")
+
+    def _press(self, plan: list[PressPoint]) -> None:
+        task = self.config.task
+        plan = plan[: task.max_presses - self.n_presses]
+        if not plan:
+            self._end("aborted", f"strategy {self.name} planned no press")
+            return
+        record = self.scans[-1]
+        moves = self.station.robot.moves
+        if moves and self.confirm is not None and self.n_presses == 0:
+            if not self.confirm(record.state, plan):
+                self.log("declined", "the operator declined the first press")
+                self._end("aborted", "the operator declined the first press; nothing was pressed")
+                return
+            self.confirm = None
+        if not record.plan:  # a plan from outside (an env's action): the record keeps it
+            record = replace(record, plan=tuple(plan))
+            self.scans[-1] = record
+        presses, failure = self._press_all(plan, self.measured_after)
+        self.scans[-1] = replace(record, presses=presses)
+        if not moves and presses:
+            self._end(
+                "dry_run",
+                f"dry run: {len(presses)} of {len(plan)} planned presses passed the safety "
+                "envelope; nothing moved" + (f" ({failure})" if failure else ""),
+            )
+            return
+        if failure is None:
+            self._look(self._go_home())
+            return
+        if not presses:  # nothing reached the robot: every target was refused
+            self._end("aborted", failure)
+            return
+        # a press failed part-way: stop, go Home, and only then decide
+        self.press_failures += 1
+        home_s = self._go_home()
+        self.log("press_recovered", f"arm moved Home after the failed press ({home_s:.1f} s)")
+        if self.press_failures >= task.max_press_failures:
+            self._end(
+                "aborted",
+                f"press failed ({self.press_failures} of {task.max_press_failures} "
+                f"allowed): {failure.removeprefix('press failed: ')}",
+            )
+            return
+        self.log(
+            "press_retry",
+            f"failure {self.press_failures} of {task.max_press_failures} allowed: the state "
+            "before it is stale, scanning afresh",
+        )
+        self._look(home_s)
+
+    def _ended(self, record: ScanRecord) -> tuple[str, str] | None:
         """The outcome this scan ends the episode with, or None to go on pressing."""
         edge = roi_edge(record.state, self.config.perception.roi_m)
         if edge:
@@ -555,7 +677,7 @@ class _Run:
         heights = [*reversed(alike), record.height_m]
         return self.task.outcome(heights, self.n_presses, record.state.height_se_m, record.frames)
 
-    def go_home(self) -> float:
+    def _go_home(self) -> float:
         try:
             result = self.station.robot.home()
         except KeyboardInterrupt:
@@ -565,7 +687,7 @@ class _Run:
             raise HardwareError(f"robot could not reach Home: {result.message}")
         return result.duration_s
 
-    def calibrate(self) -> Calibration:
+    def _calibrate(self) -> Calibration:
         """Markers, retried for both; then one marker; then the kept calibration; else refuse.
 
         Raises:
@@ -574,12 +696,15 @@ class _Run:
         attempts = self.config.task.capture_retries + 1
         partial: Calibration | None = None
         for attempt in range(1, attempts + 1):
-            frame = self.capture()
+            frame = self._capture_frame()
             try:
                 cal = self.perception.calibrate(frame)
             except PerceptionError as exc:
                 self.log("calibration_failed", f"attempt {attempt}/{attempts}: {exc}")
                 continue
+            if self.perception.calibration_source:  # not from markers: nothing to look again for
+                self.calibration_source = self.perception.calibration_source
+                return cal
             if len(cal.markers_seen) >= 2:
                 self.calibration_source = "markers"
                 if self.store is not None:
@@ -616,7 +741,7 @@ class _Run:
         self.calibration_source = "file"
         return kept
 
-    def capture(self) -> Frame:
+    def _capture_frame(self) -> Frame:
         """One frame, retried up to ``capture_retries`` times (spaced on the wall clock).
 
         Raises:
@@ -642,11 +767,11 @@ class _Run:
                     time.sleep(wait_s)
         raise PerceptionError(f"no frame from the camera after {retries + 1} attempts: {last}")
 
-    def scan(self, home_s: float) -> tuple[ScanRecord, float]:
+    def _scan(self, home_s: float) -> tuple[ScanRecord, float]:
         """Capture and measure, retrying unusable frames; confirm an H that says flat.
 
         The scan is ``[perception] scan_frames`` frames, or a confirming burst of ``[task]
-        confirm_frames`` once the dough came near H_th (``NEAR_FLAT_BAND_M``). A scan of fewer
+        confirm_frames`` once the dough came near H_th (``Task.near_flat``). A scan of fewer
         frames whose H says flat (``Task.needs_confirmation``) is confirmed (``confirm_flat``).
 
         Returns:
@@ -660,7 +785,7 @@ class _Run:
         frames = self.config.perception.scan_frames
         if self.near_flat:
             frames = max(frames, task.confirm_frames)
-        frame, state, capture_s, perception_s = self.look(frames)
+        frame, state, capture_s, perception_s = self._measure_frames(frames)
         record = ScanRecord(
             index=len(self.scans),
             time_s=frame.timestamp_s,
@@ -672,15 +797,12 @@ class _Run:
             frames=frames,
         )
         if self.task.needs_confirmation(state.height_m, state.height_se_m, frames):
-            record, perception_s = self.confirm_flat(record, perception_s)
-        se = record.state.height_se_m
-        if self.task.confirms(se) and (
-            record.height_m <= task.height_threshold_m + NEAR_FLAT_BAND_M
-        ):
+            record, perception_s = self._confirm_flat(record, perception_s)
+        if self.task.near_flat(record.height_m, record.state.height_se_m):
             self.near_flat = True
         return record, perception_s
 
-    def confirm_flat(self, record: ScanRecord, perception_s: float) -> tuple[ScanRecord, float]:
+    def _confirm_flat(self, record: ScanRecord, perception_s: float) -> tuple[ScanRecord, float]:
         """Confirm a scan whose H says flat with a fused burst of ``[task] confirm_frames``.
 
         The scan's own processing is charged first (it is what said flat), then the burst is
@@ -698,7 +820,7 @@ class _Run:
         charged = clock.charge_processing(perception_s)
         t_confirm = clock.now_s()
         try:
-            _, state, capture_s, confirm_s = self.look(n)
+            _, state, capture_s, confirm_s = self._measure_frames(n)
         except PerceptionError as exc:
             self.log(
                 "flat_unconfirmed",
@@ -709,7 +831,7 @@ class _Run:
             tried_s = clock.now_s() - t_confirm
             return replace(record, capture_s=record.capture_s + tried_s, processing_s=charged), 0.0
         margin = self.task.flat_margin(state.height_se_m)
-        flat = state.height_m + margin <= task.height_threshold_m
+        flat = self.task.is_flat(state.height_m, state.height_se_m)
         self.log(
             "flat_confirmed" if flat else "flat_unconfirmed",
             f"H = {h_mm:.1f} mm from {record.frames} frame(s); {n} fused frames: H = "
@@ -729,7 +851,7 @@ class _Run:
         )
         return confirmed, confirm_s
 
-    def look(self, frames: int) -> tuple[Frame, DoughState, float, float]:
+    def _measure_frames(self, frames: int) -> tuple[Frame, DoughState, float, float]:
         """Capture ``frames`` frames (fused when more than one) and measure; retry bad ones.
 
         Returns:
@@ -745,9 +867,9 @@ class _Run:
         t_scan = clock.now_s()
         last_error: PerceptionError | None = None
         for attempt in range(retries + 1):
-            frame = self.capture()
+            frame = self._capture_frame()
             # the rest of the burst, fused with it
-            burst = tuple(self.capture() for _ in range(frames - 1))
+            burst = tuple(self._capture_frame() for _ in range(frames - 1))
             capture_s = clock.now_s() - t_scan
             t_proc = time.perf_counter()
             try:
@@ -771,7 +893,7 @@ class _Run:
             return frame, state, capture_s, time.perf_counter() - t_proc
         raise PerceptionError(f"scan failed after {retries + 1} attempts: {last_error}")
 
-    def press_all(
+    def _press_all(
         self, plan: list[PressPoint], measured_after: int
     ) -> tuple[tuple[PressRecord, ...], str | None]:
         """Press each point of one scan's plan; a refused target is skipped and logged.
@@ -834,7 +956,7 @@ class _Run:
             PressRecord(point.xy_m, point.yaw_rad, point.source, point.note, ok, duration_s, said)
         )
 
-    def ensure_home(self) -> None:
+    def _ensure_home(self) -> None:
         robot = self.station.robot
         if not (robot.connected and not robot.at_home):
             return

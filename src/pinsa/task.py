@@ -52,6 +52,13 @@ from pinsa.config import TaskConfig
 #: 20-39; ``[task] flat_bias_m``): the margin the planners aim under (``Task.aim_m``).
 TYPICAL_BURST_SE_M = 0.00019
 
+#: From a scan whose H is within this of H_th on, every scan is a confirming burst (``[task]
+#: confirm_frames``, ``Task.near_flat``). Near H_th a press lowers H by 0.1-1 mm (Greedy,
+#: twin-search), so such a dough is a few presses from flat and its single frames would each need
+#: a confirmation: a burst scan costs 4 more frames (0.13 s) where a confirmation costs another
+#: capture and its processing.
+NEAR_FLAT_BAND_M = 0.002
+
 #: The outcomes a ``Task`` gives; the loop adds ``perception_failed`` and ``aborted``.
 TASK_OUTCOMES = ("flat", "max_presses", "stalled")
 
@@ -103,6 +110,25 @@ class Task:
         c = self.config
         return c.flat_margin_sigma * height_se_m + c.flat_bias_m
 
+    def is_flat(self, height_m: float, height_se_m: float = math.nan) -> bool:
+        """The flat inequality, ``H + flat_margin(SE) <= H_th`` (module docstring).
+
+        The one place it is written: the end rules (``outcome``) and the loop's confirming
+        burst decide by it. A measurement is decisive only when fused from enough frames
+        (``outcome`` checks that); this is the inequality alone.
+        """
+        return height_m + self.flat_margin(height_se_m) <= self.config.height_threshold_m
+
+    def near_flat(self, height_m: float, height_se_m: float) -> bool:
+        """Whether a decisive scan this close to H_th makes every later scan a burst.
+
+        Within ``NEAR_FLAT_BAND_M`` above H_th, when the flat rule confirms (``confirms``).
+        """
+        return (
+            self.confirms(height_se_m)
+            and height_m <= self.config.height_threshold_m + NEAR_FLAT_BAND_M
+        )
+
     def outcome(
         self,
         heights_m: Sequence[float],
@@ -128,7 +154,7 @@ class Task:
         height = heights_m[-1]
         decisive = not self.confirms(height_se_m) or frames >= c.confirm_frames
         margin = self.flat_margin(height_se_m)
-        if decisive and height + margin <= c.height_threshold_m:
+        if decisive and self.is_flat(height, height_se_m):
             if margin > 0.0:
                 return "flat", (
                     f"H = {height * 1000:.1f} mm + margin {margin * 1000:.2f} mm <= "

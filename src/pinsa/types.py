@@ -99,6 +99,36 @@ class DoughCloud:
     viewpoint_m: tuple[float, float, float] | None = None
 
 
+#: The pixel-less image arrays of a ``FieldFrame``.
+_NO_DEPTH = np.zeros((0, 0), dtype=np.float32)
+_NO_POINTS = np.zeros((0, 0, 3), dtype=np.float32)
+_NO_IMAGE = np.zeros((0, 0), dtype=np.uint8)
+
+
+@dataclass(frozen=True, eq=False)
+class FieldFrame(Frame):
+    """A look of the model station's camera (``pinsa.sim.model``): the true field, no pixels.
+
+    ``cloud`` is the dough model's cells above the board as board-frame points, the camera's
+    frame being the board's; the depth, point and image arrays are empty and the intrinsics
+    0 x 0. ``pinsa.perception.field.FieldPerception`` measures it.
+    """
+
+    cloud: DoughCloud | None = None
+
+    @classmethod
+    def of(cls, cloud: DoughCloud, timestamp_s: float) -> FieldFrame:
+        """The frame holding ``cloud``, stamped ``timestamp_s``."""
+        return cls(
+            _NO_DEPTH,
+            _NO_POINTS,
+            _NO_IMAGE,
+            Intrinsics(0, 0, 1.0, 1.0, 0.0, 0.0),
+            timestamp_s,
+            cloud,
+        )
+
+
 @dataclass(frozen=True, eq=False)
 class DoughState:
     """What a strategy knows about the dough after one scan.

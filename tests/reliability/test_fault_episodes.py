@@ -9,7 +9,8 @@ import numpy as np
 import pytest
 
 from pinsa.config import FaultConfig, StationConfig, TaskConfig
-from pinsa.loop import OUTCOMES, CameraPerception, FrameRejectedError, run_episode
+from pinsa.loop import OUTCOMES, run_episode
+from pinsa.perception.pipeline import CameraPerception, FrameRejectedError
 from pinsa.run import episode_to_dict, simulate_episode
 from pinsa.sim.station import build_sim_station
 from pinsa.strategies import StrategyContext, make_strategy

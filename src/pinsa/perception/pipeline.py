@@ -19,7 +19,7 @@ from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from datetime import UTC, datetime
 from pathlib import Path
-from typing import Any
+from typing import Any, Protocol
 
 import numpy as np
 from numpy.typing import NDArray
@@ -70,6 +70,40 @@ class _View:
     roi_in_box: NDArray[np.intp]
 
 
+class Perception(Protocol):
+    """What the loop asks of a station's perception: the calibration, then a state per scan.
+
+    Attributes:
+        calibration_source: what the calibration comes from when it is not the markers seen
+            ("" for a camera, whose markers decide: ``pinsa.loop``).
+    """
+
+    calibration_source: str
+
+    def calibrate(self, frame: Frame) -> Calibration:
+        """The camera's extrinsics from one frame."""
+        ...
+
+    def measure(
+        self,
+        frame: Frame,
+        calibration: Calibration,
+        rng: np.random.Generator,
+        burst: Sequence[Frame] = (),
+    ) -> DoughState:
+        """The dough's state from a scan's frame (and its burst)."""
+        ...
+
+
+def perception_for(config: StationConfig) -> Perception:
+    """The perception of the station ``config`` names: the model station's for its camera."""
+    if config.camera.backend == "model":
+        from pinsa.perception.field import FieldPerception
+
+        return FieldPerception(config)
+    return CameraPerception(config)
+
+
 class CameraPerception:
     """The paper's perception: markers for the extrinsics, then segment and measure each frame.
 
@@ -83,6 +117,9 @@ class CameraPerception:
     of several frames (``[perception] scan_frames``, ``burst``) is fused per pixel first
     (``pinsa.perception.fusion``) and H's standard error comes from the burst's spread.
     """
+
+    #: the markers seen decide (``pinsa.loop``)
+    calibration_source = ""
 
     def __init__(self, config: StationConfig) -> None:
         self.config = config

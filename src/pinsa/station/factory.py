@@ -6,6 +6,8 @@ simulator's MuJoCo, or a hardware SDK, loads only for the station that uses it).
 
 - ``[camera] backend = "sim"``: the simulated station; its camera and arm share one MuJoCo scene,
   so it pairs with the simulated arm, or with ``none`` (a dry run on the simulated camera).
+- ``[camera] backend = "model"`` with ``[robot] backend = "model"``: the camera-free model
+  station (``pinsa.sim.model``): the dough model pressed directly, its true field looked at.
 - the ``kinect`` camera pairs with the ``doosan`` arm or ``none``: a station on the wall clock, with
   no ground truth. The ``replay`` camera pairs with ``none`` only: a recording is not the dough
   on the board, and nothing but the live camera ever drives an arm that moves (replay is for dry
@@ -40,6 +42,7 @@ RobotBuilder = Callable[[StationConfig, SafetyEnvelope, Clock], Robot]
 _SIM_STATIONS: dict[tuple[str, str], str] = {
     ("sim", "sim"): "pinsa.sim.station:build_sim_station",
     ("sim", "none"): "pinsa.sim.station:build_sim_dry_run",
+    ("model", "model"): "pinsa.sim.model:build_model_station",
 }
 #: Hardware cameras and robots, each opened on its own: backend -> "module:function".
 _CAMERAS: dict[str, str] = {
@@ -64,6 +67,11 @@ def known_stations() -> list[tuple[str, str]]:
     return [*_SIM_STATIONS, *hardware]
 
 
+def simulated(config: StationConfig) -> bool:
+    """Whether ``config`` names a simulated station (one with ground truth: ``Station.truth``)."""
+    return (config.camera.backend, config.robot.backend) in _SIM_STATIONS
+
+
 def _load(target: str) -> Any:
     module_name, function_name = target.split(":")
     return getattr(importlib.import_module(module_name), function_name)
@@ -82,6 +90,8 @@ def _check_pair(config: StationConfig) -> tuple[str, str]:
         why = (
             "the simulated camera sees the simulated arm's scene"
             if "sim" in pair
+            else "the model camera sees the model robot's dough"
+            if "model" in pair
             else "no such station"
         )
         raise ConfigError(
@@ -123,8 +133,8 @@ def open_camera(config: StationConfig, rng: np.random.Generator) -> Camera:
         ConfigError: an unknown camera backend.
     """
     backend = config.camera.backend
-    if backend == "sim":
-        build: SimBuilder = _load(_SIM_STATIONS[("sim", "sim")])
+    if backend in ("sim", "model"):  # a simulated camera comes with its station's dough
+        build: SimBuilder = _load(_SIM_STATIONS[(backend, backend)])
         return build(config, rng, "paper").camera
     if backend not in _CAMERAS:
         raise ConfigError(
@@ -137,13 +147,13 @@ def open_camera(config: StationConfig, rng: np.random.Generator) -> Camera:
 def open_robot(config: StationConfig) -> Robot | None:
     """The station's robot alone, not yet connected (``pinsa station --check``).
 
-    None for the simulated arm, which exists only inside its simulated station.
+    None for the simulated arm and the model robot, which exist only inside their stations.
 
     Raises:
         ConfigError: an unknown robot backend.
     """
     backend = config.robot.backend
-    if backend == "sim":
+    if backend in ("sim", "model"):
         return None
     if backend in _MOVING_ROBOTS:
         _check_pair(config)  # not even a check connects an arm a replayed camera would drive

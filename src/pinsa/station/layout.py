@@ -37,8 +37,11 @@ from pinsa.types import Intrinsics
 F64 = NDArray[np.float64]
 
 #: The camera backends a station file may name (``pinsa.station.factory`` opens them): the
-#: simulated camera, an Azure Kinect DK through pyk4a, and a recording made by ``pinsa record``.
-CAMERA_BACKENDS = ("sim", "kinect", "replay")
+#: simulated camera, an Azure Kinect DK through pyk4a, a recording made by ``pinsa record``, and
+#: the model station's view of the true field (``pinsa.sim.model``).
+CAMERA_BACKENDS = ("sim", "kinect", "replay", "model")
+#: The camera backends of a simulated station: a simulated world on a board, with ground truth.
+SIMULATED_CAMERAS = ("sim", "model")
 #: How the simulated camera renders (``[camera] renderer``): every frame with MuJoCo, or the
 #: static scene once and the dough in numpy per frame (``pinsa.sim.fastcam``).
 CAMERA_RENDERERS = ("mujoco", "fast")
@@ -179,6 +182,8 @@ class CameraConfig:
             (relative to the station file's folder).
         kinect: the Azure Kinect's settings (``[camera.kinect]``).
         renderer: how the simulated camera renders (``CAMERA_RENDERERS``).
+        height_noise_m: for ``backend = "model"``: the standard deviation of the noise added
+            to each true cell height (0: the exact field; ``pinsa.sim.model``).
     """
 
     width: int = 640
@@ -194,6 +199,7 @@ class CameraConfig:
     replay_path: str = ""
     kinect: KinectConfig = KinectConfig()
     renderer: str = "mujoco"
+    height_noise_m: float = 0.0
 
     def validate(self) -> None:
         """Check the image size, intrinsics and frame rate are a depth camera's; a replay's file."""
@@ -227,6 +233,8 @@ class CameraConfig:
             raise ValueError(
                 f"renderer {self.renderer!r} is not one of {', '.join(CAMERA_RENDERERS)}"
             )
+        if not (math.isfinite(self.height_noise_m) and 0.0 <= self.height_noise_m <= 0.01):
+            raise ValueError(f"height_noise_m {self.height_noise_m} must be in [0, 0.01] m")
         if self.backend == "replay" and not self.replay_path:
             raise ValueError(
                 'backend "replay" needs replay_path: a recording written by `pinsa record`'

@@ -116,7 +116,11 @@ def test_model_env_greedy_ends_flat_and_rewards_the_paper_times():
     assert last["outcome"] == "flat" and last["height_m"] <= 0.025
     assert 15 <= last["presses"] <= 50
     assert last["scans"] == last["presses"] + 1
-    assert rewards == [-(pg.PAPER_PRESS_S + pg.PAPER_SCAN_S)] * last["presses"]
+    # each step's charge is the model station's clock difference: press + scan, to rounding
+    assert rewards == pytest.approx(
+        [-(pg.PAPER_PRESS_S + pg.PAPER_SCAN_S)] * last["presses"], rel=1e-12
+    )
+    assert max(rewards) >= -(pg.PAPER_PRESS_S + pg.PAPER_SCAN_S)  # never more than C a step
     assert last["time_s"] == pytest.approx(first["time_s"] - sum(rewards))
     # after the end a step is refused (it used to press nothing and return 0)
     with pytest.raises(gymnasium.error.ResetNeeded, match="after the episode ended"):

@@ -88,7 +88,7 @@ def test_model_env_charges_every_step_its_time_and_the_last_failing_one_the_budg
     env.reset(seed=0)
     rewards = [env.step(AIR)[1] for _ in range(3)]  # stalled after the third press
     c = pg.PAPER_PRESS_S + pg.PAPER_SCAN_S
-    assert rewards[:2] == [-c, -c]
+    assert rewards[:2] == pytest.approx([-c, -c], rel=1e-12)  # the clock's difference, rounded
     # the rest of the budget (10 - 3 presses) at C, and one C more, on top of its own C
     assert rewards[2] == pytest.approx(-(1 + 7 + 1) * c)
     assert sum(rewards) == pytest.approx(-11 * c)

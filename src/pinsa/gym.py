@@ -82,21 +82,18 @@ import numpy as np
 from gymnasium import spaces
 from gymnasium.error import ResetNeeded
 from numpy.typing import ArrayLike, NDArray
-from scipy import sparse
 
-from pinsa.config import StationConfig, load_station, with_options
+from pinsa.config import StationConfig, load_station, model_station, with_options
 from pinsa.dough import Dough
-from pinsa.dough.world import new_dough
-from pinsa.errors import ConfigError, HardwareError, InputError, PerceptionError
-from pinsa.loop import OUTCOMES, Episode, ScanRecord, _Run, _with_injected
+from pinsa.errors import ConfigError, InputError
+from pinsa.loop import OUTCOMES, Episode, Flattening
 from pinsa.perception.heightmap import height_map
-from pinsa.perception.pipeline import CameraPerception, roi_edge
-from pinsa.perception.segment import ROI_EDGE_MARGIN_M, ROI_EDGE_POINTS
+from pinsa.sim.model import MODEL_TIMING, build_model_station
 from pinsa.station.base import Station
 from pinsa.station.factory import open_station
-from pinsa.strategies.base import Strategy, StrategyContext, clip_to_workspace
+from pinsa.strategies.base import clip_to_workspace
 from pinsa.task import Task
-from pinsa.types import DoughCloud, DoughState, Plane, PressPoint
+from pinsa.types import DoughState, PressPoint
 
 F32 = NDArray[np.float32]
 F64 = NDArray[np.float64]
@@ -414,30 +411,123 @@ class _DoughEnv(gymnasium.Env[Obs, F32]):
         return image
 
 
-class _ActionStrategy(Strategy):
-    """The strategy's place in the loop's run: the env's actions plan, so ``plan`` is never used."""
+class _EngineEnv(_DoughEnv):
+    """An environment stepped through the loop's engine (``pinsa.loop.Flattening``).
 
-    name = "gym"
+    ``reset`` opens the station for the seed (``_open``), goes Home, calibrates and takes the
+    first scan; each ``step`` is ``Flattening.press`` with the action as a one-press plan: the
+    press (a refused target or a failed press handled as the loop does), Home, the next scan,
+    the end rules. The observation and ``info`` come from the scan's measured state. Once the
+    episode ends, ``episode`` holds the loop's ``Episode`` (strategy name ``gym``) and the
+    station is closed; it is closed as well on the next ``reset``, on ``close`` and when a step
+    raises. An episode that ends before its first press (the calibration fails) returns its
+    outcome from the first ``step``, which then presses nothing.
+    """
 
-    def plan(self, state: DoughState, rng: np.random.Generator) -> list[PressPoint]:
-        """Never called: each press comes from ``step``'s action."""
-        raise AssertionError("pinsa bug: the gym env plans through its actions")
+    def __init__(self, config: StationConfig, map_cells: int, render_mode: str | None) -> None:
+        super().__init__(config, map_cells, render_mode)
+        self.episode: Episode | None = None
+        self._station: Station | None = None
+        self._run: Flattening | None = None
+
+    def _open(self, rng: np.random.Generator) -> Station:
+        """The station for one episode, drawn from the seed's generator (not yet connected)."""
+        raise NotImplementedError
+
+    def reset(
+        self, *, seed: int | None = None, options: dict[str, Any] | None = None
+    ) -> tuple[Obs, dict[str, Any]]:
+        """Open the station for the seed's dough, go Home, calibrate, take the first scan."""
+        self.episode_seed = self._seed(seed)
+        self._close_station()
+        self._new_episode()
+        self.episode = None
+        self._map[...] = 0.0
+        self._height_m, self._highest_xy_m, self._yaw_rad = 0.0, (0.0, 0.0), 0.0
+        rng = np.random.default_rng(self.episode_seed)
+        station = self._open(rng)
+        station.__enter__()
+        self._station = station
+        self._run = Flattening(station, self.config, rng, name="gym")
+        self._stepped(self._run.begin)
+        return self._obs(), self._run_info()
+
+    def step(self, action: F32) -> tuple[Obs, SupportsFloat, bool, bool, dict[str, Any]]:
+        """Press where the action says, go Home and scan: the loop's turn with one press.
+
+        Raises:
+            InputError: before the first ``reset``.
+            ResetNeeded: after the episode ended.
+            ValueError: an action that is not three finite numbers.
+        """
+        run = self._run
+        if run is None:
+            raise InputError("step before reset")
+        self._check_step(action)
+        t0 = run.station.clock.now_s()
+        if not run.done:
+            point = clip_to_workspace(self.mapping.to_press(action), self.mapping.workspace_m)
+            self._last_press = point
+            self._stepped(lambda: run.press([point]))
+        reward, terminated, truncated = self._reward(run.station.clock.now_s() - t0)
+        return self._obs(), reward, terminated, truncated, self._run_info()
+
+    def close(self) -> None:
+        """Close the station (the arm left at Home)."""
+        self._close_station()
+        super().close()
+
+    @property
+    def dough(self) -> Dough | None:
+        """The simulator's dough of this episode (its ground truth; None before ``reset``)."""
+        run = self._run
+        return None if run is None else run.station.truth
+
+    def _stepped(self, step: Callable[[], None]) -> None:
+        """One engine step, then the observation; the station closed at the end or on a raise."""
+        run = self._run
+        assert run is not None
+        try:
+            step()
+        except BaseException:
+            self._close_station()
+            raise
+        if run.state is not None:
+            self._observe(run.state)
+        if run.done:
+            assert run.outcome in OUTCOMES
+            self.outcome, self.reason = run.outcome, run.reason
+            self.episode = run.finish()
+            self._close_station()
+
+    def _observe(self, state: DoughState) -> None:
+        m = self.mapping
+        self._map = height_map(state.cloud.points_m, m.centre_xy_m, m.n_cells, m.cell_m).astype(
+            np.float32
+        )
+        self._height_m = state.height_m
+        self._highest_xy_m = state.highest_xy_m
+        self._yaw_rad = state.yaw_rad
+
+    def _close_station(self) -> None:
+        if self._station is not None:
+            station, self._station = self._station, None
+            station.__exit__(None, None, None)
+
+    def _run_info(self) -> dict[str, Any]:
+        run = self._run
+        assert run is not None
+        return self._info(run.presses, len(run.scans), run.station.clock.now_s() - run.t0_s)
 
 
-class DoughFlattenEnv(_DoughEnv):
+class DoughFlattenEnv(_EngineEnv):
     """The simulated station as an environment, one press per ``step`` (module docstring).
 
-    Each ``step`` is one turn of ``run_episode``'s loop with the action as a one-press plan:
-    the press (a refused target or a failed press handled as the loop does), Home, the next
-    scan, the end rules. The loop's episode is kept in ``episode`` once the episode ends (the
-    same ``Episode`` as ``run_episode`` returns, strategy name ``gym``). With the ``paper``
-    profile the clock is the loop's to the bit; with ``measured`` the processing charged per
-    scan is the perception's alone (the policy's thinking is not the station's).
-
-    The station is closed when an episode ends, on the next ``reset`` and on ``close``. An
-    episode that ends before its first press (the calibration fails) returns its outcome from
-    the first ``step``, which then presses nothing. Each step is charged at most
-    ``step_bound_s`` (``station_step_bound_s`` of the station and timing profile).
+    Each ``step`` is one turn of ``run_episode``'s loop with the action as a one-press plan
+    (``_EngineEnv``). With the ``paper`` profile the clock is the loop's to the bit; with
+    ``measured`` the processing charged per scan is the perception's alone (the policy's
+    thinking is not the station's). Each step is charged at most ``step_bound_s``
+    (``station_step_bound_s`` of the station and timing profile).
 
     Args:
         station_path: a station TOML file (None: the shipped station).
@@ -477,213 +567,24 @@ class DoughFlattenEnv(_DoughEnv):
         super().__init__(cfg, map_cells, render_mode)
         self.timing = timing
         self.step_bound_s = station_step_bound_s(cfg, timing)
-        self.episode: Episode | None = None
-        self._station: Station | None = None
-        self._run: _Run | None = None
-        self._measured_after = 0
 
-    def reset(
-        self, *, seed: int | None = None, options: dict[str, Any] | None = None
-    ) -> tuple[Obs, dict[str, Any]]:
-        """Open the station for the seed's dough, go Home, calibrate, take the first scan."""
-        self.episode_seed = self._seed(seed)
-        self._close_station()
-        self._new_episode()
-        self.episode = None
-        self._map[...] = 0.0
-        self._height_m, self._highest_xy_m, self._yaw_rad = 0.0, (0.0, 0.0), 0.0
-        cfg = self.config
-        rng = np.random.default_rng(self.episode_seed)
-        station = open_station(cfg, rng, timing=self.timing)
-        station.__enter__()
-        self._station = station
-        context = StrategyContext.of(cfg)
-        run = _Run(station, _ActionStrategy(context), cfg, rng, None, CameraPerception(cfg))
-        self._run = run
-        self._guarded(self._begin)
-        return self._obs(), self._station_info()
-
-    def step(self, action: F32) -> tuple[Obs, SupportsFloat, bool, bool, dict[str, Any]]:
-        """Press where the action says, go Home and scan: the loop's turn with one press.
-
-        Raises:
-            InputError: before the first ``reset``.
-            ResetNeeded: after the episode ended.
-            ValueError: an action that is not three finite numbers.
-        """
-        if self._run is None:
-            raise InputError("step before reset")
-        self._check_step(action)
-        t0 = self._run.station.clock.now_s()
-        if not self.outcome:
-            point = clip_to_workspace(self.mapping.to_press(action), self.mapping.workspace_m)
-            self._last_press = point
-            self._guarded(lambda: self._press(point))
-        reward, terminated, truncated = self._reward(self._run.station.clock.now_s() - t0)
-        return self._obs(), reward, terminated, truncated, self._station_info()
-
-    def close(self) -> None:
-        """Close the station (the arm left at Home)."""
-        self._close_station()
-        super().close()
-
-    # --- the loop's pieces, in run_episode's order ------------------------------------------
-
-    def _guarded(self, part: Callable[[], None]) -> None:
-        """Run a part of the loop with ``run_episode``'s handling of what it raises."""
-        run = self._run
-        assert run is not None
-        try:
-            part()
-        except HardwareError as exc:
-            run.log("hardware_failed", str(exc))
-            self._end("aborted", f"hardware: {exc}")
-        except KeyboardInterrupt:
-            raise  # never start a motion on the way out (``run_episode``)
-        except BaseException:
-            run.ensure_home()
-            self._close_station()
-            raise
-
-    def _begin(self) -> None:
-        """``_Run.execute`` up to the loop: Home, calibration, the board frame, the first scan."""
-        run = self._run
-        assert run is not None
-        clock = run.station.clock
-        home_s = run.go_home()
-        t_cal = clock.now_s()
-        try:
-            run.calibration = run.calibrate()
-        except PerceptionError as exc:
-            run.calibration_s = clock.now_s() - t_cal
-            run.log("calibration_failed", str(exc))
-            self._end("perception_failed", f"calibration: {exc}")
-            return
-        run.calibration_s = clock.now_s() - t_cal
-        from pinsa.geometry import invert
-
-        cal = run.calibration
-        run.station.robot.set_board_frame(cal.T_world_camera @ invert(cal.T_board_camera))
-        self._look(home_s)
-
-    def _look(self, home_s: float) -> None:
-        """The loop's scan: Home first if needed, capture and measure, the end rules, the charge."""
-        run = self._run
-        assert run is not None
-        if not run.station.robot.at_home:
-            run.log("not_home", "the arm is not at Home before a scan: moving it there")
-            home_s += run.go_home()
-        try:
-            record, perception_s = run.scan(home_s)
-        except PerceptionError as exc:
-            run.log("perception_failed", str(exc))
-            self._end("perception_failed", str(exc))
-            return
-        self._measured_after = run.attempts
-        ended = run.ended(record)
-        charged = run.station.clock.charge_processing(perception_s)
-        # a confirming burst's processing is in the record already (``_Run.confirm_flat``)
-        record = replace(record, processing_s=record.processing_s + charged)
-        run.scans.append(record)
-        self._observe(record)
-        if ended is not None:
-            self._end(*ended)
-
-    def _press(self, point: PressPoint) -> None:
-        """The loop's presses for a one-point plan, then Home and the next scan."""
-        run = self._run
-        assert run is not None
-        task = self.config.task
-        moves = run.station.robot.moves
-        presses, failure = run.press_all([point], self._measured_after)
-        run.scans[-1] = replace(run.scans[-1], presses=presses)
-        if not moves and presses:
-            self._end(
-                "dry_run",
-                f"dry run: {len(presses)} of 1 planned presses passed the safety envelope; "
-                "nothing moved" + (f" ({failure})" if failure else ""),
-            )
-            return
-        if failure is None:
-            self._look(run.go_home())
-            return
-        if not presses:
-            self._end("aborted", failure)
-            return
-        run.press_failures += 1
-        home_s = run.go_home()
-        run.log("press_recovered", f"arm moved Home after the failed press ({home_s:.1f} s)")
-        if run.press_failures >= task.max_press_failures:
-            self._end(
-                "aborted",
-                f"press failed ({run.press_failures} of {task.max_press_failures} allowed): "
-                f"{failure.removeprefix('press failed: ')}",
-            )
-            return
-        run.log(
-            "press_retry",
-            f"failure {run.press_failures} of {task.max_press_failures} allowed: the state "
-            "before it is stale, scanning afresh",
-        )
-        self._look(home_s)
-
-    def _observe(self, record: ScanRecord) -> None:
-        state = record.state
-        m = self.mapping
-        self._map = height_map(state.cloud.points_m, m.centre_xy_m, m.n_cells, m.cell_m).astype(
-            np.float32
-        )
-        self._height_m = state.height_m
-        self._highest_xy_m = state.highest_xy_m
-        self._yaw_rad = state.yaw_rad
-
-    def _end(self, outcome: str, reason: str) -> None:
-        """End the episode as ``run_episode`` does: Home, the ``Episode``; then shut the station."""
-        run = self._run
-        assert run is not None and outcome in OUTCOMES
-        self.outcome, self.reason = outcome, reason
-        run.ensure_home()
-        station = run.station
-        self.episode = Episode(
-            strategy=run.strategy.name,
-            outcome=outcome,
-            reason=reason,
-            scans=tuple(run.scans),
-            calibration=run.calibration,
-            duration_s=station.clock.now_s() - run.t0_s,
-            events=_with_injected(run.events, station),
-            calibration_s=run.calibration_s,
-            calibration_source=run.calibration_source,
-        )
-        self._close_station()
-
-    def _close_station(self) -> None:
-        if self._station is not None:
-            station, self._station = self._station, None
-            station.__exit__(None, None, None)
-
-    def _station_info(self) -> dict[str, Any]:
-        run = self._run
-        assert run is not None
-        return self._info(run.n_presses, len(run.scans), run.station.clock.now_s() - run.t0_s)
+    def _open(self, rng: np.random.Generator) -> Station:
+        return open_station(self.config, rng, timing=self.timing)
 
 
-class DoughFlattenModelEnv(_DoughEnv):
-    """The dough model alone as an environment: no camera, the true field observed.
+class DoughFlattenModelEnv(_EngineEnv):
+    """The model station as an environment: no camera, the true field observed.
 
+    The same engine as ``DoughFlattenEnv`` on the camera-free model station
+    (``pinsa.sim.model``: ``[camera] backend = "model"``, ``[robot] backend = "model"``):
     ``reset(seed=s)`` draws the dough ``pinsa run --seed s`` presses (the station's generator
-    spawns, then ``new_dough``); ``[faults]`` are left out (a ``dough_pushed`` fault widens the
-    station's grid, so its doughs differ). Each ``step`` presses the model at the action's
-    point and yaw, then "scans": H is the true field's highest cell, the height map the mean of
-    the dough cells (taller than ``[perception] above_plane_m``) in each map cell, and
-    ``highest_xy_m`` / ``yaw_rad`` the highest cell and the footprint's principal axis (the
-    convention of ``DoughState.yaw_rad``). The end rules are ``pinsa.task.Task``'s, plus the
-    loop's ``aborted`` for a dough at the ROI's side (``roi_edge`` on the true field's cells) and
-    for a press the grid cannot hold once ``[task] max_press_failures`` such presses failed (each
-    counts in N_a and is charged ``press_s``, and the model is scanned afresh after one the
-    budget allows), with the loop's reasons: the simulated station fails such a press as well.
-    A step takes ``press_s + scan_s`` (``step_bound_s``), one whose failed press ends the episode
-    ``press_s``.
+    spawns, then ``new_dough``; ``[faults]`` are left out: a ``dough_pushed`` fault widens the
+    station's grid, so its doughs differ); each ``step`` presses the model at the action's
+    point and yaw, then scans the true field, which ``pinsa.perception.field`` measures as the
+    station's perception measures a cloud (H, the highest point, the spine); the end rules are
+    the loop's (``pinsa.task.Task``'s, a dough at the ROI's side, ``[task] max_press_failures``
+    presses the grid cannot hold). A step takes ``press_s + scan_s`` (``step_bound_s``), one
+    whose failed press ends the episode ``press_s``.
 
     Args:
         station_path: a station TOML file (None: the shipped station).
@@ -714,7 +615,7 @@ class DoughFlattenModelEnv(_DoughEnv):
         press_s: float = PAPER_PRESS_S,
         scan_s: float = PAPER_SCAN_S,
     ) -> None:
-        if timing != "paper":
+        if timing != MODEL_TIMING:
             raise ConfigError(
                 f"timing profile {timing!r}: the model env charges fixed times per press and "
                 "scan, which only the 'paper' profile has (pass press_s and scan_s to change them)"
@@ -724,182 +625,16 @@ class DoughFlattenModelEnv(_DoughEnv):
         if press_s + scan_s <= 0:
             # C = 0 charges nothing, so a failure could not return less than a flat episode
             raise InputError("press_s + scan_s must be > 0: the reward is the time a step takes")
-        super().__init__(
-            station_config(station_path, world, config, max_presses), map_cells, render_mode
-        )
+        cfg = model_station(station_config(station_path, world, config, max_presses))
+        super().__init__(cfg, map_cells, render_mode)
         self.timing = timing
         self.press_s, self.scan_s = float(press_s), float(scan_s)
         self.step_bound_s = self.press_s + self.scan_s
-        self.dough: Dough | None = None
-        self._heights: list[float] = []
-        self._presses = 0
-        self._press_failures = 0
-        self._time_s = 0.0
-        self._binning, self._edge = self._grids()
 
-    def _grids(self) -> tuple[sparse.csr_matrix, NDArray[np.bool_] | None]:
-        """The model's cells summed into map cells, and its cells near the ROI's sides."""
-        p = self.config.dough
-        ny, nx = p.grid_shape()
-        x0, _, y0, _ = p.grid_extent_m
-        x = x0 + (np.arange(nx) + 0.5) * p.cell_m
-        y = y0 + (np.arange(ny) + 0.5) * p.cell_m
-        m = self.mapping
-        half = m.n_cells * m.cell_m / 2.0
-        col = np.floor((x - (m.centre_xy_m[0] - half)) / m.cell_m).astype(np.intp)
-        row = np.floor((y - (m.centre_xy_m[1] - half)) / m.cell_m).astype(np.intp)
-        rows, cols = np.meshgrid(row, col, indexing="ij")
-        inside = ((rows >= 0) & (rows < m.n_cells) & (cols >= 0) & (cols < m.n_cells)).ravel()
-        fine = np.flatnonzero(inside)
-        coarse = (rows * m.n_cells + cols).ravel()[inside]
-        binning = sparse.csr_matrix(
-            (np.ones(fine.size), (coarse, fine)), shape=(m.n_cells**2, ny * nx)
+    def _open(self, rng: np.random.Generator) -> Station:
+        return build_model_station(
+            self.config, rng, self.timing, press_s=self.press_s, scan_s=self.scan_s
         )
-        rx0, rx1, ry0, ry1 = self.config.perception.roi_m[:4]
-        e = ROI_EDGE_MARGIN_M
-        gx, gy = np.meshgrid(x, y)
-        near = (gx <= rx0 + e) | (gx >= rx1 - e) | (gy <= ry0 + e) | (gy >= ry1 - e)
-        self._cell_x_m, self._cell_y_m = x, y
-        return binning, (near if near.any() else None)
-
-    def reset(
-        self, *, seed: int | None = None, options: dict[str, Any] | None = None
-    ) -> tuple[Obs, dict[str, Any]]:
-        """Draw the seed's dough and take the first (true) scan."""
-        self.episode_seed = self._seed(seed)
-        cfg = self.config
-        rng = np.random.default_rng(self.episode_seed)
-        # the station's spawns, in its order (camera, faults, world): the same dough
-        rng.spawn(1)
-        rng.spawn(1)
-        world_rng = rng.spawn(1)[0]
-        self.dough = new_dough(cfg.world, cfg.dough, rng, cfg.hand, world_rng)
-        self._new_episode()
-        self._heights = []
-        self._presses = 0
-        self._press_failures = 0
-        self._time_s = 0.0
-        self._scan()
-        return self._obs(), self._model_info()
-
-    def step(self, action: F32) -> tuple[Obs, SupportsFloat, bool, bool, dict[str, Any]]:
-        """Press the model where the action says, then scan the true field.
-
-        Raises:
-            InputError: before the first ``reset``.
-            ResetNeeded: after the episode ended.
-            ValueError: an action that is not three finite numbers.
-        """
-        dough = self.dough
-        if dough is None:
-            raise InputError("step before reset")
-        self._check_step(action)
-        dt_s = 0.0
-        if not self.outcome:
-            point = clip_to_workspace(self.mapping.to_press(action), self.mapping.workspace_m)
-            self._last_press = point
-            self._presses += 1
-            self._time_s += self.press_s
-            scans = len(self._heights)
-            try:
-                dough.press(point.xy_m, point.yaw_rad)
-            except InputError as exc:
-                self._press_failed(exc)
-            else:
-                self._scan()
-            # the sum itself, not a difference of clock readings: a step's charge is C exactly
-            dt_s = self.step_bound_s if len(self._heights) > scans else self.press_s
-        reward, terminated, truncated = self._reward(dt_s)
-        return self._obs(), reward, terminated, truncated, self._model_info()
-
-    def _press_failed(self, exc: InputError) -> None:
-        """The loop's response to a failed press (``_Run.execute``), with its reasons.
-
-        The simulated station reports a press the grid cannot hold as a failed press with the
-        message ``sim: ...`` (``SimRobot``); the loop ends the episode once ``[task]
-        max_press_failures`` presses failed, and scans afresh before that.
-        """
-        allowed = self.config.task.max_press_failures
-        self._press_failures += 1
-        if self._press_failures >= allowed:
-            self.outcome = "aborted"
-            self.reason = f"press failed ({self._press_failures} of {allowed} allowed): sim: {exc}"
-            return
-        self._scan()
-
-    def _scan(self) -> None:
-        dough = self.dough
-        assert dough is not None
-        self._time_s += self.scan_s
-        min_z = self.config.perception.above_plane_m
-        h = dough.h_m.ravel()
-        on = (h > min_z).astype(np.float64)
-        sums = self._binning @ (h * on)
-        counts = self._binning @ on
-        n = self.mapping.n_cells
-        self._map = (
-            np.divide(sums, counts, out=np.zeros(n * n), where=counts > 0)
-            .reshape(n, n)
-            .astype(np.float32)
-        )
-        self._height_m = dough.height_m()
-        self._highest_xy_m = dough.highest_xy_m()
-        if self._height_m > min_z:
-            self._yaw_rad = self._spine_yaw_rad(on)
-        self._heights.append(self._height_m)
-        edge = self._roi_edge(dough)
-        if edge:
-            # the loop's reason (``_Run.ended``)
-            self.outcome = "aborted"
-            self.reason = f"{edge}; centre the dough on the board and start again"
-            return
-        ended = self.task.outcome(self._heights, self._presses)
-        if ended is not None:
-            self.outcome, self.reason = ended
-
-    def _roi_edge(self, dough: Dough) -> str:
-        """``roi_edge`` of the dough cells near the ROI's sides, as the station's scan says it.
-
-        Only the cells within ``ROI_EDGE_MARGIN_M`` of a side can touch it, so they alone make
-        the cloud (fewer than ``ROI_EDGE_POINTS`` of them touch none); the state's other fields
-        are the scan's, which ``roi_edge`` does not read.
-        """
-        if self._edge is None:
-            return ""
-        min_z = self.config.perception.above_plane_m
-        rows, cols = np.nonzero(self._edge & (dough.h_m > min_z))
-        if rows.size < ROI_EDGE_POINTS:
-            return ""
-        points = np.column_stack(
-            [self._cell_x_m[cols], self._cell_y_m[rows], dough.h_m[rows, cols]]
-        )
-        cloud = DoughCloud(points, Plane((0.0, 0.0, 1.0), 0.0), rows.size)
-        axis = (math.cos(self._yaw_rad), math.sin(self._yaw_rad))
-        state = DoughState(
-            self._height_m, self._highest_xy_m, self._highest_xy_m, axis, rows.size, cloud
-        )
-        return roi_edge(state, self.config.perception.roi_m)
-
-    def _spine_yaw_rad(self, on: F64) -> float:
-        """``principal_axis``'s yaw of the cells ``on`` (ny * nx), from their moments.
-
-        The moments come from the row and column sums (the grid is separable), and the major
-        axis of the 2x2 covariance in closed form: a tenth of ``principal_axis``'s time.
-        """
-        x, y = self._cell_x_m, self._cell_y_m
-        grid = on.reshape(y.size, x.size)
-        per_col, per_row = grid.sum(axis=0), grid.sum(axis=1)
-        n = float(per_col.sum())
-        cx, cy = float(per_col @ x) / n, float(per_row @ y) / n
-        sxx = float(per_col @ (x * x)) - n * cx * cx
-        syy = float(per_row @ (y * y)) - n * cy * cy
-        sxy = float(y @ grid @ x) - n * cx * cy
-        yaw = 0.5 * math.atan2(2.0 * sxy, sxx - syy)
-        # principal_axis's sign: the axis has x > 0 (y > 0 along y)
-        return yaw + math.pi if yaw <= -math.pi / 2 else yaw
-
-    def _model_info(self) -> dict[str, Any]:
-        return self._info(self._presses, len(self._heights), self._time_s)
 
 
 def register_envs() -> None:

@@ -303,14 +303,14 @@ def test_the_episode_picture_says_what_each_press_colour_means(monkeypatch):
     import pinsa.plotting
     from pinsa.config import StationConfig
     from pinsa.dough import Dough
-    from pinsa.learning.collect import model_cloud
     from pinsa.loop import Episode, PressRecord, ScanRecord
     from pinsa.perception.measure import measure
     from pinsa.run import episode_png
+    from pinsa.sim.model import field_cloud
 
     config = StationConfig()
     dough = Dough.random(config.dough, np.random.default_rng(0), config.hand)
-    state = measure(model_cloud(dough.h_m, dough.x_m, dough.y_m, 0.002))
+    state = measure(field_cloud(dough, 0.002))
     presses = tuple(
         PressRecord((0.01 * k, 0.0), 0.0, source, "", True, 1.0)
         for k, source in enumerate(("highest", "random", "highest", "my-planner"))

@@ -48,8 +48,8 @@ def test_the_online_planner_refits_its_model_on_the_scan_after_a_plan():
     import numpy as np
 
     from pinsa.dough import Dough, DoughParams
-    from pinsa.learning.collect import model_cloud
     from pinsa.perception.measure import measure
+    from pinsa.sim.model import field_cloud
     from pinsa.strategies.base import StrategyContext, make_strategy
 
     true = DoughParams(spring_back=0.45)
@@ -57,7 +57,7 @@ def test_the_online_planner_refits_its_model_on_the_scan_after_a_plan():
     strategy = make_strategy("twin-search-online", StrategyContext((-0.2, 0.2, -0.2, 0.2)))
     rng = np.random.default_rng(0)
     for _ in range(2):
-        state = measure(model_cloud(dough.h_m, dough.x_m, dough.y_m, 0.003))
+        state = measure(field_cloud(dough, 0.003))
         for p in strategy.safe_plan(state, rng):
             dough.press(p.xy_m, p.yaw_rad)
     model = strategy.model.dough  # type: ignore[attr-defined]

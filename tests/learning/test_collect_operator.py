@@ -68,10 +68,13 @@ def _station_file(tmp_path: Path, robot: str = "doosan", camera: str = "kinect")
 
 @pytest.fixture
 def nothing_opens(monkeypatch):
-    """Fail the test if the collection reaches a station."""
+    """Fail the test if the collection reaches a station other than the dough model's."""
+    open_station = collect.open_station
 
-    def refuse(*args, **kwargs):
-        raise AssertionError("a station was opened")
+    def refuse(config, *args, **kwargs):
+        if config.camera.backend != "model":  # the model station stands in for the hardware
+            raise AssertionError("a station was opened")
+        return open_station(config, *args, **kwargs)
 
     monkeypatch.setattr(collect, "open_station", refuse)
 

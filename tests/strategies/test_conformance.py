@@ -16,9 +16,9 @@ import pytest
 from fakes import WORKSPACE, ScriptedPerception, fake_station
 from pinsa.config import StationConfig
 from pinsa.dough import Dough, DoughParams
-from pinsa.learning.collect import model_cloud
 from pinsa.loop import run_episode
 from pinsa.perception.measure import measure
+from pinsa.sim.model import field_cloud
 from pinsa.strategies import StrategyContext, known_strategies, make_strategy, simulation_only
 from pinsa.types import DoughCloud, DoughState, Plane
 
@@ -51,7 +51,7 @@ def _strategy(name: str, model_path: str, truth: Dough | None = None):
 
 
 def _state_of(dough: Dough, shift_x_m: float = 0.0) -> DoughState:
-    cloud = model_cloud(dough.h_m, dough.x_m, dough.y_m, 0.003)
+    cloud = field_cloud(dough, 0.003)
     pts = cloud.points_m.copy()
     pts[:, 0] += shift_x_m
     return measure(DoughCloud(pts, cloud.plane, len(pts)))
@@ -116,3 +116,42 @@ def test_the_loop_flattens_the_scripted_dough_with_it(name, model_path):
         )
     assert episode.outcome == "flat", episode.reason
     assert robot.at_home and 1 <= episode.presses <= 100
+
+
+#: presses each strategy gets on the model station: enough to show it presses the dough down
+MODEL_STATION_PRESSES = 12
+
+
+@pytest.mark.parametrize("name", known_strategies())
+def test_it_runs_on_the_model_station_through_the_engine(name, model_path):
+    from dataclasses import replace
+
+    from pinsa.config import model_station
+    from pinsa.station.factory import open_station
+
+    base = StationConfig()
+    cfg = model_station(base.replace(task=replace(base.task, max_presses=MODEL_STATION_PRESSES)))
+    context = StrategyContext.of(cfg, model_path)
+    strategy = make_strategy(name, context)
+    rng = np.random.default_rng(5)
+    station = open_station(cfg, rng)
+    if name in simulation_only():
+        strategy.attach_truth(station.truth)
+    volume = station.truth.volume_m3()
+    with station:
+        episode = run_episode(station, strategy, cfg, rng)
+    assert episode.outcome in ("flat", "max_presses", "stalled"), episode.reason
+    assert 1 <= episode.presses <= MODEL_STATION_PRESSES
+    x0, x1, y0, y1 = cfg.board.workspace_m
+    for scan in episode.scans:
+        for p in scan.presses:
+            assert p.ok and x0 <= p.xy_m[0] <= x1 and y0 <= p.xy_m[1] <= y1
+    # every press worked the dough: H fell, and the dough kept its volume (the physics' rounding)
+    assert episode.final_height_m < episode.initial_height_m - 0.003
+    assert station.truth.volume_m3() == pytest.approx(volume, rel=1e-9)
+    # the model station's clock: the paper profile's fit, a press and a scan at a time
+    from pinsa.sim.model import model_times_s
+
+    press_s, scan_s = model_times_s()
+    want = press_s * episode.presses + scan_s * episode.n_scans
+    assert episode.duration_s == pytest.approx(want, rel=1e-12)

@@ -13,9 +13,9 @@ from pinsa.config import ConfigError, PlannerConfig, StationConfig, load_station
 from pinsa.dough import Dough, DoughParams
 from pinsa.dough.world import new_dough
 from pinsa.errors import InputError
-from pinsa.learning.collect import model_cloud
 from pinsa.perception.measure import measure
 from pinsa.run import run_on_station
+from pinsa.sim.model import field_cloud
 from pinsa.strategies import StrategyContext, make_strategy
 from pinsa.strategies.mpc import (
     SearchSettings,
@@ -36,7 +36,7 @@ def _dough(seed: int) -> Dough:
 
 
 def _state(dough: Dough) -> DoughState:
-    return measure(model_cloud(dough.h_m, dough.x_m, dough.y_m, 0.003))
+    return measure(field_cloud(dough, 0.003))
 
 
 def _context(**kw) -> StrategyContext:
@@ -167,5 +167,5 @@ def test_oracle_refuses_without_the_simulators_truth():
 def test_oracle_is_refused_on_a_hardware_station_before_anything_opens():
     cfg = StationConfig()
     cfg = cfg.replace(robot=replace(cfg.robot, backend="doosan"))
-    with pytest.raises(InputError, match="runs only on the simulated station"):
+    with pytest.raises(InputError, match="runs only on a simulated station"):
         run_on_station(cfg, "oracle", 0)

@@ -9,10 +9,11 @@ runs the simulated station on those (``run_station_check``) and compares them wi
 
 ::
 
-    model-only episode (run_model_episode)        seed -> Dough.random(dough, rng, hand)
-        scan:  cloud = the true height field's cells (model_cloud) + the camera's depth
-               noise, state = measure(cloud)
-        end:   Task rules (flat / budget / stall), ROI side, a press off the grid (aborted)
+    model-only episode (run_model_episode): the loop on the model station (pinsa.sim.model)
+        seed -> Dough.random(dough, rng, hand)
+        scan:  cloud = the true height field's cells + the camera's depth noise,
+               state = measure(cloud)
+        end:   the loop's: Task rules (flat / budget / stall), ROI side, a failed press
         press: strategy.safe_plan(state, rng), each point Dough.press(xy, yaw)
     objective(world) = sum over the targets of ((figure - paper) / paper)^2
         Greedy and Human-like N_a: means over CALIBRATION_SEEDS (never the benchmark's 0-19),
@@ -20,10 +21,10 @@ runs the simulated station on those (``run_station_check``) and compares them wi
         Fig. 3 r's: press_effects (sample_press_effects) on FIG3_CHUNKS fixed generators
     fit = a cheap Sobol screen of the unit box, its best in full, then bounded Nelder-Mead
 
-The model-only episode is the loop of ``pinsa.learning.collect.press_dough_on_model`` with the
-strategy's whole plan pressed per scan, so its presses and scans are what the station would
-count if the camera saw the height field with its noise but nothing else of its view
-(occlusion, pixel footprint, segmentation); on the default world and calibration seeds the
+The model-only episode is the loop on the model station, as collect's ``--backend model``
+runs it, with the strategy's whole plan pressed per scan, so its presses and scans are what
+the station would count if the camera saw the height field with its noise but nothing else of
+its view (occlusion, pixel footprint, segmentation); on the default world and calibration seeds the
 station needs ~10 % fewer presses, which ``STATION_OVER_MODEL`` corrects (``bench_paper``
 reports both on the benchmark's seeds). Time is not fitted: the paper profile's T is linear
 in presses and scans per strategy (``LinearTiming``), measured on the station.
@@ -48,15 +49,12 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 from numpy.typing import NDArray
 
-from pinsa.config import StationConfig
-from pinsa.dough import Dough, DoughParams, HandParams
+from pinsa.config import StationConfig, model_station
+from pinsa.dough import DoughParams, HandParams
 from pinsa.dough.calibration import sample_press_effects
-from pinsa.errors import InputError, PerceptionError
-from pinsa.learning.collect import model_cloud
-from pinsa.perception.measure import measure
-from pinsa.perception.pipeline import roi_edge
+from pinsa.loop import run_episode
+from pinsa.station.factory import open_station
 from pinsa.strategies.base import Strategy, StrategyContext, make_strategy
-from pinsa.task import Task
 
 if TYPE_CHECKING:
     from pinsa.bench.table1 import EpisodeRow
@@ -258,20 +256,21 @@ def run_model_episode(
     config: StationConfig | None = None,
     depth_noise_m: float | None = None,
 ) -> ModelEpisode:
-    """Flatten dough ``seed`` of ``world`` with a strategy, on the dough model alone.
+    """Flatten dough ``seed`` of ``world`` with a strategy, on the model station.
 
-    Each scan's state is ``measure`` of the true height field's cells (``model_cloud``), their
-    heights blurred by ``depth_noise_m``; every point the strategy plans for a scan is pressed
-    (up to the press budget) before the next. It ends as the loop does: ``pinsa.task.Task``'s
-    rules, the dough at the ROI's side, or a press the model's grid cannot hold (the station
-    reports it as a failed press and aborts).
+    The loop (``pinsa.loop.run_episode``) on the camera-free model station
+    (``pinsa.sim.model``): each scan's state is ``measure`` of the true height field's cells,
+    their heights blurred by ``depth_noise_m``; every point the strategy plans for a scan is
+    pressed (up to the press budget) before the next. It ends as every episode does: the
+    task's rules, the dough at the ROI's side, or a press the model's grid cannot hold (a
+    failed press).
 
     Why the noise: on the exact height field the highest 5 mm cell is decided by ties and
     sub-millimetre differences the camera never sees, and Greedy keeps pressing the same few
     plateaus; with any noise from 0.5 to 2 mm its mean N_a over 20 seeds falls from ~37 to ~32
     (the station, with its camera: ~29). So by default the heights get the station camera's
-    noise (``camera_depth_sigma_m``), drawn from a generator spawned from the dough's as the
-    simulated camera's is, so the strategy's own draws are the station's.
+    noise (``camera_depth_sigma_m``), drawn by the model camera from a generator spawned from
+    the dough's as the simulated camera's is, so the strategy's own draws are the station's.
 
     Args:
         strategy: a registered name (built by ``make_world_strategy``) or a strategy.
@@ -286,48 +285,17 @@ def run_model_episode(
     if isinstance(strategy, str):
         strategy = make_world_strategy(strategy, world, config)
     sigma = camera_depth_sigma_m(config) if depth_noise_m is None else float(depth_noise_m)
+    cfg = model_station(config.replace(dough=world.dough, hand=world.hand), sigma)
     rng = np.random.default_rng(seed)
-    dough = Dough.random(world.dough, rng, world.hand)
-    noise_rng = rng.spawn(1)[0]
-    task = Task(config.task)
-    heights: list[float] = []
-    presses = 0
-    outcome = ""
-    while True:
-        cloud = model_cloud(dough.h_m, dough.x_m, dough.y_m, config.perception.above_plane_m)
-        if sigma > 0.0:
-            cloud.points_m[:, 2] += noise_rng.normal(0.0, sigma, len(cloud.points_m))
-        try:
-            state = measure(cloud)
-        except PerceptionError:
-            outcome = "perception_failed"
-            break
-        heights.append(state.height_m)
-        if roi_edge(state, config.perception.roi_m):
-            outcome = "aborted"
-            break
-        ended = task.outcome(heights, presses)
-        if ended is not None:
-            outcome = ended[0]
-            break
-        plan = strategy.safe_plan(state, rng)[: config.task.max_presses - presses]
-        if not plan:
-            outcome = "aborted"
-            break
-        try:
-            for point in plan:
-                dough.press(point.xy_m, point.yaw_rad)
-                presses += 1
-        except InputError:
-            outcome = "aborted"
-            break
+    with open_station(cfg, rng) as station:
+        episode = run_episode(station, strategy, cfg, rng)
     return ModelEpisode(
         strategy=strategy.name,
         seed=seed,
-        outcome=outcome,
-        presses=presses,
-        scans=len(heights),
-        final_height_m=heights[-1] if heights else float("nan"),
+        outcome=episode.outcome,
+        presses=episode.presses,
+        scans=episode.n_scans,
+        final_height_m=episode.final_height_m,
     )
 
 

@@ -54,8 +54,7 @@ from typing import Any
 import numpy as np
 
 from pinsa import __version__
-from pinsa.config import StationConfig, load_station, with_options
-from pinsa.dough.world import new_dough
+from pinsa.config import StationConfig, load_station, model_station, with_options
 from pinsa.errors import InputError, PerceptionError
 from pinsa.learning.dataset import (
     FORMAT_VERSION,
@@ -68,12 +67,10 @@ from pinsa.learning.dataset import (
     write_dataset,
 )
 from pinsa.loop import ScanRecord, run_episode
-from pinsa.perception.measure import measure
 from pinsa.station.factory import open_station
 from pinsa.strategies.base import Strategy, StrategyContext
 from pinsa.strategies.greedy import random_footprint_point
-from pinsa.task import Task
-from pinsa.types import DoughCloud, DoughState, Plane, PressPoint
+from pinsa.types import DoughCloud, DoughState, PressPoint
 
 BACKENDS = ("station", "model")
 MAX_EMPTY_DOUGHS = 10
@@ -353,13 +350,6 @@ def dough_rng(seed: int, dough_id: int) -> np.random.Generator:
     return np.random.default_rng([seed, dough_id])
 
 
-def model_cloud(h_m: np.ndarray, x_m: np.ndarray, y_m: np.ndarray, min_z_m: float) -> DoughCloud:
-    """The true height field as a cloud: one point per cell centre higher than ``min_z_m``."""
-    i, j = np.nonzero(h_m > min_z_m)
-    pts = np.column_stack([x_m[j], y_m[i], h_m[i, j]]).astype(np.float64)
-    return DoughCloud(points_m=pts, plane=Plane((0.0, 0.0, 1.0), 0.0), n_roi_points=len(pts))
-
-
 def _strategy(config: StationConfig, job: CollectJob) -> MixStrategy:
     return MixStrategy(StrategyContext.of(config), job.highest_fraction)
 
@@ -413,43 +403,13 @@ def press_dough_on_station(
 def press_dough_on_model(
     config: StationConfig, job: CollectJob, dough_id: int, on_press: Callable[[], None]
 ) -> DoughRecord:
-    """Press one dough of the model directly; the cloud is the true height field.
+    """Press one dough on the camera-free model station (``pinsa.sim.model``), through the loop.
 
-    The same press choice and end rules as on the station, without a camera.
+    ``press_dough_on_station`` on ``model_station(config)``: the same press choice, end rules
+    and fault responses as on the station; the cloud is the true height field, and the time is
+    the ``paper`` profile's (the model station refuses another).
     """
-    task = Task(dataclasses.replace(config.task, max_presses=job.max_presses_per_dough))
-    rng = dough_rng(job.seed, dough_id)
-    dough = new_dough(config.world, config.dough, rng, config.hand)
-    strategy = _strategy(config, job)
-    pressed = _Pressed()
-    heights: list[float] = []
-    while True:
-        cloud = model_cloud(dough.h_m, dough.x_m, dough.y_m, config.perception.above_plane_m)
-        try:
-            state = measure(cloud)
-        except PerceptionError:
-            pressed.end_reason = "perception_failed"
-            if pressed.pairs:
-                pressed.pairs.pop()  # its after scan failed: no sample
-            break
-        pressed.clouds.append(cloud)
-        pressed.true_height_m.append(dough.height_m())
-        heights.append(state.height_m)
-        if pressed.pairs:
-            on_press()
-        ended = task.outcome(heights, len(pressed.pairs))
-        if ended is not None:
-            pressed.end_reason = _END_REASON.get(ended[0], ended[0])
-            break
-        point = strategy.safe_plan(state, rng)[0]
-        try:
-            dough.press(point.xy_m, point.yaw_rad)
-        except InputError:
-            pressed.end_reason = "aborted"
-            break
-        k = len(pressed.clouds) - 1
-        pressed.pairs.append((point, k, k + 1))
-    return pressed.record(dough_id)
+    return press_dough_on_station(model_station(config), job, dough_id, on_press)
 
 
 _PRESS_DOUGH = {"station": press_dough_on_station, "model": press_dough_on_model}

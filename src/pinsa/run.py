@@ -25,7 +25,7 @@ from pinsa.errors import ConfigError, InputError, PinsaError
 from pinsa.loop import Confirm, Episode, EpisodeInterrupted, ScanRecord, run_episode
 from pinsa.outputs import EPISODE, PNG, RERUN
 from pinsa.shape import Shape, shape_of
-from pinsa.station.factory import open_station
+from pinsa.station.factory import open_station, simulated
 from pinsa.strategies import StrategyContext, make_strategy, simulation_only
 from pinsa.types import DoughState, PressPoint
 
@@ -33,6 +33,8 @@ if TYPE_CHECKING:
     from pinsa.viz import RerunRecorder
 
 EPISODE_FORMAT_VERSION = 1
+#: The timing of an episode on a hardware station.
+WALL_CLOCK = "wall clock"
 #: A low estimate of what ``--out`` receives (episode.png alone is 100-200 KiB), checked first.
 MIN_OUTPUT_BYTES = 64 * 1024
 #: The colour of each press point's source in episode.png, and its legend entry.
@@ -86,7 +88,14 @@ class RunJob:
 
 @dataclass(frozen=True, eq=False)
 class StationEpisode:
-    """An episode on a station without ground truth (hardware, or a replayed recording)."""
+    """An episode on a station, as its loop saw it (all a hardware station can say).
+
+    Attributes:
+        episode: the loop's episode.
+        seed: the seed of the episode's generator.
+        timing: the timing profile (``wall clock`` on hardware).
+        station: the station's camera and robot backends.
+    """
 
     episode: Episode
     seed: int
@@ -163,12 +172,9 @@ class RunResult:
 
 
 @dataclass(frozen=True, eq=False)
-class SimEpisode:
-    """An episode on the simulated station and the simulator's ground truth about it."""
+class SimEpisode(StationEpisode):
+    """An episode on a simulated station and the simulator's ground truth about it."""
 
-    episode: Episode
-    seed: int
-    timing: str
     volume_start_m3: float
     volume_end_m3: float
     true_final_height_m: float
@@ -188,56 +194,33 @@ def simulate_episode(
     dough_model: DoughParams | None = None,
     recorder: RerunRecorder | None = None,
 ) -> SimEpisode:
-    """Open the station for ``seed`` (``open_station``) and flatten its dough with a strategy.
+    """``run_on_station`` on a simulated station, whose ground truth it reports.
 
     The seed alone fixes the dough, every sensor noise sample and every strategy draw, so the same
     arguments give the same episode bit for bit (with ``timing="measured"`` the charged processing
     time is measured, so T varies with the machine's load; presses and heights do not).
 
-    ``dough_model`` gives the twin planners other dough parameters than the simulator's (a model
-    error study); the simulated dough always follows ``config.dough``. ``recorder`` logs the
-    episode for rerun (``pinsa.viz``) without changing it.
-
     Raises:
         InputError: unknown strategy or timing profile, or a missing model for nn-greedy.
         ConfigError: the station has no ground truth to report (it is not simulated).
     """
-    context = strategy_context(config, model_path)
-    if dough_model is not None:
-        context = replace(context, dough=dough_model)
-    strategy = make_strategy(strategy_name, context)
-    rng = np.random.default_rng(seed)
-    station = open_station(config, rng, timing=timing)
-    dough = station.truth
-    if dough is None:
+    if not simulated(config):
         raise ConfigError(
             "a simulated episode reports the simulator's ground truth, which this station "
             f"(camera {config.camera.backend!r}, robot {config.robot.backend!r}) has not"
         )
-    if strategy_name in simulation_only():
-        strategy.attach_truth(dough)  # a bound (oracle): it plans on the simulator's dough
-    volume_start = float(dough.volume_m3())
-    perception = None
-    if recorder is not None:
-        recorder.attach(station)
-        perception = recorder.perception()
-        on_scan = chain_on_scan(on_scan, recorder.on_scan)
-    with station:
-        episode = run_episode(
-            station, strategy, config, rng, on_scan=on_scan, perception=perception
-        )
-    if recorder is not None:
-        recorder.finish(episode)
-    return SimEpisode(
-        episode=episode,
-        seed=seed,
-        timing=timing,
-        volume_start_m3=volume_start,
-        volume_end_m3=float(dough.volume_m3()),
-        true_final_height_m=float(dough.height_m()),
-        true_flat=float(dough.height_m()) <= config.task.height_threshold_m,
-        true_shape=shape_of(dough.h_m, dough.cell_m, config.task.target_ellipse_m),
+    result = run_on_station(
+        config,
+        strategy_name,
+        seed,
+        timing,
+        model_path,
+        on_scan=on_scan,
+        dough_model=dough_model,
+        recorder=recorder,
     )
+    assert isinstance(result, SimEpisode)
+    return result
 
 
 def _presses(episode: Episode) -> list[PressPoint]:
@@ -275,25 +258,54 @@ def run_on_station(
     config: StationConfig,
     strategy_name: str,
     seed: int,
+    timing: str = "paper",
     model_path: str | Path | None = None,
+    *,
     on_scan: Callable[[ScanRecord, int], None] | None = None,
     confirm: Confirm | None = None,
+    dough_model: DoughParams | None = None,
     recorder: RerunRecorder | None = None,
 ) -> StationEpisode:
-    """One episode on a hardware station (or a replayed recording), on the wall clock.
+    """Open the station ``config`` names for ``seed`` (``open_station``) and flatten its dough.
+
+    The one run path, for every station: simulated (``SimEpisode``, with the simulator's truth),
+    the model station, or hardware and replayed recordings on the wall clock
+    (``StationEpisode``). ``dough_model`` gives the twin planners other dough parameters than
+    the station's (a model error study); a simulated dough always follows ``config.dough``.
+    ``recorder`` logs the episode for rerun (``pinsa.viz``) without changing it.
+
+    Args:
+        config: the station file.
+        strategy_name: a registered strategy.
+        seed: seeds the dough (simulated), the sensor noise and the strategy.
+        timing: the simulated timing profile (a hardware station runs on the wall clock).
+        model_path: the predictor for nn-greedy.
+        on_scan: called after each scan (progress).
+        confirm: asked before the first press reaches a robot that moves.
+        dough_model: dough parameters for the twin planners instead of ``[model]``'s.
+        recorder: a rerun recorder.
 
     Raises:
-        InputError: unknown strategy or a missing model.
+        InputError: unknown strategy or a missing model; a strategy that plans on the
+            simulator's truth on a station that has none.
         HardwareError: a device did not open (the episode never started).
     """
-    if strategy_name in simulation_only():
+    has_truth = simulated(config)
+    if strategy_name in simulation_only() and not has_truth:
         raise InputError(
-            f"strategy {strategy_name} plans on the simulator's true dough and runs only on the "
+            f"strategy {strategy_name} plans on the simulator's true dough and runs only on a "
             "simulated station; pick another strategy for this station"
         )
-    strategy = make_strategy(strategy_name, strategy_context(config, model_path))
+    context = strategy_context(config, model_path)
+    if dough_model is not None:
+        context = replace(context, dough=dough_model)
+    strategy = make_strategy(strategy_name, context)
     rng = np.random.default_rng(seed)
-    station = open_station(config, rng)
+    station = open_station(config, rng, timing=timing)
+    dough = station.truth
+    if dough is not None and strategy_name in simulation_only():
+        strategy.attach_truth(dough)  # a bound (oracle): it plans on the simulator's dough
+    volume_start = float(dough.volume_m3()) if dough is not None else math.nan
     perception = None
     if recorder is not None:
         recorder.attach(station)
@@ -305,8 +317,20 @@ def run_on_station(
         )
     if recorder is not None:
         recorder.finish(episode)
-    return StationEpisode(
-        episode=episode, seed=seed, timing="wall clock", station=_station_name(config)
+    if dough is None:
+        return StationEpisode(
+            episode=episode, seed=seed, timing=WALL_CLOCK, station=_station_name(config)
+        )
+    return SimEpisode(
+        episode=episode,
+        seed=seed,
+        timing=timing,
+        station=_station_name(config),
+        volume_start_m3=volume_start,
+        volume_end_m3=float(dough.volume_m3()),
+        true_final_height_m=float(dough.height_m()),
+        true_flat=float(dough.height_m()) <= config.task.height_threshold_m,
+        true_shape=shape_of(dough.h_m, dough.cell_m, config.task.target_ellipse_m),
     )
 
 
@@ -358,32 +382,22 @@ def run_flattening(job: RunJob) -> RunResult:
     recorder = _rerun_recorder(job, config, inputs)
     sim: SimEpisode | StationEpisode
     try:
-        if config.camera.backend == "sim":
-            sim = simulate_episode(
+        try:
+            sim = run_on_station(
                 config,
                 job.strategy,
                 job.seed,
                 job.timing,
                 job.model_path,
                 on_scan=on_scan,
+                confirm=ask_on_terminal if job.confirm else None,
                 recorder=recorder,
             )
-        else:
-            try:
-                sim = run_on_station(
-                    config,
-                    job.strategy,
-                    job.seed,
-                    job.model_path,
-                    on_scan=on_scan,
-                    confirm=ask_on_terminal if job.confirm else None,
-                    recorder=recorder,
-                )
-            except EpisodeInterrupted as stop:
-                # Ctrl-C on hardware: the presses made and where the arm was left must not be
-                # lost with the interrupt, which goes on afterwards (exit 130)
-                _keep_interrupted(job, config, out_dir, stop.episode)
-                raise
+        except EpisodeInterrupted as stop:
+            # Ctrl-C: the presses made and where the arm was left must not be lost with the
+            # interrupt, which goes on afterwards (exit 130)
+            _keep_interrupted(job, config, out_dir, stop.episode)
+            raise
         if recorder is not None:
             recorder.linger()
     finally:
@@ -402,7 +416,7 @@ def run_flattening(job: RunJob) -> RunResult:
 def _keep_interrupted(
     job: RunJob, config: StationConfig, out_dir: Path | None, episode: Episode
 ) -> None:
-    """Write an interrupted hardware episode's episode.json and .png, and say where the arm is.
+    """Write an interrupted episode's episode.json and .png, and say where the arm is.
 
     The summary goes to stderr (its outcome line says where the arm was left and what to do);
     a record that cannot be written is one more line there, never in place of the interrupt.
@@ -416,8 +430,9 @@ def _keep_interrupted(
     try:
         if job.progress:
             print(file=sys.stderr)
+        timing = job.timing if simulated(config) else WALL_CLOCK
         sim = StationEpisode(
-            episode=episode, seed=job.seed, timing="wall clock", station=_station_name(config)
+            episode=episode, seed=job.seed, timing=timing, station=_station_name(config)
         )
         written = out_dir
         if out_dir is not None:

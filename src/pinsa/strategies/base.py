@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import abc
 import importlib
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import TYPE_CHECKING
 
@@ -20,6 +20,30 @@ if TYPE_CHECKING:
     from pinsa.dough.model import DoughModel
 
 
+def _shipped_threshold_m() -> float:
+    from pinsa.config import TaskConfig
+
+    return TaskConfig().height_threshold_m
+
+
+def _shipped_dough() -> DoughParams:
+    from pinsa.dough import DoughParams
+
+    return DoughParams()
+
+
+def _shipped_hand() -> HandParams:
+    from pinsa.dough import HandParams
+
+    return HandParams()
+
+
+def _shipped_planner() -> PlannerConfig:
+    from pinsa.config import PlannerConfig
+
+    return PlannerConfig()
+
+
 @dataclass(frozen=True)
 class StrategyContext:
     """What a strategy may know besides the dough state.
@@ -27,24 +51,25 @@ class StrategyContext:
     Attributes:
         workspace_m: board-frame (xmin, xmax, ymin, ymax) where a press may land.
         height_threshold_m: the height a plan aims for: H_th, less the margin the flat rule
-            needs when it confirms (``pinsa.task.Task.aim_m``).
+            needs when it confirms (``pinsa.task.Task.aim_m``; a context built by hand, not by
+            ``of``, aims at the shipped H_th).
         model_path: a predictor file, for the strategies that need one.
         dough: the dough model the twin planners simulate presses with (the station's
-            ``[dough]``; None: the shipped defaults).
-        hand: the hand of that model (the station's ``[hand]``; None: the shipped hand).
+            ``[dough]``; built by hand: the shipped defaults).
+        hand: the hand of that model (the station's ``[hand]``; built by hand: the shipped one).
         dough_model: the model the twin planners press, when it is not the physics with
             ``dough`` and ``hand`` (a fitted or learned model, ``[model] dough_model``).
-        planner: the model-predictive search's settings (``[planner]``; None: the defaults).
+        planner: the model-predictive search's settings (``[planner]``).
         target_ellipse_m: the shape the dough should end in (``[task]``); () for none.
     """
 
     workspace_m: tuple[float, float, float, float]
-    height_threshold_m: float = 0.025
+    height_threshold_m: float = field(default_factory=_shipped_threshold_m)
     model_path: Path | None = None
-    dough: DoughParams | None = None
-    hand: HandParams | None = None
+    dough: DoughParams = field(default_factory=_shipped_dough)
+    hand: HandParams = field(default_factory=_shipped_hand)
     dough_model: DoughModel | None = None
-    planner: PlannerConfig | None = None
+    planner: PlannerConfig = field(default_factory=_shipped_planner)
     target_ellipse_m: tuple[float, ...] = ()
 
     @classmethod

@@ -46,7 +46,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from pinsa.config import PlannerConfig
-from pinsa.dough import Dough, DoughParams, HandParams
+from pinsa.dough import Dough
 from pinsa.dough.heightfield import principal_axis
 from pinsa.dough.model import DoughModel, PhysicalModel
 from pinsa.errors import InputError
@@ -235,12 +235,10 @@ class MPC(Strategy):
 
     def __init__(self, context: StrategyContext) -> None:
         super().__init__(context)
-        planner = context.planner if context.planner is not None else PlannerConfig()
+        planner = context.planner
         self.search = SearchSettings.of(planner, context.target_ellipse_m)
         self.max_per_scan = planner.max_per_scan
-        self.model: DoughModel = context.dough_model or PhysicalModel(
-            context.dough or DoughParams(), context.hand or HandParams()
-        )
+        self.model: DoughModel = context.dough_model or PhysicalModel(context.dough, context.hand)
 
     def twin(self, state: DoughState) -> Dough:
         """The dough to plan on: the model's twin of the scan."""

@@ -29,7 +29,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from pinsa.dough import Dough, DoughParams, HandParams
+from pinsa.dough import Dough
 from pinsa.dough.model import DoughModel, PhysicalModel
 
 if TYPE_CHECKING:
@@ -49,9 +49,7 @@ class TwinGreedy(Strategy):
 
     def __init__(self, context: StrategyContext) -> None:
         super().__init__(context)
-        self.model: DoughModel = context.dough_model or PhysicalModel(
-            context.dough or DoughParams(), context.hand or HandParams()
-        )
+        self.model: DoughModel = context.dough_model or PhysicalModel(context.dough, context.hand)
 
     def twin(self, state: DoughState) -> Dough:
         """A dough model built from the scan's height map on the model's own grid."""

@@ -42,7 +42,7 @@ from pinsa.perception.fusion import fuse_depths  # noqa: E402
 from pinsa.perception.measure import measure  # noqa: E402
 from pinsa.perception.pipeline import CameraPerception  # noqa: E402
 from pinsa.perception.segment import segment_dough  # noqa: E402
-from pinsa.perception.synthetic import (  # noqa: E402
+from pinsa.testing.clouds import (  # noqa: E402
     cloud_from_depth,
     default_view,
     dome_heights,

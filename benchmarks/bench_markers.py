@@ -23,10 +23,9 @@ from pinsa.perception.markers import (
     calibrate_from_corners,
     detect_markers,
     layout_from_corners,
-    random_camera_pose,
-    render_marker_scene,
 )
 from pinsa.station.layout import T_world_board_from_config
+from pinsa.testing.marker_scene import random_camera_pose, render_marker_scene
 from pinsa.types import Intrinsics
 
 N_POSES = 50

@@ -52,7 +52,7 @@ from pinsa.perception.measure import measure, principal_axis  # noqa: E402
 from pinsa.perception.pipeline import CameraPerception  # noqa: E402
 from pinsa.perception.pixels import roi_box_pixels  # noqa: E402
 from pinsa.perception.segment import roi_touched, segment_dough  # noqa: E402
-from pinsa.perception.synthetic import (  # noqa: E402
+from pinsa.testing.clouds import (  # noqa: E402
     board_plane_in,
     default_view,
     dome_heights,

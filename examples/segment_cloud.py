@@ -19,7 +19,7 @@ from pinsa.dough.heightfield import Dough, DoughParams
 from pinsa.perception.io import write_extrinsics, write_ply
 from pinsa.perception.job import SegmentJob, run_segment
 from pinsa.perception.measure import principal_axis
-from pinsa.perception.synthetic import default_view, render_cloud
+from pinsa.testing.clouds import default_view, render_cloud
 
 
 def main() -> int:

@@ -136,6 +136,19 @@ def test_imports_point_down(lower, upper):
     assert wrong == []
 
 
+def test_production_code_never_imports_the_test_scenes():
+    # pinsa.testing renders scenes whose truth is known, for tests, benchmarks and examples
+    assert any(a.startswith("pinsa.testing.") for a in GRAPH), "the package moved?"
+    wrong = sorted(
+        f"{a} -> {b}"
+        for a, deps in GRAPH.items()
+        if not (a == "pinsa.testing" or a.startswith("pinsa.testing."))
+        for b in deps
+        if b == "pinsa.testing" or b.startswith("pinsa.testing.")
+    )
+    assert wrong == []
+
+
 def test_the_factory_is_the_only_way_run_and_collect_reach_the_simulator():
     for name in ("pinsa.run", "pinsa.learning.collect", "pinsa.bench.table1"):
         assert not any(b.startswith("pinsa.sim") for b in GRAPH[name]), name

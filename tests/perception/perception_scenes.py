@@ -9,7 +9,7 @@ import numpy as np
 
 from pinsa.geometry import make_transform, rot_x, rot_y
 from pinsa.perception.measure import principal_axis
-from pinsa.perception.synthetic import (
+from pinsa.testing.clouds import (
     DEFAULT_CLUTTER,
     Artifacts,
     board_plane_in,

@@ -13,7 +13,7 @@ from pinsa.config import PerceptionConfig
 from pinsa.errors import InputError, PerceptionError
 from pinsa.perception.io import read_extrinsics, write_extrinsics, write_ply
 from pinsa.perception.job import SegmentJob, run_segment
-from pinsa.perception.synthetic import default_view, render_cloud
+from pinsa.testing.clouds import default_view, render_cloud
 
 
 @pytest.fixture(scope="module")

@@ -15,12 +15,11 @@ from pinsa.perception.markers import (
     calibrate,
     check_layout,
     detect_markers,
-    random_camera_pose,
-    render_marker_scene,
     solve_pose,
 )
 from pinsa.station.aruco import aruco_dictionary, dictionary_names, marker_image
 from pinsa.station.layout import T_world_board_from_config, marker_corners_m
+from pinsa.testing.marker_scene import random_camera_pose, render_marker_scene
 from pinsa.types import Intrinsics
 
 CFG = StationConfig()
@@ -305,39 +304,3 @@ def test_check_layout_needs_both_markers():
 def test_solve_pose_rejects_mismatched_points():
     with pytest.raises(InputError, match=">= 4 matching points"):
         solve_pose(np.zeros((4, 3)), np.zeros((3, 2)), K)
-
-
-# ---------------------------------------------------------------------------------------------
-# The synthetic scene itself
-# ---------------------------------------------------------------------------------------------
-
-
-def test_render_is_deterministic_and_needs_an_rng_for_noise():
-    T1, a = scene(4, CFG.markers, CFG.board)
-    T2, b = scene(4, CFG.markers, CFG.board)
-    np.testing.assert_array_equal(T1, T2)
-    np.testing.assert_array_equal(a, b)
-    with pytest.raises(InputError, match="rng"):
-        render_marker_scene(T1, K, CFG.markers, CFG.board, noise_std=1.0)
-
-
-def test_random_camera_pose_sees_both_markers_from_the_asked_distance():
-    rng = np.random.default_rng(0)
-    T_wb = T_world_board_from_config(CFG.board)
-    for _ in range(10):
-        T = random_camera_pose(rng, K, CFG.markers, CFG.board, distance_m=(0.8, 1.2))
-        for pts in (
-            apply(T_wb, marker_corners_m(CFG.markers.board)),
-            marker_corners_m(CFG.markers.base),
-        ):
-            uv = project(T, pts)
-            assert (uv > 0).all() and (uv[:, 0] < K.width).all() and (uv[:, 1] < K.height).all()
-        assert 0.7 < np.linalg.norm(T[:3, 3] - [0.4, -0.16, 0.0]) < 1.3
-    with pytest.raises(InputError, match="no pose"):
-        random_camera_pose(rng, K, CFG.markers, CFG.board, distance_m=(0.1, 0.11), max_tries=20)
-
-
-def test_render_rejects_a_camera_below_the_table():
-    T = look_at((0.45, 0.0, -0.5), (0.45, 0.0, -1.0), up=(1.0, 0.0, 0.0))
-    with pytest.raises(InputError, match="behind the camera"):
-        render_marker_scene(T, K, CFG.markers, CFG.board)

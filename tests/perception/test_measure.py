@@ -13,7 +13,7 @@ from pinsa.perception.measure import (
     robust_height,
 )
 from pinsa.perception.segment import segment_dough
-from pinsa.perception.synthetic import default_view, render_cloud
+from pinsa.testing.clouds import default_view, render_cloud
 from pinsa.types import DoughCloud, Plane
 
 FLAT = Plane((0.0, 0.0, 1.0), 0.0)

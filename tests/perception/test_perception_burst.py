@@ -16,7 +16,8 @@ from pinsa.loop import run_episode
 from pinsa.perception.measure import measure
 from pinsa.perception.pipeline import CameraPerception, FrameRejectedError
 from pinsa.perception.segment import segment_dough
-from pinsa.perception.synthetic import (
+from pinsa.strategies import StrategyContext, make_strategy
+from pinsa.testing.clouds import (
     Artifacts,
     cloud_from_depth,
     default_view,
@@ -24,7 +25,6 @@ from pinsa.perception.synthetic import (
     render_depth,
     sensor_depth,
 )
-from pinsa.strategies import StrategyContext, make_strategy
 from pinsa.types import Calibration, Frame
 
 CFG = StationConfig()

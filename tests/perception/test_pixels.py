@@ -10,8 +10,8 @@ from pinsa.config import PerceptionConfig
 from pinsa.errors import InputError
 from pinsa.perception.pixels import roi_box_pixels
 from pinsa.perception.segment import segment_dough
-from pinsa.perception.synthetic import default_view, dome_heights, render_cloud, view_from
 from pinsa.station.lens import pixel_rays
+from pinsa.testing.clouds import default_view, dome_heights, render_cloud, view_from
 from pinsa.types import Intrinsics
 
 CFG = PerceptionConfig()

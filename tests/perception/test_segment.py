@@ -9,7 +9,7 @@ from pinsa.errors import ConfigError, InputError, PerceptionError
 from pinsa.geometry import apply, invert
 from pinsa.perception.measure import robust_height
 from pinsa.perception.segment import segment_dough
-from pinsa.perception.synthetic import Artifacts, default_view, render_cloud
+from pinsa.testing.clouds import Artifacts, default_view, render_cloud
 
 CFG = PerceptionConfig()
 

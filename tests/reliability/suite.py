@@ -447,7 +447,7 @@ def fuzz_clouds(n: int, folder: Path) -> tuple[Tally, Tally]:
     from hypothesis.extra import numpy as hnp
 
     from pinsa.perception.io import write_extrinsics, write_ply
-    from pinsa.perception.synthetic import default_view, dome_heights, render_cloud
+    from pinsa.testing.clouds import default_view, dome_heights, render_cloud
 
     T, K = default_view()
     x = y = np.linspace(-0.1, 0.1, 41)

@@ -8,10 +8,11 @@ import pytest
 
 from pinsa.config import StationConfig
 from pinsa.geometry import invert
-from pinsa.perception.markers import calibrate, render_marker_scene
+from pinsa.perception.markers import calibrate
 from pinsa.perception.pipeline import CameraPerception
 from pinsa.station.layout import T_world_board_from_config, nominal_T_world_camera
 from pinsa.station.lens import cloud_from_depth, pixel_rays, project, undistorted_pixels
+from pinsa.testing.marker_scene import render_marker_scene
 from pinsa.types import Calibration, Frame, Intrinsics
 
 #: One Azure Kinect DK's depth calibration (NFOV unbinned), as the device reports it.

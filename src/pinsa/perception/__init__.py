@@ -4,8 +4,9 @@
 ``measure`` -> ``DoughState`` (robust height, highest point, footprint centroid and spine);
 ``height_map`` (direct binning or the paper's Delaunay path) for the press analysis and the
 predictor. ``pixels`` finds the pixels of a fixed camera that can see the ROI (once per
-calibration); ``fusion`` fuses a scan's burst of frames per pixel. ``synthetic`` renders test
-clouds; ``io`` reads and writes clouds and extrinsics.
+calibration); ``fusion`` fuses a scan's burst of frames per pixel; ``io`` reads and writes
+clouds and extrinsics. The synthetic clouds and marker images the tests check it on are
+``pinsa.testing``'s.
 """
 
 from pinsa.perception.fusion import FusedDepth, fuse_depths

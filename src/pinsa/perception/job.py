@@ -3,7 +3,7 @@
 Example:
     >>> import tempfile, pathlib
     >>> from pinsa.perception.io import write_extrinsics, write_ply
-    >>> from pinsa.perception.synthetic import default_view, dome_heights, render_cloud
+    >>> from pinsa.testing.clouds import default_view, dome_heights, render_cloud
     >>> d = pathlib.Path(tempfile.mkdtemp())
     >>> T, K = default_view()
     >>> x = y = np.linspace(-0.1, 0.1, 101)

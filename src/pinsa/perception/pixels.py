@@ -19,7 +19,7 @@ every pixel that can reach the box, and then the result is that of cropping the 
 
 Example:
     >>> from pinsa.config import PerceptionConfig
-    >>> from pinsa.perception.synthetic import default_view
+    >>> from pinsa.testing.clouds import default_view
     >>> T, K = default_view()
     >>> view = roi_box_pixels(K, T, PerceptionConfig().roi_m)
     >>> 0.1 < view.index.size / (K.width * K.height) < 0.25

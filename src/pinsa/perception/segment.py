@@ -330,7 +330,7 @@ def segment_dough(
         PerceptionError: no valid points, too few in the ROI, no board plane, or no dough on it.
 
     Example:
-        >>> from pinsa.perception.synthetic import default_view, dome_heights, render_cloud
+        >>> from pinsa.testing.clouds import default_view, dome_heights, render_cloud
         >>> T, K = default_view()
         >>> x = y = np.linspace(-0.1, 0.1, 101)
         >>> cloud = render_cloud(dome_heights(x, y), x, y, T, K, np.random.default_rng(0))

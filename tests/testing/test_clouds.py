@@ -1,10 +1,11 @@
+"""The synthetic depth clouds the perception tests run on: geometry, noise and artefacts."""
+
 import numpy as np
 import pytest
-from perception_scenes import GRID_X, GRID_Y
 
 from pinsa.errors import InputError
 from pinsa.geometry import apply
-from pinsa.perception.synthetic import (
+from pinsa.testing.clouds import (
     Artifacts,
     board_plane_in,
     default_view,
@@ -13,6 +14,8 @@ from pinsa.perception.synthetic import (
     render_depth,
 )
 
+GRID_X = np.arange(-0.2, 0.2001, 0.002)
+GRID_Y = GRID_X.copy()
 NONE = Artifacts(0.0, 0.0, 0.0)
 
 

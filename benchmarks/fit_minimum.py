@@ -180,8 +180,8 @@ def main() -> None:
     parser.add_argument("--data", type=Path, default=None, help="a dataset instead of collecting")
     args = parser.parse_args()
     from pinsa.dough.model import PhysicalModel
+    from pinsa.dough.world import world_variant
     from pinsa.learning.fit import model_values
-    from pinsa.world import world_variant
 
     rows = measure(args.backend, args.world, args.data)
     truth = model_values(PhysicalModel())

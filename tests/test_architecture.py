@@ -107,12 +107,10 @@ def test_no_import_cycle_between_modules():
         ("pinsa.dough", "pinsa.perception"),
         ("pinsa.dough", "pinsa.strategies"),
         ("pinsa.dough", "pinsa.learning"),
-        # the model layer sits under the station file: config composes its types, not reverse
+        # the model layer sits under the station file: config composes its types, not reverse;
+        # the [world] section (pinsa.dough.world) too, which the simulator and the model
+        # backend both read
         ("pinsa.dough", "pinsa.config"),
-        # the [world] section is plain data the simulator and the model backend both read
-        ("pinsa.world", "pinsa.sim"),
-        ("pinsa.world", "pinsa.perception"),
-        ("pinsa.world", "pinsa.learning"),
         ("pinsa.config", "pinsa.sim"),
         ("pinsa.config", "pinsa.perception"),
         ("pinsa.station.layout", "pinsa.perception"),
@@ -132,6 +130,19 @@ def test_imports_point_down(lower, upper):
         if a == lower or a.startswith(lower + ".")
         for b in deps
         if b == upper or b.startswith(upper + ".")
+    )
+    assert wrong == []
+
+
+def test_the_dough_model_imports_nothing_above_it():
+    # its world (pinsa.dough.world) included: it had imported the [world] section from pinsa.world
+    bottom = {"pinsa", "pinsa.errors", "pinsa.geometry", "pinsa.types"}
+    wrong = sorted(
+        f"{a} -> {b}"
+        for a, deps in GRAPH.items()
+        if a == "pinsa.dough" or a.startswith("pinsa.dough.")
+        for b in deps
+        if not (b in bottom or b == "pinsa.dough" or b.startswith("pinsa.dough."))
     )
     assert wrong == []
 

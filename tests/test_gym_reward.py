@@ -12,8 +12,8 @@ gymnasium = pytest.importorskip("gymnasium")
 
 import pinsa.gym as pg  # noqa: E402
 from pinsa.config import StationConfig  # noqa: E402
+from pinsa.dough.world import WORLDS  # noqa: E402
 from pinsa.errors import InputError  # noqa: E402
-from pinsa.world import WORLDS  # noqa: E402
 
 BASE = StationConfig()
 # the fast renderer: the same loop and perception, a quarter of the rendering time

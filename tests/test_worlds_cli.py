@@ -7,9 +7,9 @@ import json
 import pytest
 
 from pinsa.cli import main
+from pinsa.dough.world import WORLDS
 from pinsa.learning.collect import CollectJob, run_collect
 from pinsa.learning.dataset import load_dataset
-from pinsa.world import WORLDS
 
 
 def test_pinsa_worlds_lists_each_world_on_one_line(capsys):

@@ -319,7 +319,7 @@ def _cmd_bench(args: argparse.Namespace) -> int:
 
 
 def _cmd_worlds(args: argparse.Namespace) -> int:
-    from pinsa.world import WORLDS
+    from pinsa.dough.world import WORLDS
 
     width = max(len(n) for n in WORLDS)
     _say("\n".join(f"{v.name:<{width}}  {v.summary}" for v in WORLDS.values()))

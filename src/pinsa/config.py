@@ -29,6 +29,7 @@ import numpy as np
 from pinsa import tomlout
 from pinsa.dough.hand import HandParams, hand_profile
 from pinsa.dough.params import DoughParams
+from pinsa.dough.world import WorldConfig, world_variant
 from pinsa.errors import ConfigError, InputError
 from pinsa.geometry import apply, invert
 from pinsa.station.arm import MIN_REACH_M, REACH_M, sample_spheres, solids_world
@@ -41,7 +42,6 @@ from pinsa.station.layout import (
     marker_corners_m,
     nominal_T_world_camera,
 )
-from pinsa.world import WorldConfig, world_variant
 
 T = TypeVar("T")
 

@@ -9,9 +9,8 @@ import pytest
 
 from pinsa.config import ConfigError, load_station, with_options
 from pinsa.dough import Dough, DoughParams, press_yaw_rad
-from pinsa.dough.world import WorldDough, new_dough
+from pinsa.dough.world import WORLDS, WorldConfig, WorldDough, new_dough, world_variant
 from pinsa.errors import InputError
-from pinsa.world import WORLDS, WorldConfig, world_variant
 
 
 def _press_highest(d: Dough, n: int) -> None:

@@ -11,7 +11,7 @@ import pytest
 
 from pinsa.config import ConfigError, PlannerConfig, StationConfig, load_station
 from pinsa.dough import Dough, DoughParams
-from pinsa.dough.world import new_dough
+from pinsa.dough.world import new_dough, world_variant
 from pinsa.errors import InputError
 from pinsa.learning.collect import model_cloud
 from pinsa.perception.measure import measure
@@ -25,7 +25,6 @@ from pinsa.strategies.mpc import (
     spine_yaw_rad,
 )
 from pinsa.types import DoughState
-from pinsa.world import world_variant
 
 TH = 0.025
 WORKSPACE = (-0.17, 0.17, -0.17, 0.17)

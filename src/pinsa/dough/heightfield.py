@@ -376,7 +376,7 @@ class Dough:
             xy_m: board-frame xy of the TCP (middle fingertip).
             yaw_rad: direction the fingers point, about board z.
             lift_m: the TCP stops this far above the board instead (a force-limited press on
-                a stiff dough; ``pinsa.world``); 0: it touches the board.
+                a stiff dough; ``pinsa.dough.world``); 0: it touches the board.
 
         Returns:
             What the press did (see ``PressEffect``).

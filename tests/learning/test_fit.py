@@ -15,6 +15,7 @@ from pinsa.errors import InputError
 from pinsa.learning.collect import CollectJob, run_collect
 from pinsa.learning.dataset import load_dataset
 from pinsa.learning.fit import (
+    PARAMETER_BOXES,
     ScanPair,
     first_presses,
     fit_physical,
@@ -84,7 +85,8 @@ def test_errors_grow_with_the_presses_ahead_and_fall_with_the_right_values(stiff
 
 def test_the_fit_moves_spring_back_towards_the_world_and_lowers_held_out_error(stiff_maps):
     train, held = split_doughs(stiff_maps, 0.25, 0)
-    fit = fit_physical(train, max_evaluations=25, parameters=(("dough", "spring_back", 0.0, 0.6),))
+    spring_back = (PARAMETER_BOXES["dough.spring_back"],)
+    fit = fit_physical(train, max_evaluations=25, parameters=spring_back)
     assert fit.objective_m < fit.start_objective_m
     assert abs(fit.values["dough.spring_back"] - 0.4) < abs(0.15 - 0.4)
     assert k_step_error(fit.model, held, 1).mae_m < k_step_error(PhysicalModel(), held, 1).mae_m
@@ -169,3 +171,15 @@ def test_a_fitted_model_drives_the_twin_planner(stiff_data, tmp_path):
     with pytest.raises(ConfigError, match="not found"):
         strategy_context(bad)
     assert np.isfinite(strategy.model.dough.spring_back)  # type: ignore[attr-defined]
+
+
+def test_every_fits_boxes_come_from_the_one_table():
+    from pinsa.bench.paper_fit import FREE_PARAMETERS, PAPER_BOXES
+    from pinsa.learning.fit import FIT_PARAMETERS, ONLINE_PARAMETERS
+
+    for p in (*FIT_PARAMETERS, *ONLINE_PARAMETERS):
+        assert PARAMETER_BOXES[p.key] == p
+    for p in FREE_PARAMETERS:
+        box = PAPER_BOXES.get(p.key, (PARAMETER_BOXES[p.key].low, PARAMETER_BOXES[p.key].high))
+        assert (p.low, p.high) == box
+    assert set(PAPER_BOXES) <= {p.key for p in FREE_PARAMETERS}

@@ -53,6 +53,7 @@ from pinsa.dough import Dough, DoughParams, HandParams
 from pinsa.dough.calibration import sample_press_effects
 from pinsa.errors import InputError, PerceptionError
 from pinsa.learning.collect import model_cloud
+from pinsa.learning.fit import PARAMETER_BOXES, FreeParameter
 from pinsa.perception.measure import measure
 from pinsa.perception.pipeline import roi_edge
 from pinsa.strategies.base import Strategy, StrategyContext, make_strategy
@@ -141,44 +142,47 @@ class World:
         return dumps(doc)
 
 
-@dataclass(frozen=True)
-class FreeParameter:
-    """One fitted value: where it lives and the box it may take.
-
-    Attributes:
-        section: ``dough``, ``hand`` or ``human_like`` (the ``World`` field).
-        name: the field of that section.
-        low, high: the box; the optimiser works on ``(value - low) / (high - low)`` in [0, 1].
-    """
-
-    section: str
-    name: str
-    low: float
-    high: float
-
-    def value(self, unit: float) -> float:
-        """The value at a unit-box coordinate (clipped into the box)."""
-        return self.low + float(np.clip(unit, 0.0, 1.0)) * (self.high - self.low)
-
-    def unit(self, value: float) -> float:
-        """The unit-box coordinate of a value."""
-        return (value - self.low) / (self.high - self.low)
+#: The paper fit's own boxes, for five of the ten values it fits, where they differ from the
+#: one table (``PARAMETER_BOXES``, the boxes ``pinsa fit`` searches). The two fits chose their
+#: boxes separately and neither wrote down why; what keeps these now: the recorded calibration
+#: (``bench_paper``, BENCHMARKS.md's "Fitted values" table) searched these boxes and keeps its
+#: points as unit coordinates in them (``fit.json``'s ``best_unit``, which ``bench_paper
+#: --reuse`` maps back with ``world_at``), so another box would move the recorded world; and
+#: ``pinsa fit``'s wider boxes keep a stiff station dough off their walls (its tests identify a
+#: spring-back of 0.4, the top of this one).
+PAPER_BOXES: dict[str, tuple[float, float]] = {
+    "dough.spring_back": (0.0, 0.4),
+    "dough.max_slope": (1.0, 4.0),
+    "dough.axial_flow": (0.5, 0.99),
+    "dough.bulge_m": (0.002, 0.02),
+    "hand.tilt_deg": (10.0, 40.0),
+}
 
 
-#: The fitted values and their boxes. ``ring_width_m``'s top stays below ``flow_width_m``'s
-#: bottom, so every point of the box is a valid ``DoughParams``; ``spacing_m`` is the paper's
-#: 2 cm and is not fitted.
-FREE_PARAMETERS: tuple[FreeParameter, ...] = (
-    FreeParameter("dough", "spring_back", 0.0, 0.4),
-    FreeParameter("dough", "max_slope", 1.0, 4.0),
-    FreeParameter("dough", "axial_flow", 0.5, 0.99),
-    FreeParameter("dough", "bulge_m", 0.002, 0.02),
-    FreeParameter("dough", "flow_width_m", 0.025, 0.08),
-    FreeParameter("dough", "ring_width_m", 0.004, 0.024),
-    FreeParameter("dough", "source_slope", 0.0, 1.0),
-    FreeParameter("hand", "tilt_deg", 10.0, 40.0),
-    FreeParameter("human_like", "jitter_m", 0.0, 0.04),
-    FreeParameter("human_like", "lateral_fraction", 0.0, 1.0),
+def _paper_box(key: str) -> FreeParameter:
+    p = PARAMETER_BOXES[key]
+    if key not in PAPER_BOXES:
+        return p
+    low, high = PAPER_BOXES[key]
+    return dataclasses.replace(p, low=low, high=high)
+
+
+#: The fitted values and their boxes, in the order of the fit's unit coordinates;
+#: ``human_like.spacing_m`` is the paper's 2 cm and is not fitted.
+FREE_PARAMETERS: tuple[FreeParameter, ...] = tuple(
+    _paper_box(k)
+    for k in (
+        "dough.spring_back",
+        "dough.max_slope",
+        "dough.axial_flow",
+        "dough.bulge_m",
+        "dough.flow_width_m",
+        "dough.ring_width_m",
+        "dough.source_slope",
+        "hand.tilt_deg",
+        "human_like.jitter_m",
+        "human_like.lateral_fraction",
+    )
 )
 
 

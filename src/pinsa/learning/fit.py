@@ -54,14 +54,70 @@ F64 = NDArray[np.float64]
 F32 = NDArray[np.float32]
 IntArray = NDArray[np.int64]
 
-#: The values ``fit_physical`` identifies: (section, field, low, high).
-FIT_PARAMETERS: tuple[tuple[str, str, float, float], ...] = (
-    ("dough", "spring_back", 0.0, 0.6),
-    ("dough", "max_slope", 0.4, 4.0),
-    ("dough", "axial_flow", 0.0, 0.99),
-    ("dough", "bulge_m", 0.001, 0.03),
-    ("dough", "source_slope", 0.0, 1.0),
-    ("hand", "tilt_deg", 12.0, 40.0),
+
+@dataclass(frozen=True)
+class FreeParameter:
+    """One value a fit adjusts: where it lives and the box it may take.
+
+    Attributes:
+        section: ``dough`` or ``hand`` (the station file's section), or ``human_like`` (the
+            Human-like pressing areas, which only the paper fit adjusts).
+        name: the field of that section.
+        low, high: the box; the optimiser works on ``(value - low) / (high - low)`` in [0, 1].
+    """
+
+    section: str
+    name: str
+    low: float
+    high: float
+
+    @property
+    def key(self) -> str:
+        """``section.name``, as the fits report values (``dough.spring_back``)."""
+        return f"{self.section}.{self.name}"
+
+    def value(self, unit: float) -> float:
+        """The value at a unit-box coordinate (clipped into the box)."""
+        return self.low + float(np.clip(unit, 0.0, 1.0)) * (self.high - self.low)
+
+    def unit(self, value: float) -> float:
+        """The unit-box coordinate of a value."""
+        return (value - self.low) / (self.high - self.low)
+
+
+#: Every value a fit adjusts, and its box: the one table of them (``pinsa fit``, the online
+#: refit and the paper fit, ``pinsa.bench.paper_fit``, which narrows some boxes and says why).
+#: The dough's and hand's boxes reach well past the shipped values (spring-back 0.15, yield
+#: slope 2, flow along the hand 0.95, tilt 25 degrees) and past what the named worlds draw, so a
+#: station's own dough is inside them; on the shipped grid every point of every box is a valid
+#: ``DoughParams`` or ``HandParams`` (``ring_width_m``'s top stays below ``flow_width_m``'s
+#: bottom).
+PARAMETER_BOXES: dict[str, FreeParameter] = {
+    p.key: p
+    for p in (
+        FreeParameter("dough", "spring_back", 0.0, 0.6),
+        FreeParameter("dough", "max_slope", 0.4, 4.0),
+        FreeParameter("dough", "axial_flow", 0.0, 0.99),
+        FreeParameter("dough", "bulge_m", 0.001, 0.03),
+        FreeParameter("dough", "flow_width_m", 0.025, 0.08),
+        FreeParameter("dough", "ring_width_m", 0.004, 0.024),
+        FreeParameter("dough", "source_slope", 0.0, 1.0),
+        FreeParameter("hand", "tilt_deg", 12.0, 40.0),
+        FreeParameter("human_like", "jitter_m", 0.0, 0.04),
+        FreeParameter("human_like", "lateral_fraction", 0.0, 1.0),
+    )
+}
+#: The values ``fit_physical`` identifies.
+FIT_PARAMETERS: tuple[FreeParameter, ...] = tuple(
+    PARAMETER_BOXES[k]
+    for k in (
+        "dough.spring_back",
+        "dough.max_slope",
+        "dough.axial_flow",
+        "dough.bulge_m",
+        "dough.source_slope",
+        "hand.tilt_deg",
+    )
 )
 #: A cell holds dough in a map or a prediction above this.
 FOOTPRINT_M = 0.0005
@@ -485,7 +541,7 @@ def fit_physical(
     train: Sequence[DoughPresses],
     base: PhysicalModel | None = None,
     max_evaluations: int = 300,
-    parameters: Sequence[tuple[str, str, float, float]] = FIT_PARAMETERS,
+    parameters: Sequence[FreeParameter] = FIT_PARAMETERS,
     on_evaluation: Callable[[int, float], None] | None = None,
 ) -> FitResult:
     """Fit the model's dough and hand values to the training presses (module docstring).
@@ -506,9 +562,9 @@ def fit_physical(
     n_train = sum(d.n_presses for d in train)
     if n_train == 0:
         raise InputError("no training press to fit on")
-    lo = np.array([p[2] for p in parameters])
-    hi = np.array([p[3] for p in parameters])
-    names = [f"{sec}.{name}" for sec, name, _, _ in parameters]
+    lo = np.array([p.low for p in parameters])
+    hi = np.array([p.high for p in parameters])
+    names = [p.key for p in parameters]
     start = model_values(base)
     x0 = np.clip((np.array([start[n] for n in names]) - lo) / (hi - lo), 0.0, 1.0)
     count = 0
@@ -549,10 +605,8 @@ def fit_physical(
 
 
 #: What the online refit adjusts within one episode: the values that differ most between doughs.
-ONLINE_PARAMETERS: tuple[tuple[str, str, float, float], ...] = (
-    ("dough", "spring_back", 0.0, 0.6),
-    ("dough", "max_slope", 0.4, 4.0),
-    ("dough", "axial_flow", 0.0, 0.99),
+ONLINE_PARAMETERS: tuple[FreeParameter, ...] = tuple(
+    PARAMETER_BOXES[k] for k in ("dough.spring_back", "dough.max_slope", "dough.axial_flow")
 )
 
 
@@ -591,7 +645,7 @@ def refit_online(
     model: PhysicalModel,
     pairs: Sequence[ScanPair],
     max_evaluations: int = 24,
-    parameters: Sequence[tuple[str, str, float, float]] = ONLINE_PARAMETERS,
+    parameters: Sequence[FreeParameter] = ONLINE_PARAMETERS,
 ) -> PhysicalModel:
     """A few Powell steps on ``parameters`` from ``model``'s values, on this episode's pairs.
 
@@ -602,9 +656,9 @@ def refit_online(
 
     if not pairs:
         return model
-    lo = np.array([p[2] for p in parameters])
-    hi = np.array([p[3] for p in parameters])
-    names = [f"{sec}.{name}" for sec, name, _, _ in parameters]
+    lo = np.array([p.low for p in parameters])
+    hi = np.array([p.high for p in parameters])
+    names = [p.key for p in parameters]
     start = model_values_for(model, parameters)
     x0 = np.clip((np.array([start[n] for n in names]) - lo) / (hi - lo), 0.0, 1.0)
 
@@ -633,11 +687,9 @@ def refit_online(
     return at(np.asarray(res.x, dtype=np.float64))
 
 
-def model_values_for(
-    model: PhysicalModel, parameters: Sequence[tuple[str, str, float, float]]
-) -> dict[str, float]:
+def model_values_for(model: PhysicalModel, parameters: Sequence[FreeParameter]) -> dict[str, float]:
     """``parameters``' values in ``model``."""
     return {
-        f"{sec}.{name}": float(getattr(model.dough if sec == "dough" else model.hand, name))
-        for sec, name, _, _ in parameters
+        p.key: float(getattr(model.dough if p.section == "dough" else model.hand, p.name))
+        for p in parameters
     }

@@ -243,3 +243,73 @@ def test_the_strategy_context_is_built_in_one_place():
             if isinstance(call, ast.Name) and call.id == "StrategyContext":
                 builders.append(f"{path.name}:{node.lineno}")
     assert builders == []
+
+
+def _calls(path: Path) -> list[tuple[str, int]]:
+    """(called name, line) of every call: ``f(...)`` as ``f``, ``x.f(...)`` as ``.f``, and a
+    press on a dough or a robot (``dough.press``, ``station.robot.press``...) as ``press``."""
+    out = []
+    for node in ast.walk(ast.parse(path.read_text(encoding="utf-8"))):
+        if isinstance(node, ast.Call):
+            if isinstance(node.func, ast.Name):
+                out.append((node.func.id, node.lineno))
+            elif isinstance(node.func, ast.Attribute):
+                out.append(("." + node.func.attr, node.lineno))
+                receiver = node.func.value
+                last = receiver.attr if isinstance(receiver, ast.Attribute) else None
+                last = receiver.id if isinstance(receiver, ast.Name) else last
+                if node.func.attr == "press" and last in ("dough", "truth", "robot"):
+                    out.append(("press", node.lineno))
+    return out
+
+
+def test_no_module_imports_a_private_name_from_another():
+    """A leading underscore means "this module's own": no other module imports it."""
+    private = []
+    for name, path in MODULES.items():
+        for node in ast.walk(ast.parse(path.read_text(encoding="utf-8"))):
+            if isinstance(node, ast.ImportFrom) and (node.module or "").startswith("pinsa"):
+                for alias in node.names:
+                    if alias.name.startswith("_") and not alias.name.startswith("__"):
+                        private.append(f"{name} imports {node.module}.{alias.name}")
+    assert private == []
+
+
+#: The modules that run flattening episodes, and what each reaches the engine through.
+DRIVERS = {
+    "pinsa.run": "pinsa.loop",
+    "pinsa.bench.table1": "pinsa.run",
+    "pinsa.learning.collect": "pinsa.loop",
+    "pinsa.gym": "pinsa.loop",
+    "pinsa.bench.paper_fit": "pinsa.loop",
+}
+
+
+@pytest.mark.parametrize("driver", sorted(DRIVERS))
+def test_every_driver_runs_on_the_engine(driver):
+    """A driver reaches the engine and keeps no loop of its own.
+
+    It neither plans, presses a dough or a robot, measures, nor applies the end rules:
+    ``pinsa.loop.Flattening`` does, for every driver (``run.press(plan)`` is the engine's).
+    """
+    assert DRIVERS[driver] in GRAPH[driver]
+    own = [
+        f"{called} at line {line}"
+        for called, line in _calls(MODULES[driver])
+        if called in (".safe_plan", ".plan", "press", "Task", ".outcome", "roi_edge", "measure")
+    ]
+    assert own == []
+
+
+def test_only_the_engine_plans_presses_and_ends_an_episode():
+    """``safe_plan``, a robot's ``press`` and the end rules are called by the loop alone."""
+    allowed = {
+        ".safe_plan": {"pinsa.loop", "pinsa.strategies.twin"},  # twin: its own super() call
+        "Task": {"pinsa.loop", "pinsa.strategies.base"},  # base: the aim, Task.aim_m
+    }
+    found = []
+    for name, path in MODULES.items():
+        for called, line in _calls(path):
+            if called in allowed and name not in allowed[called]:
+                found.append(f"{name}:{line} calls {called}")
+    assert found == []

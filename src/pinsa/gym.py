@@ -92,7 +92,6 @@ from pinsa.sim.model import MODEL_TIMING, build_model_station
 from pinsa.station.base import Station
 from pinsa.station.factory import open_station
 from pinsa.strategies.base import clip_to_workspace
-from pinsa.task import Task
 from pinsa.types import DoughState, PressPoint
 
 F32 = NDArray[np.float32]
@@ -278,7 +277,6 @@ class _DoughEnv(gymnasium.Env[Obs, F32]):
         self.config = config
         self.render_mode = render_mode
         self.mapping = PressMapping(config.board.workspace_m, map_cells)
-        self.task = Task(config.task)
         top = np.float32(config.perception.roi_m[5])
         self._top = top
         self.observation_space = spaces.Dict(

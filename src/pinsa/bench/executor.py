@@ -82,7 +82,7 @@ class Executor(abc.ABC):
         """
 
 
-class _CtrlC:
+class CtrlC:
     """Counts Ctrl-C presses while installed, instead of raising ``KeyboardInterrupt`` anywhere.
 
     Installed only in the main thread and only over Python's default handler: a process that
@@ -95,7 +95,7 @@ class _CtrlC:
         self._old: Any = None
         self._installed = False
 
-    def __enter__(self) -> _CtrlC:
+    def __enter__(self) -> CtrlC:
         if (
             threading.current_thread() is threading.main_thread()
             and signal.getsignal(signal.SIGINT) is signal.default_int_handler
@@ -129,7 +129,7 @@ class SerialExecutor(Executor):
             if running or n >= 2:
                 raise Interrupted(abandoned=int(running), forced=n >= 2)
 
-        with _CtrlC() as ctrl_c:
+        with CtrlC() as ctrl_c:
             ctrl_c.on_press = on_press
             for item in items:
                 if ctrl_c.presses:
@@ -151,7 +151,7 @@ class _Worker:
     task: int | None = None  # the index of the item it runs; None: idle
 
 
-class _WorkerError(Exception):
+class WorkerError(Exception):
     """The traceback of an exception raised in a worker (shown as the ``__cause__``)."""
 
     def __str__(self) -> str:
@@ -276,7 +276,7 @@ class ProcessExecutor(Executor):
                 worker.conn.send(nxt)
                 worker.task = nxt[0]
 
-        with _CtrlC() as ctrl_c:
+        with CtrlC() as ctrl_c:
             ctrl_c.on_press = on_press
             try:
                 first = [job for _, job in zip(range(self.workers), todo, strict=False)]
@@ -329,7 +329,7 @@ class ProcessExecutor(Executor):
         exc, text = value
         if exc is None:
             raise RuntimeError(f"item {index} failed in a worker:\n{text}")
-        raise exc from _WorkerError(text)
+        raise exc from WorkerError(text)
 
 
 def _kill(pool: list[_Worker]) -> None:

@@ -32,7 +32,7 @@ from collections.abc import Callable, Generator, Iterable, Iterator
 from concurrent.futures.process import BrokenProcessPool
 from typing import Any, TypeVar
 
-from pinsa.bench.executor import GRACE_S, Executor, Interrupted, _CtrlC, _WorkerError
+from pinsa.bench.executor import GRACE_S, CtrlC, Executor, Interrupted, WorkerError
 from pinsa.errors import InputError
 
 A = TypeVar("A")
@@ -140,7 +140,7 @@ class RayExecutor(Executor):
                         return
                     pending[task.remote(fn_ref, nxt[1])] = nxt[0]
 
-            with _CtrlC() as ctrl_c:
+            with CtrlC() as ctrl_c:
                 ctrl_c.on_press = on_press
                 fill()
                 deadline: float | None = None
@@ -176,7 +176,7 @@ def _result(ray: Any, ref: Any, index: int) -> Any:
     except ray.exceptions.RayTaskError as exc:
         cause = getattr(exc, "cause", None)
         if isinstance(cause, Exception):
-            raise cause from _WorkerError(str(exc))
+            raise cause from WorkerError(str(exc))
         raise RuntimeError(f"item {index} failed in a Ray task:\n{exc}") from None
     except ray.exceptions.WorkerCrashedError as exc:
         raise BrokenProcessPool(f"the Ray worker running item {index} died ({exc})") from None

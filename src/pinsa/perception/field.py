@@ -9,8 +9,6 @@ the truth with the noise the station file asks for, not a depth camera's estimat
 
 from __future__ import annotations
 
-import dataclasses
-import math
 from collections.abc import Sequence
 
 import numpy as np
@@ -56,8 +54,7 @@ class FieldPerception:
             InputError: a frame that is not the model camera's.
             PerceptionError: no dough cell above the board.
         """
-        state = measure(_field(frame))
-        return dataclasses.replace(state, height_se_m=math.nan)
+        return measure(_field(frame), standard_error=False)
 
 
 def _field(frame: Frame) -> DoughCloud:

@@ -320,11 +320,13 @@ def footprint(
     return _footprint(pts[:, :2], cell_m, viewpoint_m, tops)
 
 
-def measure(cloud: DoughCloud) -> DoughState:
+def measure(cloud: DoughCloud, *, standard_error: bool = True) -> DoughState:
     """Measure the dough: height, highest point, footprint centroid, spine axis.
 
     Args:
         cloud: the segmented dough (board frame, z above the board).
+        standard_error: estimate H's standard error (False: NaN, a sixth of the time saved,
+            for a perception that takes H at its word: ``pinsa.perception.field``).
 
     Returns:
         The dough state (see the module docstring for how each value is made robust).
@@ -362,5 +364,5 @@ def measure(cloud: DoughCloud) -> DoughState:
         axis_xy=axis,
         n_points=int(pts.shape[0]),
         cloud=cloud,
-        height_se_m=_height_se(pts, tops, best),
+        height_se_m=_height_se(pts, tops, best) if standard_error else float("nan"),
     )

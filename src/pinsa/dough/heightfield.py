@@ -54,8 +54,10 @@ Example:
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass
+from types import ModuleType
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -100,6 +102,7 @@ def relax(
     iterations: int,
     mobile: NDArray[np.bool_] | None = None,
     tol_m: float = 1e-7,
+    reference: bool = False,
 ) -> int:
     """Slope-limited plastic flow on a height field, in place, with closed borders.
 
@@ -115,10 +118,29 @@ def relax(
         mobile: (ny, nx) cells that may flow; an edge flows only when both its cells are mobile.
             None: all.
         tol_m: stop once no excess exceeds this.
+        reference: run the NumPy sweeps below instead of their compiled twin
+            (``pinsa.dough.kernels.relax_in_place``, the same floats).
 
     Returns:
         The sweeps done (fewer than ``iterations`` once no excess above ``tol_m`` is left).
     """
+    if not reference:
+        use = mobile is not None
+        # the kernel's loops vectorize on contiguous rows; a view (a dough's bounding box) is
+        # swept in a contiguous copy, three times faster than in place
+        work = h_m if h_m.flags.c_contiguous else np.ascontiguousarray(h_m)
+        done = _kernels().relax_in_place(
+            work,
+            float(max_step_m),
+            float(rate),
+            int(iterations),
+            np.ascontiguousarray(mobile) if use else _NO_MASK,
+            use,
+            float(tol_m),
+        )
+        if work is not h_m:
+            h_m[...] = work
+        return int(done)
     ny, nx = h_m.shape
     if iterations <= 0 or ny < 2 or nx < 2:
         return 0
@@ -147,6 +169,53 @@ def relax(
         if it % 4 == 3 and max(-gx.min(), gx.max(), -gy.min(), gy.max()) <= tol_m * rate:
             return it + 1
     return iterations
+
+
+#: ``relax``'s compiled path reads a mask only when given one.
+_NO_MASK = np.ones((1, 1), dtype=np.bool_)
+
+
+def _kernels() -> ModuleType:
+    """The compiled kernels, imported on first use: numba costs ~0.5 s to import."""
+    from pinsa.dough import kernels
+
+    return kernels
+
+
+@functools.lru_cache(maxsize=64)
+def _material_vector(p: DoughParams) -> Array:
+    """The press's material values as ``kernels.press_in_place`` takes them.
+
+    Each is computed as the reference press computes it, so the kernel sees the same floats.
+    """
+    cell = p.cell_m
+    ring_cells = p.ring_width_m / cell
+    flow_cells = p.flow_width_m / cell
+    v = np.array(
+        [
+            cell,
+            p.spring_back,
+            ring_cells,
+            flow_cells,
+            math.ceil(flow_cells / ring_cells - 1e-9),
+            math.ceil(flow_cells) + 1,
+            p.source_slope * cell,
+            p.axial_flow,
+            p.bulge_m,
+            p.max_slope * cell,
+            p.relax_rate,
+        ]
+    )
+    v.setflags(write=False)
+    return v
+
+
+@functools.lru_cache(maxsize=16)
+def _hand_vector(prof: HandProfile) -> Array:
+    """The hand profile's grid as ``kernels.press_in_place`` takes it."""
+    v = np.array([prof.u0_m, prof.v0_m, 1.0 / prof.res_m, *prof.extent_m])
+    v.setflags(write=False)
+    return v
 
 
 def _cell_range(
@@ -344,6 +413,55 @@ class Dough:
         """
         return self._hand_window(xy_m, yaw_rad, (0, self.h_m.shape[0], 0, self.h_m.shape[1]))
 
+    def contact_patch(
+        self,
+        h_m: Array,
+        xy_m: tuple[float, float],
+        yaw_rad: float,
+        lift_m: float = 0.0,
+        reference: bool = False,
+    ) -> tuple[NDArray[np.bool_], NDArray[np.intp], NDArray[np.intp]]:
+        """The cells of ``h_m`` above the hand's lower surface at the bottom of a press.
+
+        Args:
+            h_m: heights on this dough's grid (the dough before a press, say).
+            xy_m: the TCP's board-frame xy.
+            yaw_rad: the fingers' yaw.
+            lift_m: the hand stops this far above the board.
+            reference: compare with ``hand_surface_m`` over the whole grid in NumPy instead
+                of looking the hand up in its box only, compiled (the same cells).
+
+        Returns:
+            (mask, rows, cols): ``h_m > hand_surface_m(xy_m, yaw_rad) + lift_m``, and its
+            cells in row-major order (``np.nonzero``'s).
+        """
+        if reference:
+            mask = np.asarray(h_m > self.hand_surface_m(xy_m, yaw_rad) + lift_m)
+            rows, cols = np.nonzero(mask)
+            return mask, rows, cols
+        yaw = float(yaw_rad)
+        press = np.array([float(xy_m[0]), float(xy_m[1]), math.cos(yaw), math.sin(yaw), lift_m])
+        mask, rows, cols = _kernels().contact_patch(
+            np.ascontiguousarray(h_m, dtype=np.float64),
+            self.x_m,
+            self.y_m,
+            self._hand.s_m,
+            _hand_vector(self._hand),
+            press,
+            self.cell_m,
+        )
+        return mask, rows, cols
+
+    def initial_height_m(self, xy_m: tuple[float, float], reference: bool = False) -> float:
+        """``sample_height_m`` at one point, as a press reads it (compiled unless ``reference``)."""
+        if reference:
+            return float(self.sample_height_m(*xy_m))
+        return float(
+            _kernels().sample_height(
+                self.h_m, self.x_m[0], self.y_m[0], self.cell_m, float(xy_m[0]), float(xy_m[1])
+            )
+        )
+
     def _hand_window(
         self, xy_m: tuple[float, float], yaw_rad: float, win: tuple[int, int, int, int]
     ) -> Array:
@@ -368,7 +486,11 @@ class Dough:
         return i0, i1, j0, j1
 
     def press(
-        self, xy_m: tuple[float, float] | ArrayLike, yaw_rad: float, lift_m: float = 0.0
+        self,
+        xy_m: tuple[float, float] | ArrayLike,
+        yaw_rad: float,
+        lift_m: float = 0.0,
+        reference: bool = False,
     ) -> PressEffect:
         """Press the hand down until the TCP touches the board at ``xy_m``, then lift it.
 
@@ -377,6 +499,9 @@ class Dough:
             yaw_rad: direction the fingers point, about board z.
             lift_m: the TCP stops this far above the board instead (a force-limited press on
                 a stiff dough; ``pinsa.dough.world``); 0: it touches the board.
+            reference: press with the NumPy reference (the model's definition, ~1 ms) instead
+                of its compiled twin (``pinsa.dough.kernels``: the same field bit for bit and
+                the same effect, ~30 times faster).
 
         Returns:
             What the press did (see ``PressEffect``).
@@ -387,8 +512,54 @@ class Dough:
         """
         x, y = (float(v) for v in np.asarray(xy_m, dtype=float).reshape(2))
         yaw = float(yaw_rad)
+        lift_m = float(lift_m)
         if not all(math.isfinite(v) for v in (x, y, yaw, lift_m)) or lift_m < 0.0:
             raise InputError(f"Dough.press: non-finite press ({x}, {y}) yaw {yaw} lift {lift_m}")
+        if reference:
+            return self._press_reference(x, y, yaw, lift_m)
+        status, h0, n_contact, displaced, r0, r1, c0, c1 = _kernels().press_in_place(
+            self.h_m,
+            self.x_m,
+            self.y_m,
+            self._hand.s_m,
+            _hand_vector(self._hand),
+            np.array([x, y, math.cos(yaw), math.sin(yaw), lift_m]),
+            _material_vector(self.params),
+            self.params.relax_iterations,
+        )
+        return self._effect(x, y, yaw, status, h0, n_contact, displaced, (r0, r1, c0, c1))
+
+    def _effect(
+        self,
+        x: float,
+        y: float,
+        yaw: float,
+        status: int,
+        h0: float,
+        n_contact: int,
+        displaced: float,
+        window: tuple[int, int, int, int],
+    ) -> PressEffect:
+        """The ``PressEffect`` of a compiled press (raising where the reference raises)."""
+        cell = self.params.cell_m
+        if status == _kernels().OFF_GRID:
+            raise InputError(
+                f"Dough.press at ({x:.3f}, {y:.3f}) m would push dough off the simulation grid "
+                f"{self.params.grid_extent_m}; enlarge [dough] grid_extent_m"
+            )
+        if status == _kernels().MISSED:
+            return PressEffect((x, y), yaw, float(h0), 0.0, 0.0, (0, 0, 0, 0))
+        return PressEffect(
+            xy_m=(x, y),
+            yaw_rad=yaw,
+            initial_height_m=float(h0),
+            contact_area_m2=float(n_contact) * cell * cell,
+            displaced_volume_m3=float(displaced) * cell * cell,
+            window=(int(window[0]), int(window[1]), int(window[2]), int(window[3])),
+        )
+
+    def _press_reference(self, x: float, y: float, yaw: float, lift_m: float) -> PressEffect:
+        """The press in NumPy and SciPy: the definition the compiled press is checked against."""
         p = self.params
         cell = p.cell_m
         h0 = float(self.sample_height_m(x, y))
@@ -458,7 +629,14 @@ class Dough:
             hr[ring] += left * weight / float(weight.sum())
 
         # The yield stress is exceeded only where the hand just worked the dough.
-        relax(hr, p.max_slope * cell, p.relax_rate, p.relax_iterations, mobile=dist <= flow_cells)
+        relax(
+            hr,
+            p.max_slope * cell,
+            p.relax_rate,
+            p.relax_iterations,
+            mobile=dist <= flow_cells,
+            reference=True,
+        )
 
         # Never let dough reach the grid's outermost cells: it would pile against a wall.
         if (

@@ -267,49 +267,59 @@ class WorldDough(Dough):
         rng = copy.deepcopy(self.rng) if self.rng is not None else None
         return WorldDough(self.h_m, self.params, self.hand, self.world, rng)
 
-    def stop_short_m(self, xy_m: tuple[float, float]) -> float:
+    def stop_short_m(self, xy_m: tuple[float, float], reference: bool = False) -> float:
         """How far above the board the hand stops on this dough at ``xy_m``."""
         w = self.world
         if w.stop_short_gain == 0.0:
             return 0.0
-        h = float(self.sample_height_m(*xy_m))
+        h = self.initial_height_m(xy_m, reference)
         return min(w.stop_short_gain * h, w.stop_short_max_m)
 
     def press(
-        self, xy_m: tuple[float, float] | object, yaw_rad: float, lift_m: float = 0.0
+        self,
+        xy_m: tuple[float, float] | object,
+        yaw_rad: float,
+        lift_m: float = 0.0,
+        reference: bool = False,
     ) -> PressEffect:
         """Press as the model does, the hand stopping short where the world says; then stick.
 
         Then the dough sticks to the lifting hand and creeps, where the world says so.
+        ``reference`` as ``Dough.press``: the press, the contact patch adhesion reads and
+        creep's sweeps are compiled unless it is set; adhesion's spots (drawn from ``rng``,
+        shaped with NumPy's ``exp``) are NumPy's either way, so both paths draw alike.
 
         Raises:
             InputError: as ``Dough.press``; the dough is left unchanged.
         """
         x, y = (float(v) for v in np.asarray(xy_m, dtype=float).reshape(2))
-        gap = self.stop_short_m((x, y)) + lift_m
+        gap = self.stop_short_m((x, y), reference) + lift_m
         before = self.h_m.copy()
-        effect = super().press((x, y), yaw_rad, lift_m=gap)
+        effect = super().press((x, y), yaw_rad, lift_m=gap, reference=reference)
         if effect.contact_area_m2 == 0.0:
             return effect
         try:
             if self.world.adhesion_m > 0.0 and self.rng is not None:
-                self._adhere(before, (x, y), yaw_rad, gap)
+                self._adhere(before, (x, y), yaw_rad, gap, reference)
             if self.world.creep_slope > 0.0 and self.world.creep_sweeps > 0:
-                self._creep()
+                self._creep(reference)
         except InputError:
             self.h_m[...] = before
             raise
         return effect
 
     def _adhere(
-        self, before: Array, xy_m: tuple[float, float], yaw_rad: float, gap_m: float
+        self,
+        before: Array,
+        xy_m: tuple[float, float],
+        yaw_rad: float,
+        gap_m: float,
+        reference: bool = False,
     ) -> None:
         """Pull a few spots of the contact patch up with the hand; the patch pays the volume."""
         assert self.rng is not None
         w = self.world
-        surface = self.hand_surface_m(xy_m, yaw_rad) + gap_m
-        patch = before > surface
-        i, j = np.nonzero(patch)
+        patch, i, j = self.contact_patch(before, xy_m, yaw_rad, gap_m, reference)
         if i.size == 0:
             return
         k = self.rng.integers(i.size, size=w.adhesion_spots)
@@ -334,7 +344,7 @@ class WorldDough(Dough):
         sub += bump - pay * (float(bump.sum()) / pool)
         np.maximum(sub, 0.0, out=sub)
 
-    def _creep(self) -> None:
+    def _creep(self, reference: bool = False) -> None:
         """Relax the whole dough towards ``creep_slope`` (closed borders: volume kept)."""
         w = self.world
         rows = np.flatnonzero(self.h_m.any(axis=1))
@@ -344,7 +354,13 @@ class WorldDough(Dough):
         i0, i1 = max(rows[0] - m, 1), min(rows[-1] + 1 + m, ny - 1)
         j0, j1 = max(cols[0] - m, 1), min(cols[-1] + 1 + m, nx - 1)
         sub = self.h_m[i0:i1, j0:j1]
-        relax(sub, w.creep_slope * self.cell_m, self.params.relax_rate, w.creep_sweeps)
+        relax(
+            sub,
+            w.creep_slope * self.cell_m,
+            self.params.relax_rate,
+            w.creep_sweeps,
+            reference=reference,
+        )
         if (i0 == 1 and sub[0].any()) or (i1 == ny - 1 and sub[-1].any()):
             raise InputError(
                 "the dough crept off the simulation grid; enlarge [dough] grid_extent_m"

@@ -494,13 +494,18 @@ class LearnedDough(Dough):
         return LearnedDough(self.h_m, self.model)
 
     def press(
-        self, xy_m: tuple[float, float] | ArrayLike, yaw_rad: float, lift_m: float = 0.0
+        self,
+        xy_m: tuple[float, float] | ArrayLike,
+        yaw_rad: float,
+        lift_m: float = 0.0,
+        reference: bool = False,
     ) -> PressEffect:
         """Press as the base physics does, then add the network's correction.
 
         Without physics (``residual=False``) the physics is pressed on a scratch copy, only to
         learn whether (and where) the hand touches; the new heights are the network's alone.
-        The returned window covers every cell either changed.
+        The returned window covers every cell either changed. ``reference`` as
+        ``Dough.press`` (the physics' path; the network is the same either way).
 
         Raises:
             InputError: as ``Dough.press`` (a non-finite press, or dough pushed onto the grid's
@@ -512,12 +517,13 @@ class LearnedDough(Dough):
         idx = m.window_indices(self, (x, y), yaw)
         before_w = m.sample(self.h_m, idx)
         if m.spec.residual:
-            effect = super().press((x, y), yaw, lift_m)
+            effect = super().press((x, y), yaw, lift_m, reference)
             if effect.contact_area_m2 == 0.0:
                 return effect
             inp = m.inputs(before_w, m.sample(self.h_m, idx), idx, lift_m)
         else:
-            effect = Dough(self.h_m, self.params, self.hand).press((x, y), yaw, lift_m)
+            scratch = Dough(self.h_m, self.params, self.hand)
+            effect = scratch.press((x, y), yaw, lift_m, reference)
             if effect.contact_area_m2 == 0.0:
                 return effect
             inp = m.inputs(before_w, None, idx, lift_m)

@@ -56,6 +56,7 @@ from __future__ import annotations
 
 import functools
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass
 from types import ModuleType
 
@@ -171,6 +172,8 @@ def relax(
     return iterations
 
 
+#: A press a kilometre off the board (yaw 0): it misses every grid.
+_NOWHERE = (1000.0, 1000.0, 1.0, 0.0, 0.0)
 #: ``relax``'s compiled path reads a mask only when given one.
 _NO_MASK = np.ones((1, 1), dtype=np.bool_)
 
@@ -363,6 +366,21 @@ class Dough:
         """An independent copy."""
         return Dough(self.h_m, self.params, self.hand)
 
+    def _adopt(self, h_m: Array) -> Dough:
+        """A plain dough on this one's grid holding ``h_m`` itself (not a copy), unchecked.
+
+        For fields a press made from this dough's (finite, >= 0 by construction); the cell
+        centres and the hand's profile are shared, as neither is ever written.
+        """
+        new = Dough.__new__(Dough)
+        new.params = self.params
+        new.hand = self.hand
+        new.h_m = h_m
+        new.x_m = self.x_m
+        new.y_m = self.y_m
+        new._hand = self._hand
+        return new
+
     def volume_m3(self) -> float:
         """Total dough volume."""
         return float(self.h_m.sum()) * self.cell_m * self.cell_m
@@ -454,12 +472,11 @@ class Dough:
 
     def initial_height_m(self, xy_m: tuple[float, float], reference: bool = False) -> float:
         """``sample_height_m`` at one point, as a press reads it (compiled unless ``reference``)."""
-        if reference:
-            return float(self.sample_height_m(*xy_m))
+        x, y = float(xy_m[0]), float(xy_m[1])
+        if reference or not (math.isfinite(x) and math.isfinite(y)):
+            return float(self.sample_height_m(x, y))  # (the kernel indexes by the point)
         return float(
-            _kernels().sample_height(
-                self.h_m, self.x_m[0], self.y_m[0], self.cell_m, float(xy_m[0]), float(xy_m[1])
-            )
+            _kernels().sample_height(self.h_m, self.x_m[0], self.y_m[0], self.cell_m, x, y)
         )
 
     def _hand_window(
@@ -658,6 +675,124 @@ class Dough:
             displaced_volume_m3=displaced * cell * cell,
             window=(int(r0), int(r1), int(c0), int(c1)),
         )
+
+
+@dataclass(frozen=True, eq=False)
+class Trial:
+    """One candidate press made on a copy of a dough (``press_batch``).
+
+    Attributes:
+        dough: the pressed copy.
+        effect: what the press did.
+        cells_above: cells of the copy taller than the batch's ``level_m``.
+        excess_above_m: ``np.clip(h - level_m, 0, None).sum()`` of the copy (height x cells).
+        height_m: the copy's highest cell.
+    """
+
+    dough: Dough
+    effect: PressEffect
+    cells_above: int
+    excess_above_m: float
+    height_m: float
+
+
+def press_batch(
+    dough: Dough,
+    presses: Sequence[tuple[tuple[float, float], float]],
+    level_m: float = 0.0,
+    reference: bool = False,
+    threads: int = 1,
+) -> list[Trial | None]:
+    """Each press on its own copy of ``dough``, and the scores planners rank them by.
+
+    The same as ``c = dough.copy(); c.press(xy, yaw)`` for each press in turn, bit for bit
+    (``tests/dough/test_kernels.py``). A plain ``Dough`` is pressed by one compiled call
+    (``kernels.press_batch``, a ``prange`` over the presses); a subclass with a press of its
+    own (``WorldDough``, ``LearnedDough``) is copied and pressed one press at a time.
+
+    Args:
+        dough: the dough every press starts from (left unchanged).
+        presses: (xy, yaw) of each press.
+        level_m: the height ``Trial.cells_above`` and ``excess_above_m`` count from.
+        reference: press with the NumPy reference, one at a time.
+        threads: threads the compiled call may run presses on. One by default: more pay off
+            only on idle cores (on a 2-core machine shared with other work, 32 presses took
+            24 ms on 2 threads and 11 ms on 1), and a bench already runs one episode per core.
+
+    Returns:
+        A ``Trial`` per press, None where ``Dough.press`` would raise ``InputError`` (a
+        non-finite press, or one the grid cannot hold). The trials' fields of a plain dough
+        are slices of one array.
+
+    Example:
+        >>> d = Dough.random(DoughParams(), np.random.default_rng(0))
+        >>> xy = d.highest_xy_m()
+        >>> trials = press_batch(d, [(xy, 0.0), (xy, 1.5)], level_m=0.025)
+        >>> c = d.copy()
+        >>> _ = c.press(xy, 1.5)
+        >>> bool(np.array_equal(trials[1].dough.h_m, c.h_m)) and trials[1].height_m == c.height_m()
+        True
+    """
+    if reference or type(dough) is not Dough or not presses:
+        return [_trial_one_by_one(dough, xy, yaw, level_m, reference) for xy, yaw in presses]
+    rows = []
+    finite = []
+    for xy, yaw in presses:
+        x, y = (float(v) for v in np.asarray(xy, dtype=float).reshape(2))
+        yaw = float(yaw)
+        finite.append(all(math.isfinite(v) for v in (x, y, yaw)))
+        # a non-finite press raises in Dough.press; here it is pressed nowhere, then dropped
+        rows.append((x, y, math.cos(yaw), math.sin(yaw), 0.0) if finite[-1] else _NOWHERE)
+    kernels = _kernels()
+    before = kernels.numba.get_num_threads()
+    kernels.numba.set_num_threads(max(1, min(threads, kernels.numba.config.NUMBA_NUM_THREADS)))
+    try:
+        fields, results, above, excess, top = kernels.press_batch(
+            dough.h_m,
+            dough.x_m,
+            dough.y_m,
+            dough._hand.s_m,
+            _hand_vector(dough._hand),
+            np.array(rows),
+            _material_vector(dough.params),
+            dough.params.relax_iterations,
+            float(level_m),
+        )
+    finally:
+        kernels.numba.set_num_threads(before)
+    trials: list[Trial | None] = []
+    for k, (x, y, *_) in enumerate(rows):
+        status, h0, n_contact, displaced, r0, r1, c0, c1 = results[k]
+        if int(status) == kernels.OFF_GRID or not finite[k]:
+            trials.append(None)
+            continue
+        window = (int(r0), int(r1), int(c0), int(c1))
+        effect = dough._effect(
+            x, y, float(presses[k][1]), int(status), h0, n_contact, displaced, window
+        )
+        trials.append(
+            Trial(dough._adopt(fields[k]), effect, int(above[k]), float(excess[k]), float(top[k]))
+        )
+    return trials
+
+
+def _trial_one_by_one(
+    dough: Dough, xy: tuple[float, float], yaw: float, level_m: float, reference: bool
+) -> Trial | None:
+    """``press_batch``'s one press on a copy, scored in NumPy as the planners scored it."""
+    trial = dough.copy()
+    try:
+        effect = trial.press(xy, yaw, reference=reference)
+    except InputError:
+        return None
+    h = trial.h_m
+    return Trial(
+        trial,
+        effect,
+        int(np.count_nonzero(h > level_m)),
+        float(np.clip(h - level_m, 0.0, None).sum()),
+        float(h.max()),
+    )
 
 
 def _fill(total: float, weight: Array, room: Array) -> Array:

@@ -395,9 +395,12 @@ def sample_height(h, x0_m, y0_m, cell_m, x, y):
 
 @numba.njit(cache=True, nogil=True, error_model="numpy")
 def _cell_range(lo_m, hi_m, origin_m, cell_m, n):
-    a = math.ceil((lo_m - origin_m) / cell_m - 0.5)
-    b = math.floor((hi_m - origin_m) / cell_m - 0.5) + 1
-    return max(a, 0), min(b, n)
+    """``heightfield._cell_range``, clipped while still a float (a far press fits no int)."""
+    a = np.ceil((lo_m - origin_m) / cell_m - 0.5)
+    b = np.floor((hi_m - origin_m) / cell_m - 0.5) + 1.0
+    a = 0.0 if a < 0.0 else (float(n) if a > n else a)
+    b = 0.0 if b < 0.0 else (float(n) if b > n else b)
+    return int(a), int(b)
 
 
 @numba.njit(cache=True, nogil=True, error_model="numpy", inline="always")
@@ -666,3 +669,66 @@ def contact_patch(h, x_m, y_m, prof, hand, press, cell):
                 cols[n] = j
                 n += 1
     return mask, rows, cols
+
+
+@numba.njit(cache=True, nogil=True, error_model="numpy", parallel=True)
+def press_batch(h, x_m, y_m, prof, hand, presses, material, iterations, level_m):
+    """``press_in_place`` of each row of ``presses`` on its own copy of ``h``, in parallel.
+
+    Each copy is pressed exactly as one press would press it (the presses share nothing but
+    ``h``, which is only read), so the fields are those of presses made one by one.
+
+    Args:
+        h: (ny, nx) heights, read only.
+        x_m: cell centres along x.
+        y_m: cell centres along y.
+        prof: the hand profile's ``s_m``.
+        hand: as ``press_in_place``.
+        presses: (K, 5) rows as ``press_in_place``'s ``press``.
+        material: as ``press_in_place``.
+        iterations: relaxation sweeps.
+        level_m: the height the scores below count from.
+
+    Returns:
+        (fields, results, above, excess, top): (K, ny, nx) heights after each press (``h``
+        where it did not press), (K, 8) ``press_in_place``'s results, and per press the cells
+        above ``level_m``, ``np.clip(field - level_m, 0, None).sum()`` (NumPy's order) and the
+        highest cell.
+    """
+    k_all = presses.shape[0]
+    ny, nx = h.shape
+    fields = np.empty((k_all, ny, nx))
+    results = np.empty((k_all, 8))
+    above = np.zeros(k_all, np.int64)
+    excess = np.empty(k_all)
+    top = np.empty(k_all)
+    for k in numba.prange(k_all):
+        f = fields[k]
+        f[:] = h
+        r = press_in_place(f, x_m, y_m, prof, hand, presses[k], material, iterations)
+        if r[0] == OFF_GRID:
+            f[:] = h  # the kernel leaves its field as it was; be explicit about it
+        results[k, 0] = r[0]
+        results[k, 1] = r[1]
+        results[k, 2] = r[2]
+        results[k, 3] = r[3]
+        results[k, 4] = r[4]
+        results[k, 5] = r[5]
+        results[k, 6] = r[6]
+        results[k, 7] = r[7]
+        flat = f.reshape(-1)
+        over = np.empty(flat.size)
+        n = 0
+        best = flat[0]
+        for p in range(flat.size):
+            v = flat[p]
+            d = v - level_m
+            over[p] = d if d >= 0.0 else 0.0  # np.clip(h - level, 0, None)
+            if v > level_m:
+                n += 1
+            if v > best:
+                best = v
+        above[k] = n
+        excess[k] = pairwise_sum(over, 0, flat.size)
+        top[k] = best
+    return fields, results, above, excess, top

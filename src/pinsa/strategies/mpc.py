@@ -47,7 +47,7 @@ import numpy as np
 
 from pinsa.config import PlannerConfig
 from pinsa.dough import Dough
-from pinsa.dough.heightfield import principal_axis
+from pinsa.dough.heightfield import Trial, press_batch, principal_axis
 from pinsa.dough.model import DoughModel, PhysicalModel
 from pinsa.errors import InputError
 from pinsa.shape import shape_of
@@ -178,12 +178,23 @@ def _node(presses: list[Press], dough: Dough, target_m: float, settings: SearchS
     return _Node(presses, dough, flat, left_to_flatten(dough, target_m, settings))
 
 
+def _trial_node(
+    presses: list[Press], trial: Trial, target_m: float, settings: SearchSettings
+) -> _Node:
+    """``_node`` of a trial press, from the scores ``press_batch`` made (the same numbers)."""
+    if settings.shape_weight > 0.0:
+        return _node(presses, trial.dough, target_m, settings)
+    left = (float(trial.cells_above), trial.height_m)
+    return _Node(presses, trial.dough, trial.height_m <= target_m, left)
+
+
 def beam_search(root: Dough, target_m: float, settings: SearchSettings) -> list[Press]:
     """The best press sequence of at most ``settings.depth`` presses from ``root``.
 
-    Every node keeps its own copy of the dough (a model's ``copy`` must be independent).
-    A press the model's grid cannot hold, or one that touches no dough, is skipped. Returns
-    [] when no candidate press changes anything or ``root`` is already at the target.
+    Every node keeps its own copy of the dough (a model's ``copy`` must be independent);
+    a node's candidates are pressed in one ``press_batch``. A press the model's grid cannot
+    hold, or one that touches no dough, is skipped. Returns [] when no candidate press
+    changes anything or ``root`` is already at the target.
     """
     beam = [_node([], root, target_m, settings)]
     if beam[0].flat:
@@ -194,14 +205,15 @@ def beam_search(root: Dough, target_m: float, settings: SearchSettings) -> list[
             if node.flat:
                 children.append(node)  # already flat: it competes as it is
                 continue
-            for xy, yaw in candidate_presses(node.dough, target_m, settings):
-                trial = node.dough.copy()
-                try:
-                    effect = trial.press(xy, yaw)
-                except InputError:
-                    continue
-                if effect.contact_area_m2 > 0.0:
-                    children.append(_node([*node.presses, (xy, yaw)], trial, target_m, settings))
+            presses = candidate_presses(node.dough, target_m, settings)
+            for (xy, yaw), trial in zip(
+                presses, press_batch(node.dough, presses, target_m), strict=True
+            ):
+                # None: the model's grid cannot hold the press
+                if trial is not None and trial.effect.contact_area_m2 > 0.0:
+                    children.append(
+                        _trial_node([*node.presses, (xy, yaw)], trial, target_m, settings)
+                    )
         if not children:
             break
         children.sort(key=_Node.rank)

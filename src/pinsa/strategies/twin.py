@@ -30,6 +30,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from pinsa.dough import Dough
+from pinsa.dough.heightfield import press_batch
 from pinsa.dough.model import DoughModel, PhysicalModel
 
 if TYPE_CHECKING:
@@ -101,14 +102,12 @@ class TwinSearch(TwinGreedy):
         """The candidate press that leaves the least volume above the threshold."""
         th = self.context.height_threshold_m
         best: tuple[float, float, tuple[float, float]] | None = None
-        for xy in self.candidate_points(twin):
-            trial = twin.copy()
-            try:
-                trial.press(xy, yaw_rad)
-            except InputError:
-                continue
-            excess = float(np.clip(trial.h_m - th, 0.0, None).sum())
-            score = (excess, float(trial.h_m.max()), xy)
+        points = self.candidate_points(twin)
+        trials = press_batch(twin, [(xy, yaw_rad) for xy in points], level_m=th)
+        for xy, trial in zip(points, trials, strict=True):
+            if trial is None:
+                continue  # the model's grid cannot hold this press
+            score = (trial.excess_above_m, trial.height_m, xy)
             if best is None or score[:2] < best[:2]:
                 best = score
         return None if best is None else best[2]

@@ -26,8 +26,11 @@ def _machine() -> str:
     return machine()
 
 
-def press_speed(params: DoughParams) -> tuple[float, float, int]:
+def press_speed(params: DoughParams, reference: bool = False) -> tuple[float, float, int]:
     """Presses per second replaying recorded Greedy episodes (press calls only).
+
+    ``reference``: the NumPy press instead of the compiled one (``bench_press`` compares
+    them at length).
 
     Returns:
         (median presses/s over repeats, min over repeats, presses per repeat).
@@ -50,7 +53,7 @@ def press_speed(params: DoughParams) -> tuple[float, float, int]:
         t0 = time.perf_counter()
         for d, presses in copies:
             for xy, yaw in presses:
-                d.press(xy, yaw)
+                d.press(xy, yaw, reference=reference)
         rates.append(n / (time.perf_counter() - t0))
     return statistics.median(rates), min(rates), n
 
@@ -73,6 +76,7 @@ def run() -> str:
     """Measure and return the Markdown section."""
     params = DoughParams()
     rate_med, rate_min, n = press_speed(params)
+    ref_med, ref_min, _ = press_speed(params, reference=True)
     counts, areas, aspects = greedy_counts(params)
     ok = [c for c in counts if c >= 0]
     z, area, drop = sample_press_effects(
@@ -88,7 +92,8 @@ def run() -> str:
         "| figure | value | paper |",
         "|---|---|---|",
         f"| press speed, one core (median of {SPEED_REPEATS} repeats of {n} Greedy presses; "
-        f"slowest repeat) | {rate_med:.0f} presses/s ({rate_min:.0f}) | - |",
+        f"slowest repeat): compiled, NumPy reference | {rate_med:.0f} presses/s ({rate_min:.0f})"
+        f", {ref_med:.0f} ({ref_min:.0f}) | - |",
         f"| ground-truth Greedy presses to H <= 2.5 cm, {len(counts)} seeds: mean +- std "
         f"[min, max] | {statistics.mean(ok):.1f} +- {statistics.stdev(ok):.1f} "
         f"[{min(ok)}, {max(ok)}]; not flat in 200: {len(counts) - len(ok)} | 30 |",

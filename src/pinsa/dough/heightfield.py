@@ -27,6 +27,11 @@ Everything outside the window reported in ``PressEffect.window`` is left exactly
 volume ever leaves the grid: a press that would put dough on the grid's outermost cells raises
 ``InputError`` and leaves the dough unchanged.
 
+The press below, in NumPy and SciPy, is the definition (``Dough.press(..., reference=True)``).
+By default the same arithmetic runs compiled (``pinsa.dough.kernels``, numba): the same field
+bit for bit and the same ``PressEffect``, ~4x faster (``benchmarks/bench_press.py``).
+``press_batch`` presses many candidates on copies of one dough in one call, for planners.
+
 Assumptions, stated: the dough is a single-valued height field (no overhangs, no sticking to the
 hand); the hand is rigid and comes straight down; the flow rules of steps 3-4 are a cheap stand-in
 for squeeze flow of a yield-stress material, not a continuum solve. The bias along the hand
@@ -180,7 +185,7 @@ _NO_MASK = np.ones((1, 1), dtype=np.bool_)
 
 def _kernels() -> ModuleType:
     """The compiled kernels, imported on first use: numba costs ~0.5 s to import."""
-    from pinsa.dough import kernels
+    import pinsa.dough.kernels as kernels
 
     return kernels
 
@@ -518,7 +523,7 @@ class Dough:
                 a stiff dough; ``pinsa.dough.world``); 0: it touches the board.
             reference: press with the NumPy reference (the model's definition, ~1 ms) instead
                 of its compiled twin (``pinsa.dough.kernels``: the same field bit for bit and
-                the same effect, ~30 times faster).
+                the same effect, ~4 times faster: ``benchmarks/bench_press.py``).
 
         Returns:
             What the press did (see ``PressEffect``).

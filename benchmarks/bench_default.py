@@ -6,12 +6,12 @@ for nn-greedy is collected (1000 station presses, collection seed 1000) and trai
 
 from __future__ import annotations
 
-import os
+# first: one thread a process and headless MuJoCo, before numpy loads (common.py)
+import common  # noqa: F401
+
+# isort: split
 import tempfile
 import time
-
-os.environ.setdefault("MUJOCO_GL", "egl")
-os.environ.setdefault("OMP_NUM_THREADS", "1")
 
 
 def run() -> str:

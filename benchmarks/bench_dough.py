@@ -5,6 +5,10 @@ Run: ``python benchmarks/bench_dough.py`` (about a minute on one core).
 
 from __future__ import annotations
 
+# first: one thread a process and headless MuJoCo, before numpy loads (common.py)
+from common import machine
+
+# isort: split
 import statistics
 import time
 
@@ -18,12 +22,6 @@ SPEED_REPEATS = 7
 GREEDY_SEEDS = range(30)
 FIG3_DOUGHS = 40
 FIG3_PRESSES = 20
-
-
-def _machine() -> str:
-    from run_all import machine  # the one description of the machine, beside this file
-
-    return machine()
 
 
 def press_speed(params: DoughParams) -> tuple[float, float, int]:
@@ -83,7 +81,7 @@ def run() -> str:
     lines = [
         "## Dough physics (`pinsa.dough`)",
         "",
-        f"Machine: {_machine()}. Command: `python benchmarks/bench_dough.py`.",
+        f"Machine: {machine()}. Command: `python benchmarks/bench_dough.py`.",
         "",
         "| figure | value | paper |",
         "|---|---|---|",

@@ -23,17 +23,16 @@ and models are kept in ``out/bench_dynamics/`` and reused.
 
 from __future__ import annotations
 
-import dataclasses
-import os
+# first: one thread a process and headless MuJoCo, before numpy loads (common.py)
+from common import out_dir, station_with
+
+# isort: split
 import statistics
 import time
 from pathlib import Path
 from typing import Any
 
-os.environ.setdefault("MUJOCO_GL", "egl")
-os.environ.setdefault("OMP_NUM_THREADS", "1")
-
-OUT = Path("out/bench_dynamics")
+OUT = out_dir("bench_dynamics")
 PRESSES = 640
 COLLECT_SEED = 11  # doughs disjoint from the episodes' seeds 0..
 CURVE = (25, 100, 400)
@@ -119,13 +118,12 @@ def _world_models(world: str) -> dict[str, Any]:
 
 
 def _episode(task: tuple[str, str, str | None, int]) -> tuple[str, str, int, int, float, str]:
-    from pinsa.config import load_station, with_options
+    from pinsa.config import with_options
     from pinsa.run import simulate_episode
 
     world, strategy, model, seed = task
-    config = with_options(load_station(None), world, model)
     # the fast renderer: the same frames as MuJoCo's to within 4 um (bench_fastcam), 2.5x faster
-    config = config.replace(camera=dataclasses.replace(config.camera, renderer="fast"))
+    config = with_options(station_with(camera={"renderer": "fast"}), world, model)
     ep = simulate_episode(config, strategy, seed).episode
     label = strategy if model is None else f"{strategy} ({Path(model).stem.split('_')[-1]})"
     return world, label, seed, ep.presses, ep.duration_s, ep.outcome

@@ -5,12 +5,12 @@ Run: ``python benchmarks/bench_episode.py`` (or ``make bench``).
 
 from __future__ import annotations
 
-import os
+# first: one thread a process and headless MuJoCo, before numpy loads (common.py)
+import common  # noqa: F401
+
+# isort: split
 import statistics
 import time
-
-os.environ.setdefault("MUJOCO_GL", "egl")
-os.environ.setdefault("OMP_NUM_THREADS", "1")
 
 
 def run(seeds: tuple[int, ...] = (0, 1, 2)) -> str:

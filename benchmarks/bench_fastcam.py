@@ -26,8 +26,11 @@ twice: ~2 x 200 s at the default 20 seeds on 2 cores).
 
 from __future__ import annotations
 
+# first: one thread a process and headless MuJoCo, before numpy loads (common.py)
+from common import PAPER_PREDICTOR, machine, station_file, station_with
+
+# isort: split
 import argparse
-import dataclasses
 import math
 import statistics
 import tempfile
@@ -49,8 +52,6 @@ SCANS = 15
 EPISODE_SEEDS = (0, 1, 2)
 TABLE1_SEEDS = 20
 PAPER = ("greedy", "nn-greedy", "human-like", "greedy-random")
-#: nn-greedy's predictor (``pinsa fit``'s default run); without it Table 1 leaves nn-greedy out.
-PREDICTOR = Path("out/paper_fit/predictor_default/model.pt")
 #: The issue's target: a scan this many times faster than MuJoCo's, in the same run.
 SCAN_TARGET = 10.0
 #: Presses made on the dough for the "pressed" scene (board frame, m; yaw, rad).
@@ -58,15 +59,8 @@ PRESSES = ((0.0, 0.0, 0.0), (0.03, 0.01, 0.8), (-0.03, -0.02, -0.5), (0.0, 0.04,
            (0.02, -0.04, 2.4), (-0.04, 0.03, 0.3))  # fmt: skip
 
 
-def _machine() -> str:
-    from run_all import machine  # the one description of the machine, beside this file
-
-    return machine()
-
-
 def _config(renderer: str) -> StationConfig:
-    cfg = StationConfig()
-    return cfg.replace(camera=dataclasses.replace(cfg.camera, renderer=renderer))
+    return station_with(camera={"renderer": renderer})
 
 
 def _pressed(st: SimStation) -> None:
@@ -227,15 +221,22 @@ def _episodes() -> str:
 def _table1(seeds: int) -> str:
     from pinsa.bench.table1 import BenchJob, run_bench
 
-    model = PREDICTOR if PREDICTOR.exists() else None
+    # nn-greedy's predictor from bench_paper (the default world); without it nn-greedy is left out
+    model = PAPER_PREDICTOR if PAPER_PREDICTOR.exists() else None
     strategies = PAPER if model else tuple(s for s in PAPER if s != "nn-greedy")
     wall: dict[tuple[str, str], float] = {}
     rows: dict[tuple[str, str], dict[int, tuple[str, int]]] = {}
     with tempfile.TemporaryDirectory() as tmp:
-        for renderer in ("mujoco", "fast"):
-            (Path(tmp) / f"station_{renderer}.toml").write_text(
-                f'[camera]\nrenderer = "{renderer}"\n'
+        # run_bench's workers load the station from a file
+        stations = {
+            renderer: station_file(
+                _config(renderer),
+                Path(tmp),
+                f"benchmarks/bench_fastcam.py: the {renderer} renderer",
+                f"station_{renderer}.toml",
             )
+            for renderer in ("mujoco", "fast")
+        }
         # strategy by strategy, the renderers in turn (each first every other time), so both
         # meet the same machine load; the whole table's wall time is the sum
         for i, strategy in enumerate(strategies):
@@ -248,7 +249,7 @@ def _table1(seeds: int) -> str:
                         timing="paper",
                         workers=2,
                         out_dir=Path(tmp) / renderer / strategy,
-                        station_path=Path(tmp) / f"station_{renderer}.toml",
+                        station_path=stations[renderer],
                         model_path=model,
                     )
                 )
@@ -280,9 +281,9 @@ def _table1(seeds: int) -> str:
         f"{total['mujoco'] / total['fast']:.1f}x | {n_same}/{seeds * len(strategies)} | | |"
     )
     predictor = (
-        f"nn-greedy's predictor `{PREDICTOR}`"
+        f"nn-greedy's predictor `{PAPER_PREDICTOR}`"
         if model
-        else f"nn-greedy left out (no predictor at `{PREDICTOR}`)"
+        else f"nn-greedy left out (no predictor at `{PAPER_PREDICTOR}`)"
     )
     return "\n\n".join(
         [
@@ -320,7 +321,7 @@ def run(table1_seeds: int = TABLE1_SEEDS) -> str:
     command = "python benchmarks/bench_fastcam.py"
     if table1_seeds != TABLE1_SEEDS:
         command += f" --table1-seeds {table1_seeds}"
-    parts.append(f"Machine: {_machine()}. Command: `{command}`.")
+    parts.append(f"Machine: {machine()}. Command: `{command}`.")
     return "\n\n".join(parts)
 
 

@@ -23,33 +23,30 @@ Run: ``python benchmarks/bench_fusion.py`` (a few minutes).
 
 from __future__ import annotations
 
-import os
+# first: one thread a process and headless MuJoCo, before numpy loads (common.py)
+from common import machine, station_with
 
-for _var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
-    os.environ[_var] = "1"
-os.environ.setdefault("MUJOCO_GL", "egl")
+# isort: split
+import statistics
+import time
+from collections.abc import Callable
 
-import dataclasses  # noqa: E402
-import statistics  # noqa: E402
-import time  # noqa: E402
-from collections.abc import Callable  # noqa: E402
+import numpy as np
 
-import numpy as np  # noqa: E402
-
-from pinsa.config import StationConfig  # noqa: E402
-from pinsa.errors import HardwareError  # noqa: E402
-from pinsa.perception.fusion import fuse_depths  # noqa: E402
-from pinsa.perception.measure import measure  # noqa: E402
-from pinsa.perception.pipeline import CameraPerception  # noqa: E402
-from pinsa.perception.segment import segment_dough  # noqa: E402
-from pinsa.perception.synthetic import (  # noqa: E402
+from pinsa.config import StationConfig
+from pinsa.errors import HardwareError
+from pinsa.perception.fusion import fuse_depths
+from pinsa.perception.measure import measure
+from pinsa.perception.pipeline import CameraPerception
+from pinsa.perception.segment import segment_dough
+from pinsa.perception.synthetic import (
     cloud_from_depth,
     default_view,
     dome_heights,
     render_depth,
     sensor_depth,
 )
-from pinsa.types import Calibration, Frame  # noqa: E402
+from pinsa.types import Calibration, Frame
 
 FRAMES = (1, 3, 5, 10)
 BURSTS = 20
@@ -123,7 +120,7 @@ def _sim_rows() -> tuple[list[tuple[int, list[dict[str, float]]]], str]:
     """The rows for the simulated station's camera, calibrated from its markers, or why not."""
     from pinsa.sim.station import build_sim_station
 
-    cfg = CONFIG.replace(camera=dataclasses.replace(CONFIG.camera, renderer="fast"))
+    cfg = station_with(camera={"renderer": "fast"})
     station = build_sim_station(cfg, np.random.default_rng(0))
     try:
         with station:
@@ -153,12 +150,6 @@ def _table(rows: list[tuple[int, list[dict[str, float]]]]) -> list[str]:
             f" {avg('fuse_ms'):.1f} | {avg('seg_ms'):.1f} |"
         )
     return lines
-
-
-def _machine() -> str:
-    from run_all import machine  # the one description of the machine, beside this file
-
-    return machine()
 
 
 def run() -> str:
@@ -192,7 +183,7 @@ def run() -> str:
         "The capture column is the camera's time alone (N frames at 30 fps); the perception"
         " column is one core's work per scan. N = 1 is today's path (no fusion).",
         "",
-        f"Machine: {_machine()}. Command: `python benchmarks/bench_fusion.py`.",
+        f"Machine: {machine()}. Command: `python benchmarks/bench_fusion.py`.",
     ]
     return "\n".join(lines) + "\n"
 

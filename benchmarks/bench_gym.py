@@ -5,16 +5,16 @@ Run: ``python benchmarks/bench_gym.py`` (or ``make bench``; needs the ``gym`` ex
 
 from __future__ import annotations
 
-import dataclasses
+# first: one thread a process and headless MuJoCo, before numpy loads (common.py)
+from common import station_with
+
+# isort: split
 import os
 import statistics
 import time
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 from typing import Any
-
-os.environ.setdefault("MUJOCO_GL", "egl")
-os.environ.setdefault("OMP_NUM_THREADS", "1")
 
 
 @contextmanager
@@ -70,7 +70,6 @@ def run(repeats: int = 3) -> str:
             "Skipped: gymnasium is not installed (`pip install -e '.[gym]'`).\n"
         )
     import pinsa.gym as pg
-    from pinsa.config import StationConfig
 
     rows = []
     with one_core() as pinned:
@@ -85,9 +84,8 @@ def run(repeats: int = 3) -> str:
             runs = [_episodes(model, policy, range(10), 1000) for _ in range(repeats)]
             rows.append(_row(f"`{pg.MODEL_ENV_ID}`, {name}, 10 episodes", runs, 10))
         model.close()
-        base = StationConfig()
         for renderer in ("mujoco", "fast"):
-            cfg = base.replace(camera=dataclasses.replace(base.camera, renderer=renderer))
+            cfg = station_with(camera={"renderer": renderer})
             station = gymnasium.make(pg.STATION_ENV_ID, config=cfg)
             policy = pg.GreedyPolicy(station.unwrapped.mapping)
             runs = [_episodes(station, policy, range(1), 5) for _ in range(repeats)]

@@ -13,16 +13,18 @@ Run: ``python benchmarks/run_all.py --only bench_hardware`` (or ``make bench``).
 
 from __future__ import annotations
 
+# first: one thread a process and headless MuJoCo, before numpy loads (common.py)
+from common import ROOT
+
+# isort: split
 import json
 import statistics
 import subprocess
 import sys
 import time
-from pathlib import Path
 
 import numpy as np
 
-HERE = Path(__file__).resolve().parent
 KINECT_LENS = (0.548, -0.021, 0.0, 0.0, -0.0027, 0.890, 0.086, -0.0139)
 
 
@@ -102,12 +104,12 @@ print("RESULT " + json.dumps(periods))
 
 
 def doosan_rows() -> list[str]:
-    sys.path.insert(0, str(HERE.parent / "tests" / "station"))
+    sys.path.insert(0, str(ROOT / "tests" / "station"))
     from fake_rosbridge import FakeRosbridge
 
     with FakeRosbridge(time_factor=0.02) as fake:
         done = subprocess.run(
-            [sys.executable, "-c", _POLL_CLIENT, str(fake.port), str(HERE.parent / "src")],
+            [sys.executable, "-c", _POLL_CLIENT, str(fake.port), str(ROOT / "src")],
             capture_output=True,
             text=True,
             timeout=120,

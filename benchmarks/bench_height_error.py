@@ -10,12 +10,10 @@ Run: ``python benchmarks/bench_height_error.py`` (about a minute on one core).
 
 from __future__ import annotations
 
-import dataclasses
-import os
+# first: one thread a process and headless MuJoCo, before numpy loads (common.py)
+from common import machine, station_with
 
-os.environ.setdefault("MUJOCO_GL", "egl")
-os.environ.setdefault("OMP_NUM_THREADS", "1")
-
+# isort: split
 import numpy as np
 
 from pinsa.config import load_station
@@ -28,16 +26,9 @@ SEEDS = range(20, 30)
 NEAR_M = 0.003
 
 
-def _machine() -> str:
-    from run_all import machine  # the one description of the machine, beside this file
-
-    return machine()
-
-
 def scan_errors() -> tuple[np.ndarray, np.ndarray]:
     """(measured H - true top, true top) per scan over the seeds, metres."""
-    config = load_station(None)
-    config = config.replace(task=dataclasses.replace(config.task, confirm_frames=0))
+    config = station_with(task={"confirm_frames": 0})
     errors, truths = [], []
     for seed in SEEDS:
         rng = np.random.default_rng(seed)
@@ -85,7 +76,7 @@ def run() -> str:
                 "why the default flat rule confirms a flat reading with a fused burst and a "
                 "margin (`pinsa.task`).",
                 "",
-                f"Machine: {_machine()}. Command: `python benchmarks/bench_height_error.py`.",
+                f"Machine: {machine()}. Command: `python benchmarks/bench_height_error.py`.",
             ]
         )
         + "\n"

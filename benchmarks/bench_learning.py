@@ -16,42 +16,40 @@
   same dough again (``RESCANS`` frames at every scan of Greedy episodes): the mean distance
   between two frames, and of each frame's highest point to the geometric median of the others.
 
-One thread for BLAS and OpenMP (set before numpy is imported when run as a script).
+One thread for BLAS and OpenMP (``common``, imported before numpy).
 Run: ``python benchmarks/bench_learning.py`` (about 25 minutes on the 2-core machine, plus
 about 20 minutes the first time, to collect the station dataset).
 """
 
 from __future__ import annotations
 
+# first: one thread a process and headless MuJoCo, before numpy loads (common.py)
+from common import learning_dir, machine
+
+# isort: split
 import os
+import shutil
+import statistics
+import tempfile
+import time
+from pathlib import Path
+from typing import Any
 
-for _var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
-    os.environ[_var] = "1"
-os.environ.setdefault("MUJOCO_GL", "egl")
+import numpy as np
 
-import platform  # noqa: E402
-import shutil  # noqa: E402
-import statistics  # noqa: E402
-import tempfile  # noqa: E402
-import time  # noqa: E402
-from pathlib import Path  # noqa: E402
-from typing import Any  # noqa: E402
-
-import numpy as np  # noqa: E402
-
-from pinsa.errors import InputError, PinsaError  # noqa: E402
-from pinsa.learning.analysis import (  # noqa: E402
+from pinsa.errors import InputError, PinsaError
+from pinsa.learning.analysis import (
     PAPER_R_AREA,
     PAPER_R_DEPTH,
     AnalyzeJob,
     analyze_dataset,
     run_analyze,
 )
-from pinsa.learning.collect import CollectJob, parts_dir_for, run_collect  # noqa: E402
-from pinsa.learning.dataset import load_dataset  # noqa: E402
-from pinsa.learning.train import PAPER_TEST_ERROR_M, TrainJob, run_train  # noqa: E402
+from pinsa.learning.collect import CollectJob, parts_dir_for, run_collect
+from pinsa.learning.dataset import load_dataset
+from pinsa.learning.train import PAPER_TEST_ERROR_M, TrainJob, run_train
 
-OUT = Path(os.environ.get("PINSA_BENCH_OUT", "out/bench"))
+OUT = learning_dir()
 STATION_PRESSES = int(os.environ.get("PINSA_BENCH_PRESSES", "4000"))
 SPLIT_SEEDS = (0, 1, 2)
 RESCAN_DOUGHS = (200, 201)
@@ -61,10 +59,6 @@ SPEED_SEEDS = (101, 102, 103)
 SPEED_PRESSES = {"station": 60, "model": 200}
 ANALYSIS_SAMPLES = 30
 ANALYSIS_REPEATS = 3
-
-
-def _machine() -> str:
-    return f"{platform.processor() or platform.machine()}, {os.cpu_count()} cores"
 
 
 def collection_speed(backend: str) -> tuple[float, float]:
@@ -203,7 +197,7 @@ def run() -> str:
     lines = [
         "## Press-effect dataset, analysis and predictor (`pinsa.learning`)",
         "",
-        f"Machine: {_machine()}. Command: `python benchmarks/bench_learning.py` "
+        f"Machine: {machine()}. Command: `python benchmarks/bench_learning.py` "
         f"(station dataset: `PINSA_BENCH_PRESSES={STATION_PRESSES}`).",
         "",
         "| figure | value |",

@@ -10,7 +10,10 @@ distortion, IR speckle, uneven lighting, marker print errors and a real sensor's
 
 from __future__ import annotations
 
-import platform
+# first: one thread a process and headless MuJoCo, before numpy loads (common.py)
+from common import machine
+
+# isort: split
 import time
 
 import numpy as np
@@ -198,14 +201,10 @@ def run() -> str:
             "a move):",
             _layout(),
             _timing(),
-            "Command: `python benchmarks/bench_markers.py`.",
+            f"Machine: {machine()}. Command: `python benchmarks/bench_markers.py`.",
         ]
     )
 
 
 if __name__ == "__main__":
     print(run())
-    print(
-        f"\n_machine: {platform.processor() or platform.machine()}, Python "
-        f"{platform.python_version()}_"
-    )

@@ -19,24 +19,22 @@ reused when their folder has one). Measured on the shared 2-core machine (load ~
 
 from __future__ import annotations
 
-import os
+# first: one thread a process and headless MuJoCo, before numpy loads (common.py)
+from common import out_dir, station_file
 
-os.environ.setdefault("MUJOCO_GL", "egl")
-for _var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
-    os.environ.setdefault(_var, "1")
+# isort: split
+import argparse
+import dataclasses
+import hashlib
+import json
+import sys
+import time
+from pathlib import Path
+from typing import Any
 
-import argparse  # noqa: E402
-import dataclasses  # noqa: E402
-import hashlib  # noqa: E402
-import json  # noqa: E402
-import sys  # noqa: E402
-import time  # noqa: E402
-from pathlib import Path  # noqa: E402
-from typing import Any  # noqa: E402
+import numpy as np
 
-import numpy as np  # noqa: E402
-
-OUT = Path("out/paper_fit")
+OUT = out_dir("paper_fit")
 STRATEGIES = ("greedy", "nn-greedy", "human-like", "greedy-random")
 CHECK_SEEDS = range(20)
 WORKERS = 2
@@ -167,13 +165,21 @@ def _figs_json(f: Any) -> dict[str, float]:
 
 
 def _station_file(world: Any) -> tuple[Path | None, str]:
-    text = world.station_toml()
-    if not text:
+    """The calibrated world's station file (the check's workers load it) and its key.
+
+    The key names the world by its values that differ from the shipped ones (the folders of the
+    predictor and the kept rows carry it, so a later run finds them); the file is the whole
+    station.
+    """
+    from pinsa.config import load_station
+
+    changed = world.station_toml()
+    if not changed:
         return None, "default"
-    key = hashlib.sha256(text.encode()).hexdigest()[:10]
-    path = OUT / f"station_{key}.toml"
-    path.write_text("# the calibrated world (benchmarks/bench_paper.py)\n" + text)
-    return path, key
+    key = hashlib.sha256(changed.encode()).hexdigest()[:10]
+    config = load_station(None).replace(dough=world.dough, hand=world.hand)
+    note = "the calibrated world (benchmarks/bench_paper.py)"
+    return station_file(config, OUT, note, f"station_{key}.toml"), key
 
 
 def _model_only(world: Any) -> dict[str, float]:
@@ -353,9 +359,9 @@ def run(reuse: bool = False) -> str:
         f"| `human_like.spacing_m` (not fitted: the paper's 2 cm) | "
         f"{default.human_like.spacing_m:g} | {world.human_like.spacing_m:g} | - |",
         "",
-        f"Station file of the calibrated world: `{cal_path}` (its `[dough]` and `[hand]`; the "
-        "Human-like areas have no section and were set on `HumanLike` inside the check's "
-        "workers). "
+        f"Station file of the calibrated world: `{cal_path}` (the shipped station with the "
+        "calibrated `[dough]` and `[hand]`; the Human-like areas have no section and were set "
+        "on `HumanLike` inside the check's workers). "
         f"Wall: fit {fit_s:.0f} s{' (reused)' if reuse else ''}, predictors {predictor_s:.0f} s, "
         f"station check {check_s:.0f} s ({2 * len(STRATEGIES) * len(CHECK_SEEDS)} episodes"
         + (f"; reused, run in {sum(check_walls.values()):.0f} s" if check_s < 60 else "")

@@ -27,39 +27,38 @@ reaching the ROI's side.
 
 Times: median of ``REPEATS`` runs per frame (Open3D ``O3D_REPEATS``), then the median over the
 scene's frames; the fastest single run in brackets (the machine is shared). One thread
-(OMP/OpenBLAS = 1, set before numpy is imported when run as a script).
+(OMP/OpenBLAS = 1: ``common``, imported before numpy).
 Run: ``python benchmarks/bench_perception.py`` (a few minutes).
 """
 
 from __future__ import annotations
 
-import os
+# first: one thread a process and headless MuJoCo, before numpy loads (common.py)
+from common import machine
 
-for _var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
-    os.environ[_var] = "1"
+# isort: split
+import statistics
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from typing import Any
 
-import statistics  # noqa: E402
-import time  # noqa: E402
-from collections.abc import Callable  # noqa: E402
-from dataclasses import dataclass, field  # noqa: E402
-from typing import Any  # noqa: E402
+import numpy as np
 
-import numpy as np  # noqa: E402
-
-from pinsa.config import StationConfig  # noqa: E402
-from pinsa.geometry import invert, make_transform, rot_x, rot_y  # noqa: E402
-from pinsa.perception.measure import measure, principal_axis  # noqa: E402
-from pinsa.perception.pipeline import CameraPerception  # noqa: E402
-from pinsa.perception.pixels import roi_box_pixels  # noqa: E402
-from pinsa.perception.segment import roi_touched, segment_dough  # noqa: E402
-from pinsa.perception.synthetic import (  # noqa: E402
+from pinsa.config import StationConfig
+from pinsa.geometry import invert, make_transform, rot_x, rot_y
+from pinsa.perception.measure import measure, principal_axis
+from pinsa.perception.pipeline import CameraPerception
+from pinsa.perception.pixels import roi_box_pixels
+from pinsa.perception.segment import roi_touched, segment_dough
+from pinsa.perception.synthetic import (
     board_plane_in,
     default_view,
     dome_heights,
     render_cloud,
     view_from,
 )
-from pinsa.types import Calibration, DoughState, Frame, Intrinsics  # noqa: E402
+from pinsa.types import Calibration, DoughState, Frame, Intrinsics
 
 DOUGHS_PER_SCENE = 3
 REPEATS = 21
@@ -317,12 +316,6 @@ def _open3d(s: Shot, o3d: Any, ours: dict[str, Any]) -> dict[str, dict[str, Any]
     return {"best": best, "paper": paper}
 
 
-def _machine() -> str:
-    from run_all import machine  # the one description of the machine, beside this file
-
-    return machine()
-
-
 def _med(rows: list[dict[str, Any]], key: str) -> float:
     return statistics.median(float(r[key]) for r in rows)
 
@@ -434,7 +427,7 @@ def run() -> str:
         lines.append(f"Open3D comparison skipped: {o3d_note}.")
     lines += [
         "",
-        f"Machine: {_machine()}. Command: `python benchmarks/bench_perception.py`.",
+        f"Machine: {machine()}. Command: `python benchmarks/bench_perception.py`.",
     ]
     return "\n".join(lines) + "\n"
 

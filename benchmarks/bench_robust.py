@@ -22,19 +22,19 @@ strategy of a world.
 
 from __future__ import annotations
 
+# first: one thread a process and headless MuJoCo, before numpy loads (common.py)
+from common import earlier_predictor, out_dir, station_file, station_with
+
+# isort: split
 import argparse
 import math
-import os
 import time
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-os.environ.setdefault("MUJOCO_GL", "egl")
-os.environ.setdefault("OMP_NUM_THREADS", "1")
-
-OUT = Path("out/bench_robust")
-DYNAMICS = Path("out/bench_dynamics")
+OUT = out_dir("bench_robust")
+DYNAMICS = out_dir("bench_dynamics")
 STRATEGIES = ("greedy", "nn-greedy", "human-like", "greedy-random", "twin-search", "mpc", "oracle")
 TARGET_M = (0.24, 0.16)
 #: presses collected in a world to fit its model when bench_dynamics has not (its learning curve:
@@ -65,27 +65,15 @@ class Row:
     wall_s: float
 
 
-def _station(folder: Path, planner: str = "") -> Path:
-    folder.mkdir(parents=True, exist_ok=True)
-    path = folder / "station.toml"
-    a, b = TARGET_M
-    text = f'[camera]\nrenderer = "fast"\n\n[task]\ntarget_ellipse_m = [{a}, {b}]\n'
-    if planner:
-        text += f"\n[planner]\n{planner}\n"
-    path.write_text(text)
-    return path
+def _station(folder: Path, planner: dict[str, float] | None = None) -> Path:
+    """One run's station, in its folder: the fast renderer, the oblong target, ``[planner]``.
 
-
-def _predictor() -> Path | None:
-    """nn-greedy's predictor from an earlier benchmark, trained on the default world."""
-    for path in (
-        Path(os.environ.get("PINSA_BENCH_OUT", "out/bench")) / "model_station.pt",
-        Path("out/paper_fit/predictor_default/model.pt"),
-        OUT / "predictor" / "model.pt",
-    ):
-        if path.exists():
-            return path
-    return None
+    A file, as run_bench's workers load the station from one.
+    """
+    config = station_with(
+        camera={"renderer": "fast"}, task={"target_ellipse_m": TARGET_M}, planner=planner or {}
+    )
+    return station_file(config, folder, "benchmarks/bench_robust.py: this run's station")
 
 
 def _fitted(world: str) -> tuple[Path, str]:
@@ -162,11 +150,11 @@ def world_rows(world: str, seeds: int, workers: int | None) -> tuple[list[Row], 
     notes = []
     folder = OUT / world
     station = _station(folder)
-    predictor = _predictor()
+    predictor = earlier_predictor(OUT / "predictor" / "model.pt")
     strategies = STRATEGIES if predictor is not None else (*STRATEGIES[:1], *STRATEGIES[2:])
     if predictor is None:
         notes.append("nn-greedy left out: no predictor from an earlier benchmark")
-    from pinsa.config import TaskConfig  # after OMP_NUM_THREADS is set above
+    from pinsa.config import TaskConfig
 
     th = TaskConfig.height_threshold_m  # the stations here keep the default H_th
     main = _bench(
@@ -197,7 +185,7 @@ def world_rows(world: str, seeds: int, workers: int | None) -> tuple[list[Row], 
         shape_dir = OUT / f"{world}_shape{tag}"
         res = _bench(
             ("mpc",), world, seeds, workers, out_dir=shape_dir,
-            station_path=_station(shape_dir, f"shape_weight = {weight}"),
+            station_path=_station(shape_dir, {"shape_weight": weight}),
         )  # fmt: skip
         rows += _rows(res, {"mpc": f"mpc (shape {weight:g})"}, th)
     return rows, notes

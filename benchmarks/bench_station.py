@@ -18,6 +18,10 @@ Run: ``python benchmarks/bench_station.py`` (about half a minute on one core).
 
 from __future__ import annotations
 
+# first: one thread a process and headless MuJoCo, before numpy loads (common.py)
+from common import machine
+
+# isort: split
 import dataclasses
 import math
 import statistics
@@ -40,12 +44,6 @@ IK_SOLVES = 300
 CAL_POSES = 12
 _g = np.linspace(-0.15, 0.15, 7)
 _DOUGH_POINTS = np.array([[x, y, z] for x in _g for y in _g for z in (0.0, 0.03, 0.06)])
-
-
-def _machine() -> str:
-    from run_all import machine  # the one description of the machine, beside this file
-
-    return machine()
 
 
 def _gl_renderer(camera: object) -> str:
@@ -228,7 +226,7 @@ def run() -> str:
             _ik(),
             "Calibration from the rendered IR image (default noise, `markers.calibrate`):",
             _calibration(),
-            f"Machine: {_machine()}. Command: `python benchmarks/bench_station.py`.",
+            f"Machine: {machine()}. Command: `python benchmarks/bench_station.py`.",
         ]
     )
 

@@ -7,12 +7,11 @@ oracle (a bound: it plans on the simulator's true dough).
 
 from __future__ import annotations
 
-import os
-import time
-from pathlib import Path
+# first: one thread a process and headless MuJoCo, before numpy loads (common.py)
+from common import earlier_predictor, out_dir
 
-os.environ.setdefault("MUJOCO_GL", "egl")
-os.environ.setdefault("OMP_NUM_THREADS", "1")
+# isort: split
+import time
 
 PAPER = ("greedy", "nn-greedy", "human-like", "greedy-random")
 CLAIM_STARTS = ("Greedy", "NN-Greedy", "NN-Greedy's", "Greedy-random", "Human-like")
@@ -58,16 +57,10 @@ def _ratio_lines(rows: list) -> list[str]:
 def run(seeds: int = 20, workers: int | None = None) -> str:
     from pinsa.bench.table1 import BenchJob, run_bench
 
-    out = Path("out/bench_table1")
-    # bench_learning (run before this one by `make bench`) trains the predictor on 2000 station
-    # presses from collection seed 0: doughs default_rng([0, i]), never a benchmark dough
-    # default_rng(k). Else the one bench_paper made as run_bench would (1000 presses, collection
-    # seed 1000, the default world); without either, run_bench collects and trains one itself.
-    candidates = (
-        Path(os.environ.get("PINSA_BENCH_OUT", "out/bench")) / "model_station.pt",
-        Path("out/paper_fit/predictor_default/model.pt"),
-    )
-    model = next((p for p in candidates if p.exists()), None)
+    out = out_dir("bench_table1")
+    # bench_learning's predictor (run before this one by `make bench`), else bench_paper's;
+    # without either, run_bench collects and trains one itself
+    model = earlier_predictor()
     t0 = time.perf_counter()
     result = run_bench(
         BenchJob(

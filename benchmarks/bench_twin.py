@@ -8,12 +8,12 @@ Run: ``python benchmarks/bench_twin.py`` (or ``make bench``).
 
 from __future__ import annotations
 
-import dataclasses
-import os
-import statistics
+# first: one thread a process and headless MuJoCo, before numpy loads (common.py)
+import common  # noqa: F401
 
-os.environ.setdefault("MUJOCO_GL", "egl")
-os.environ.setdefault("OMP_NUM_THREADS", "1")
+# isort: split
+import dataclasses
+import statistics
 
 # (label, overrides of DoughParams for the planner's model only)
 MODELS: tuple[tuple[str, tuple[tuple[str, float], ...]], ...] = (

@@ -21,18 +21,18 @@ takes 2-6 more). Not a ``bench_*`` module: it backs a constant, it is not a figu
 
 from __future__ import annotations
 
+# first: one thread a process and headless MuJoCo, before numpy loads (common.py)
+from common import out_dir
+
+# isort: split
 import argparse
 import json
-import os
 import statistics
 import time
 from pathlib import Path
 from typing import Any
 
-os.environ.setdefault("MUJOCO_GL", "egl")
-os.environ.setdefault("OMP_NUM_THREADS", "1")
-
-OUT = Path("out/fit_minimum")
+OUT = out_dir("fit_minimum")
 PRESSES = 800
 COLLECT_SEED = 5
 HELDOUT_FRACTION = 1 / 3

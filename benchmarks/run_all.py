@@ -6,11 +6,13 @@ With ``--only``, the named sections are replaced and the others kept from the ex
 
 from __future__ import annotations
 
+# first: one thread a process and headless MuJoCo, before numpy loads (common.py)
+from common import machine
+
+# isort: split
 import argparse
 import datetime
 import importlib.util
-import os
-import platform
 import re
 import sys
 import time
@@ -19,24 +21,6 @@ from pathlib import Path
 
 HERE = Path(__file__).resolve().parent
 MARK = "<!-- bench:{} -->"
-
-
-def machine() -> str:
-    """One line naming the machine the figures come from."""
-    cpu = platform.processor() or platform.machine()
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                cpu = line.split(":", 1)[1].strip()
-                break
-    except OSError:
-        pass
-    import numpy
-
-    return (
-        f"{cpu}, {os.cpu_count()} cores, Python {platform.python_version()}, "
-        f"numpy {numpy.__version__}, {platform.system()} {platform.release()}"
-    )
 
 
 def load(name: str) -> types.ModuleType:

@@ -1,0 +1,127 @@
+"""What the benchmarks share: one thread a process, the machine line, station variants, folders.
+
+Every script here imports this module first, before numpy, and splits it from its other imports
+so that the import sorter keeps it first::
+
+    from __future__ import annotations
+
+    # first: one thread a process and headless MuJoCo, before numpy loads (common.py)
+    from common import machine
+
+    # isort: split
+    import numpy as np
+
+Importing it sets ``OMP_NUM_THREADS``, ``OPENBLAS_NUM_THREADS`` and ``MKL_NUM_THREADS`` to 1 and
+``MUJOCO_GL`` to ``egl`` where the environment does not set them already. A BLAS library reads
+its thread count once, when numpy loads it, so this must come first; the spawned workers of
+``pinsa.bench.executor`` inherit the environment. The figures are per core: parallel runs use
+worker processes, one thread each.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import os
+import platform
+from pathlib import Path
+from typing import Any
+
+os.environ.setdefault("OMP_NUM_THREADS", "1")
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+os.environ.setdefault("MKL_NUM_THREADS", "1")
+os.environ.setdefault("MUJOCO_GL", "egl")
+
+import numpy
+
+from pinsa.config import StationConfig, load_station, to_toml
+
+#: The repository: ``benchmarks/`` is one of its folders.
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def machine() -> str:
+    """One line naming the machine the figures come from: CPU, cores, Python, numpy, OS."""
+    cpu = platform.processor() or platform.machine()
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                cpu = line.split(":", 1)[1].strip()
+                break
+    except OSError:
+        pass
+    return (
+        f"{cpu}, {os.cpu_count()} cores, Python {platform.python_version()}, "
+        f"numpy {numpy.__version__}, {platform.system()} {platform.release()}"
+    )
+
+
+def out_dir(name: str) -> Path:
+    """``out/NAME``: the folder a benchmark keeps what a later run reuses (data, models, journals).
+
+    Relative to the current folder (``make bench`` runs from the repository); not created here,
+    so importing a benchmark writes nothing.
+    """
+    return Path("out") / name
+
+
+def learning_dir() -> Path:
+    """bench_learning's folder: ``out/bench``, or ``$PINSA_BENCH_OUT`` where that is set."""
+    return Path(os.environ.get("PINSA_BENCH_OUT", out_dir("bench")))
+
+
+#: nn-greedy's predictor bench_paper has trained on the default world, as ``pinsa bench`` makes
+#: one (1000 station presses from collection seed 1000).
+PAPER_PREDICTOR = out_dir("paper_fit") / "predictor_default" / "model.pt"
+
+
+def earlier_predictor(*more: Path) -> Path | None:
+    """nn-greedy's predictor made by an earlier benchmark on the default world, or None.
+
+    bench_learning's (its station dataset, collection seed 0: doughs ``default_rng([0, i])``,
+    never a benchmark dough ``default_rng(k)``) first, then bench_paper's, then ``more``.
+    """
+    for path in (learning_dir() / "model_station.pt", PAPER_PREDICTOR, *more):
+        if path.exists():
+            return path
+    return None
+
+
+def station_with(**sections: dict[str, Any]) -> StationConfig:
+    """The shipped station with some keys of some sections changed, built in this process.
+
+    ``station_with(camera={"renderer": "fast"})`` is the station a file holding only
+    ``[camera] renderer = "fast"`` loads as.
+
+    Raises:
+        AttributeError: an unknown section.
+        TypeError: an unknown key.
+    """
+    config = load_station(None)
+    for name, keys in sections.items():
+        config = config.replace(**{name: dataclasses.replace(getattr(config, name), **keys)})
+    return config
+
+
+def station_file(
+    config: StationConfig, folder: Path, note: str, name: str = "station.toml"
+) -> Path:
+    """Write ``config`` as ``folder/name`` for a job that takes a station file, not a config.
+
+    ``pinsa bench``'s job (``BenchJob.station_path``) and ``pinsa.bench.paper_fit``'s checks and
+    predictors load the station from its file in each spawned worker (and name it in the resume
+    command), so a variant goes to them as a file. It is the whole station (``to_toml``): it
+    loads as ``config`` exactly, so a journal's station hash is the one a partial file gave.
+
+    Args:
+        config: the station.
+        folder: the output folder it belongs to (created when missing).
+        note: a comment line saying what made the file.
+        name: the file's name.
+
+    Returns:
+        The file's path.
+    """
+    folder.mkdir(parents=True, exist_ok=True)
+    path = folder / name
+    path.write_text(f"# {note}\n{to_toml(config)}", encoding="utf-8")
+    return path

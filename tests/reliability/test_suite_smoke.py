@@ -3,7 +3,11 @@ press targets, so a regression in error handling or in the envelope fails ``make
 
 from __future__ import annotations
 
-import suite  # the suite script beside this file (pytest puts its folder on sys.path)
+import sys
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[2] / "benchmarks"))
+import reliability as suite  # the suite, benchmarks/reliability.py
 
 
 def test_generated_command_lines_give_clean_errors():

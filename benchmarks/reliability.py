@@ -14,11 +14,17 @@ Four parts, each counted and written to RELIABILITY.md:
 4. **Envelope fuzzing**: random and adversarial press targets sent to the simulated robot; how
    many reached the backend, and how many of those lay outside the envelope (target 0).
 
-Run: ``python tests/reliability/suite.py --out RELIABILITY.md`` (about 4 minutes on 2 cores).
+Run: ``make reliability`` (``python benchmarks/reliability.py --out RELIABILITY.md``; about 4
+minutes on 2 cores). The fault cases of sections 5-7 (``tests/reliability/*.py``) and the fakes
+(``tests/fakes.py``) stay beside the tests that use them too; this imports them from there.
 """
 
 from __future__ import annotations
 
+# first: one thread a process and headless MuJoCo, before numpy loads (common.py)
+from common import ROOT, machine
+
+# isort: split
 import argparse
 import contextlib
 import dataclasses
@@ -26,7 +32,6 @@ import io
 import json
 import math
 import os
-import platform
 import signal
 import subprocess
 import sys
@@ -40,8 +45,8 @@ from typing import Any
 
 import numpy as np
 
-ROOT = Path(__file__).resolve().parents[2]
 TESTS = ROOT / "tests"
+sys.path[:0] = [str(TESTS), str(TESTS / "reliability")]  # fakes; the fault cases
 
 #: Rates of the fault sweep: each fault alone, then all together at a third of these.
 SWEEP_RATES: dict[str, float] = {
@@ -188,7 +193,7 @@ def run_sweep_episode(spec: SweepSpec) -> SweepResult:
     station = build_sim_station(cfg, rng)
     audit = Audit(station)
     v0 = station.truth.volume_m3()
-    strategy = make_strategy("greedy", StrategyContext(workspace_m=cfg.board.workspace_m))
+    strategy = make_strategy("greedy", StrategyContext.of(cfg))
     crash = ""
     outcome = reason = ""
     events: tuple[Any, ...] = ()
@@ -282,6 +287,7 @@ class Tally:
     files: bool = True
 
     def add(self, kind: str, detail: str = "", made: str = "") -> None:
+        """Count one input by what it gave (``cli_call``'s kind); keep ``detail`` or ``made``."""
         self.tried += 1
         if kind in ("clean", "unnamed"):
             self.clean += 1
@@ -550,8 +556,10 @@ def fuzz_clouds(n: int, folder: Path) -> tuple[Tally, Tally]:
 
 
 def fuzz_files(n: int, folder: Path, dataset: Path, model: Path | None) -> tuple[Tally, Tally]:
-    """Datasets (``pinsa train``) and models (``pinsa run --strategy nn-greedy``): real files
-    truncated, with bytes flipped, or replaced by random bytes."""
+    """Datasets (``pinsa train``) and models (``pinsa run --strategy nn-greedy``), malformed.
+
+    Real files truncated, with bytes flipped, or replaced by random bytes.
+    """
     from hypothesis import given
     from hypothesis import strategies as st
 
@@ -620,8 +628,10 @@ class _ParsedError(Exception):
 
 
 def fuzz_arguments(n: int) -> Tally:
-    """CLI arguments: generated command lines; each job function is stubbed so that an accepted
-    command line only counts (nothing runs)."""
+    """CLI arguments: generated command lines, each given to ``pinsa.cli.main``.
+
+    Each job function is stubbed so that an accepted command line only counts (nothing runs).
+    """
     from hypothesis import given
     from hypothesis import strategies as st
 
@@ -917,12 +927,13 @@ def fuzz_envelope(n: int) -> dict[str, Any]:
 
 
 def fuzz_loop_targets(n: int) -> dict[str, Any]:
-    """Targets from a hostile strategy through the whole loop (scripted station): the plan is
-    clipped into the workspace and the envelope refuses the rest before the backend."""
+    """Targets from a hostile strategy through the whole loop (scripted station).
+
+    The plan is clipped into the workspace and the envelope refuses the rest before the backend.
+    """
     from hypothesis import given
     from hypothesis import strategies as st
 
-    sys.path.insert(0, str(TESTS))
     from fakes import ScriptedPerception, fake_station
     from pinsa.config import StationConfig, TaskConfig
     from pinsa.loop import run_episode
@@ -930,7 +941,8 @@ def fuzz_loop_targets(n: int) -> dict[str, Any]:
     from pinsa.strategies.base import Strategy
     from pinsa.types import PressPoint
 
-    ctx = StrategyContext(workspace_m=(-0.19, 0.19, -0.19, 0.19))
+    cfg = StationConfig(task=TaskConfig(max_presses=4))
+    ctx = StrategyContext.of(cfg)  # the shipped board's workspace: +-0.19 m
     counts = Counter()
 
     class Hostile(Strategy):
@@ -950,7 +962,6 @@ def fuzz_loop_targets(n: int) -> dict[str, Any]:
     def hostile(points: list[tuple[float, float, float]]) -> None:
         station, _, robot = fake_station()
         perception = ScriptedPerception(robot, h0_m=0.05, drop_m=0.01)
-        cfg = StationConfig(task=TaskConfig(max_presses=4))
         with station:
             ep = run_episode(
                 station, Hostile(points), cfg, np.random.default_rng(0), perception=perception
@@ -985,7 +996,6 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--examples", type=int, default=120, help="hypothesis examples per entry")
     parser.add_argument("--kills", type=int, default=3, help="kill-and-resume trials per verb")
     args = parser.parse_args(argv)
-    os.environ.setdefault("MUJOCO_GL", "egl")
     t_start = time.perf_counter()
     timings: dict[str, float] = {}
     with tempfile.TemporaryDirectory(prefix="pinsa-reliability-") as tmp:
@@ -1215,20 +1225,19 @@ def _report(
     total: float,
 ) -> str:
     c = envelope["counts"]
-    cmd = "make reliability  # = python tests/reliability/suite.py --out RELIABILITY.md"
+    cmd = "make reliability  # = python benchmarks/reliability.py --out RELIABILITY.md"
     unclean = [f"- {name}: {d}" for name, t in inputs for d in t.unclean[:5]]
     lines = [
         "# Reliability",
         "",
         "Faults injected into the simulated station, malformed inputs at every entry point, "
         "benchmarks and collections killed and resumed, and press targets fuzzed against the "
-        "safety envelope (DESIGN.md section 6). Generated by `tests/reliability/suite.py`; the "
+        "safety envelope (DESIGN.md section 6). Generated by `benchmarks/reliability.py`; the "
         "fast checks of each response also run in `make test` (`tests/test_loop_faults.py`, "
         "`tests/reliability/`, `tests/sim/test_sim_faults.py`, "
         "`tests/bench/test_bench_resume.py`).",
         "",
-        f"Machine: {platform.platform()}, Python {platform.python_version()}, "
-        f"{os.cpu_count()} cores. Command: `{cmd}`. Wall time {total:.0f} s ("
+        f"Machine: {machine()}. Command: `{cmd}`. Wall time {total:.0f} s ("
         + ", ".join(f"{k} {v:.0f} s" for k, v in timings.items())
         + ").",
         "",

@@ -54,4 +54,4 @@ clean:
 ## Reliability suite: faults, malformed inputs, kill-and-resume, envelope fuzzing -> RELIABILITY.md.
 .PHONY: reliability
 reliability: $(STAMP)
-	$(BIN)/python benchmarks/reliability.py --out RELIABILITY.md
+	$(BIN)/python benchmarks/reliability_suite.py --out RELIABILITY.md

@@ -7,7 +7,7 @@ import sys
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[2] / "benchmarks"))
-import reliability as suite  # the suite, benchmarks/reliability.py
+import reliability_suite as suite  # benchmarks/reliability_suite.py
 
 
 def test_generated_command_lines_give_clean_errors():

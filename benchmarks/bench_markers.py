@@ -2,9 +2,8 @@
 
 Images are rendered by ``pinsa.testing.marker_scene.render_marker_scene`` (exact pinhole
 homography, 4x supersampled so edges are anti-aliased, Gaussian blur, 2 grey levels of pixel
-noise) from
-random oblique camera poses 0.8-1.2 m from the markers (``random_camera_pose``), with the
-default station layout and intrinsics (640x576, f = 504 px). The ground-truth pose is the one
+noise) from random oblique camera poses 0.8-1.2 m from the markers (``random_camera_pose``),
+with the default station layout and intrinsics (640x576, f = 504 px). The ground-truth pose is the one
 rendered from, so every error below is measured, not assumed. What this does not model: lens
 distortion, IR speckle, uneven lighting, marker print errors and a real sensor's PSF.
 """

@@ -27,9 +27,10 @@ import numpy as np
 
 from pinsa.config import StationConfig
 from pinsa.geometry import apply, invert, rotation_angle_deg
+from pinsa.names import TIMING_PROFILES
 from pinsa.perception.markers import calibrate
 from pinsa.sim.kinematics import hand_rotation
-from pinsa.sim.robot import PROFILES, table1_fit
+from pinsa.sim.robot import table1_fit
 from pinsa.sim.station import build_sim_station
 from pinsa.types import PressPoint
 
@@ -92,7 +93,7 @@ class _NoDough:
 
 def _presses() -> tuple[str, dict[str, dict[str, float]]]:
     stats: dict[str, dict[str, float]] = {}
-    for name in PROFILES:
+    for name in TIMING_PROFILES:
         st = build_sim_station(StationConfig(), np.random.default_rng(SEED), timing=name)
         robot = st.robot
         robot.connect()

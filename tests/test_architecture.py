@@ -219,3 +219,97 @@ def test_the_strategy_context_is_built_in_one_place():
             if isinstance(call, ast.Name) and call.id == "StrategyContext":
                 builders.append(f"{path.name}:{node.lineno}")
     assert builders == []
+
+
+_LIGHT_NAMES = """
+import sys
+import pinsa.names
+HEAVY = ("numpy", "scipy", "mujoco", "cv2", "torch")
+heavy = sorted(m for m in sys.modules if m.split(".")[0] in HEAVY)
+ours = sorted(m for m in sys.modules if m.startswith("pinsa"))
+print(heavy, ours)
+"""
+
+
+def test_the_names_import_nothing_heavy():
+    """``pinsa.names`` is read by the CLI's help and the station file's checks: stdlib only."""
+    done = subprocess.run(
+        [sys.executable, "-c", _LIGHT_NAMES], capture_output=True, text=True, timeout=120
+    )
+    assert done.returncode == 0, done.stderr
+    assert done.stdout.strip() == "[] ['pinsa', 'pinsa.errors', 'pinsa.names']"
+    assert GRAPH["pinsa.names"] == {"pinsa.errors"}
+
+
+def _families() -> dict[str, set[str]]:
+    from pinsa import names
+
+    return {
+        "strategies": set(names.known_strategies()),
+        "camera backends": set(names.CAMERA_BACKENDS),
+        "robot backends": set(names.ROBOT_BACKENDS),
+        "timing profiles": set(names.TIMING_PROFILES),
+    }
+
+
+def _name_lists() -> list[set[str]]:
+    """Every list of names ``pinsa.names`` answers, as a set."""
+    from pinsa import names
+
+    return [
+        *_families().values(),
+        set(names.paper_strategies()),
+        set(names.simulation_only()),
+        set(names.strategies_taking_model()),
+        set(names.strategies_taking_dough_model()),
+    ]
+
+
+def test_no_module_but_the_names_lists_the_names():
+    """A literal tuple, list or set of strategies, backends or profiles is ``pinsa.names``'s.
+
+    Flagged: a literal of two or more strings all of one family that is one of the lists
+    ``pinsa.names`` answers, or that holds three or more of the family. A pair chosen for a
+    purpose (the paper fit's two strategies, a ratio of two) is not a list of the names.
+    """
+    families, lists = _families(), _name_lists()
+    found = []
+    for name, path in MODULES.items():
+        if name == "pinsa.names":
+            continue
+        for node in ast.walk(ast.parse(path.read_text(encoding="utf-8"))):
+            if not isinstance(node, ast.Tuple | ast.List | ast.Set):
+                continue
+            values = [e.value for e in node.elts if isinstance(e, ast.Constant)]
+            if len(values) != len(node.elts) or not all(isinstance(v, str) for v in values):
+                continue
+            got = set(values)
+            for family, known in families.items():
+                if len(got) >= 2 and got <= known and (got in lists or len(got) >= 3):
+                    found.append(f"{name}:{node.lineno} lists {family} {sorted(got)}")
+    assert found == []
+
+
+def test_every_strategy_entry_is_a_strategy_under_its_own_name():
+    from pinsa import names
+    from pinsa.strategies.base import Strategy
+
+    for spec in names.STRATEGIES:
+        cls = names.resolve(spec.entry)
+        assert issubclass(cls, Strategy) and cls.name == spec.name, spec
+        # a strategy that reads the truth overrides attach_truth; only those may
+        assert (cls.attach_truth is not Strategy.attach_truth) == spec.simulation_only, spec
+
+
+def test_every_backend_entry_names_a_function_of_its_module():
+    """A hardware backend's entry resolves without opening anything (SDKs load when opened)."""
+    from pinsa import names
+
+    for backend in (*names.CAMERAS, *names.ROBOTS):
+        if not backend.simulated:
+            assert callable(names.resolve(backend.opens)), backend
+    built = {(s.camera, s.robot) for s in names.SIMULATED_STATIONS}
+    # a simulated camera opened alone comes from the station with its own simulated robot
+    for camera in names.CAMERAS:
+        if camera.simulated:
+            assert (camera.name, camera.name) in built, camera

@@ -16,8 +16,10 @@ from collections.abc import Callable, Sequence
 from typing import TYPE_CHECKING, Any
 
 from pinsa.errors import BROKEN_PIPE_EXIT_CODE, INTERRUPTED_EXIT_CODE, InputError, PinsaError
-from pinsa.strategies import (
+from pinsa.names import (
+    TIMING_PROFILES,
     known_strategies,
+    paper_strategies,
     strategies_taking_dough_model,
     strategies_taking_model,
 )
@@ -440,7 +442,7 @@ def _seed(text: str) -> int:
 def _timing(p: argparse.ArgumentParser) -> None:
     p.add_argument(
         "--timing",
-        choices=("paper", "measured"),
+        choices=TIMING_PROFILES,
         default="paper",
         help="paper: speeds and scan latency fitted to the paper; measured: the cobot's limits",
     )
@@ -722,7 +724,7 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("bench", help="every strategy on the same seeded doughs: Table 1")
     p.add_argument(
         "--strategies",
-        default="greedy,nn-greedy,human-like,greedy-random",
+        default=",".join(paper_strategies()),
         help=f"comma-separated strategy names, each once, of: {strategies}",
     )
     p.add_argument(

@@ -31,6 +31,7 @@ from pinsa.dough.hand import HandParams, hand_profile
 from pinsa.dough.params import DoughParams
 from pinsa.errors import ConfigError, InputError
 from pinsa.geometry import apply, invert
+from pinsa.names import ROBOT_BACKENDS
 from pinsa.station.arm import MIN_REACH_M, REACH_M, sample_spheres, solids_world
 from pinsa.station.layout import (
     BoardConfig,
@@ -265,9 +266,6 @@ MAX_PATH_SAMPLES = 1000
 #: Most noisy frames one simulated capture averages (``[noise] average_frames``).
 MAX_AVERAGE_FRAMES = 30
 
-#: The robot backends a station file may name (``pinsa.station.factory`` opens them): the
-#: simulated arm, a Doosan over its ROS 2 driver, and ``none`` (a dry run: plans, never moves).
-ROBOT_BACKENDS = ("sim", "doosan", "none")
 #: A0509 datasheet limits the configurable speeds may not exceed.
 A0509_JOINT_SPEED_DEG_S = (180.0, 180.0, 180.0, 360.0, 360.0, 360.0)
 A0509_TCP_SPEED_M_S = 1.0
@@ -401,7 +399,7 @@ class RobotConfig:
         paper_motion_overhead_s: settle/handshake time per motion command (``paper``).
         paper_scan_latency_s: fixed capture + processing time per scan (``paper``).
         path_samples: samples per trajectory segment for the pre-motion checks.
-        backend: which robot the station drives (``ROBOT_BACKENDS``).
+        backend: which robot the station drives (``pinsa.names.ROBOT_BACKENDS``).
         doosan: the Doosan adapter's settings (``[robot.doosan]``).
     """
 

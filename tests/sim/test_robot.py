@@ -7,8 +7,9 @@ import pytest
 from pinsa.config import RobotConfig, StationConfig, from_table
 from pinsa.errors import ConfigError
 from pinsa.geometry import apply, make_transform, rot_z
+from pinsa.names import TIMING_PROFILES
 from pinsa.sim.kinematics import hand_rotation
-from pinsa.sim.robot import PROFILES, table1_fit, timing_profile
+from pinsa.sim.robot import table1_fit, timing_profile
 from pinsa.sim.station import build_sim_station
 from pinsa.types import PressPoint
 
@@ -128,7 +129,7 @@ def test_home_returns_and_takes_time(station):
     assert again.duration_s == 0.0
 
 
-@pytest.mark.parametrize("profile", PROFILES)
+@pytest.mark.parametrize("profile", TIMING_PROFILES)
 def test_trajectories_respect_joint_and_tcp_speed_limits(profile):
     st = build_sim_station(StationConfig(), np.random.default_rng(2), timing=profile)
     robot = connected(st)
@@ -172,7 +173,7 @@ def test_paper_profile_matches_the_table1_fit():
 
 def test_measured_profile_is_faster_and_charges_processing_as_measured():
     times = {}
-    for name in PROFILES:
+    for name in TIMING_PROFILES:
         st = build_sim_station(StationConfig(), np.random.default_rng(6), timing=name)
         robot = connected(st)
         robot.dough = NoDough(st.truth.h_m)

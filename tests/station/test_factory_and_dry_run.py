@@ -27,6 +27,21 @@ def test_the_live_camera_pairs_with_every_robot_a_replay_only_with_none_the_sim_
     assert {("kinect", "doosan"), ("kinect", "none"), ("replay", "none")} <= pairs
     assert ("sim", "doosan") not in pairs and ("kinect", "sim") not in pairs
     assert ("replay", "doosan") not in pairs
+    # the camera-free model station is a simulated pair of its own (pinsa.sim.model)
+    assert ("model", "model") in pairs and ("model", "sim") not in pairs
+
+
+@pytest.mark.parametrize(
+    ("camera", "robot"), [("model", "sim"), ("sim", "model"), ("model", "none")]
+)
+def test_the_model_station_pairs_only_with_itself_refused_before_anything_opens(
+    monkeypatch, camera, robot
+):
+    monkeypatch.setattr("pinsa.station.factory._load", pytest.fail)
+    cfg = StationConfig(camera=CameraConfig(backend=camera), robot=RobotConfig(backend=robot))
+    with pytest.raises(ConfigError, match="simulated camera sees the simulated arm") as err:
+        open_station(cfg, np.random.default_rng(0))
+    assert "camera 'model' with robot 'model'" in str(err.value)
 
 
 def test_a_replayed_camera_never_drives_a_moving_arm(monkeypatch):

@@ -32,9 +32,9 @@ from pinsa.atomic import check_output_path, json_bytes, write_bytes_atomic, writ
 from pinsa.bench.executor import Executor, Interrupted, make_executor
 from pinsa.config import StationConfig, TaskConfig, load_station, station_inputs, with_options
 from pinsa.errors import InputError
+from pinsa.names import TIMING_PROFILES, known_strategies, paper_strategies
 from pinsa.outputs import BENCH_RESULTS, JOURNAL, JOURNAL_KIND, PNG, RERUN, TABLE_MD, FileKind
 from pinsa.shape import Shape
-from pinsa.strategies import known_strategies
 from pinsa.types import DoughState
 
 RESULTS_FORMAT_VERSION = 1
@@ -109,7 +109,7 @@ class BenchJob:
             refused, so no journal is lost by accident.
     """
 
-    strategies: tuple[str, ...] = ("greedy", "nn-greedy", "human-like", "greedy-random")
+    strategies: tuple[str, ...] = tuple(paper_strategies())
     seeds: int = 20
     timing: str = "paper"
     workers: int | None = None
@@ -288,8 +288,10 @@ def run_bench(job: BenchJob) -> BenchResult:
             f"--strategies: unknown {unknown or 'empty list'}; "
             f"known: {', '.join(known_strategies())}"
         )
-    if job.timing not in ("paper", "measured"):
-        raise InputError(f"--timing {job.timing!r}: known profiles are paper, measured")
+    if job.timing not in TIMING_PROFILES:
+        raise InputError(
+            f"--timing {job.timing!r}: known profiles are {', '.join(TIMING_PROFILES)}"
+        )
     _check_executor(job)
     config = with_options(load_station(job.station_path), job.world, job.dough_model)
     station_faults = config.faults

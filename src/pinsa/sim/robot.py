@@ -45,6 +45,7 @@ from pinsa.config import RobotConfig
 from pinsa.dough import Dough
 from pinsa.errors import ConfigError, InputError, SafetyError
 from pinsa.geometry import apply, invert
+from pinsa.names import TIMING_PROFILES
 from pinsa.sim.faults import FaultInjector, PressStop
 from pinsa.sim.kinematics import Kinematics, hand_rotation
 from pinsa.sim.scene import SimScene
@@ -54,8 +55,6 @@ from pinsa.station.safety import SafetyEnvelope
 from pinsa.types import MotionResult, PressPoint, PressResult
 
 F64 = NDArray[np.float64]
-
-PROFILES = ("paper", "measured")
 
 #: Paper Table 1: (presses N_a, scans, total time s) of Greedy, NN-Greedy and Greedy-random.
 TABLE1_ROWS = ((30, 30, 237.0), (32, 16, 183.0), (40, 20, 228.0))
@@ -134,7 +133,9 @@ def timing_profile(cfg: RobotConfig, name: str) -> TimingProfile:
             motion_overhead_s=cfg.paper_motion_overhead_s,
             scan_latency_s=cfg.paper_scan_latency_s,
         )
-    raise ConfigError(f"unknown timing profile {name!r}; known profiles: {', '.join(PROFILES)}")
+    raise ConfigError(
+        f"unknown timing profile {name!r}; known profiles: {', '.join(TIMING_PROFILES)}"
+    )
 
 
 @dataclass(frozen=True, eq=False)

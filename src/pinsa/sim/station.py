@@ -32,7 +32,7 @@ from pinsa.dough.world import new_dough
 from pinsa.sim.camera import SimCamera
 from pinsa.sim.fastcam import FastSimCamera
 from pinsa.sim.faults import FaultInjector, widen_for_faults
-from pinsa.sim.robot import PROFILES, SimRobot, timing_profile
+from pinsa.sim.robot import SimRobot, timing_profile
 from pinsa.sim.scene import SimScene
 from pinsa.station.base import SimClock, Station
 from pinsa.station.safety import safety_envelope
@@ -150,4 +150,4 @@ def build_sim_dry_run(
     return Station(sim.camera, DryRunRobot(safety_envelope(cfg)), sim.clock, truth=sim.truth)
 
 
-__all__ = ["PROFILES", "SimStation", "build_sim_dry_run", "build_sim_station", "safety_envelope"]
+__all__ = ["SimStation", "build_sim_dry_run", "build_sim_station", "safety_envelope"]

@@ -1,11 +1,14 @@
 """Open the station a station file names: ``open_station(config, rng)``, whatever its backends.
 
 ``run``, ``bench`` and ``collect`` get their station here and nowhere else, so each works on every
-station the factory knows. Backends are registered by name and imported only when chosen (the
-simulator's MuJoCo, or a hardware SDK, loads only for the station that uses it).
+station the factory knows. The backends and their pairs are listed in ``pinsa.names``, each
+imported only when chosen (the simulator's MuJoCo, or a hardware SDK, loads only for the station
+that uses it).
 
 - ``[camera] backend = "sim"``: the simulated station; its camera and arm share one MuJoCo scene,
   so it pairs with the simulated arm, or with ``none`` (a dry run on the simulated camera).
+- ``model`` with ``model``: the dough model alone, its true height field for a camera
+  (``pinsa.sim.model``).
 - the ``kinect`` camera pairs with the ``doosan`` arm or ``none``: a station on the wall clock, with
   no ground truth. The ``replay`` camera pairs with ``none`` only: a recording is not the dough
   on the board, and nothing but the live camera ever drives an arm that moves (replay is for dry
@@ -21,14 +24,14 @@ Example:
 
 from __future__ import annotations
 
-import importlib
 from collections.abc import Callable
-from typing import Any
 
 import numpy as np
 
+from pinsa import names
 from pinsa.config import StationConfig
 from pinsa.errors import ConfigError
+from pinsa.names import known_stations
 from pinsa.station.base import Camera, Clock, Robot, Station, WallClock
 from pinsa.station.safety import SafetyEnvelope, safety_envelope
 
@@ -36,42 +39,24 @@ SimBuilder = Callable[[StationConfig, np.random.Generator, str], Station]
 CameraBuilder = Callable[[StationConfig, Clock], Camera]
 RobotBuilder = Callable[[StationConfig, SafetyEnvelope, Clock], Robot]
 
-#: Simulated stations: (camera "sim", robot backend) -> "module:function".
-_SIM_STATIONS: dict[tuple[str, str], str] = {
-    ("sim", "sim"): "pinsa.sim.station:build_sim_station",
-    ("sim", "none"): "pinsa.sim.station:build_sim_dry_run",
-}
-#: Hardware cameras and robots, each opened on its own: backend -> "module:function".
-_CAMERAS: dict[str, str] = {
-    "kinect": "pinsa.station.kinect:open_kinect",
-    "replay": "pinsa.station.recording:open_replay",
-}
-_ROBOTS: dict[str, str] = {
-    "doosan": "pinsa.station.doosan:open_doosan",
-    "none": "pinsa.station.dryrun:open_dry_run",
-}
-#: The hardware cameras that see the board as it is now: the only ones a moving arm may follow.
-_LIVE_CAMERAS = frozenset({"kinect"})
-#: The robots that move (``none`` only draws its plan).
-_MOVING_ROBOTS = frozenset({"doosan"})
+__all__ = ["known_stations", "open_camera", "open_robot", "open_station"]
 
+#: The registry's lazy import, under a name a test can replace (then nothing may open).
+_load = names.resolve
 
-def known_stations() -> list[tuple[str, str]]:
-    """The (camera, robot) backend pairs ``open_station`` can build."""
-    hardware = [
-        (c, r) for c in _CAMERAS for r in _ROBOTS if c in _LIVE_CAMERAS or r not in _MOVING_ROBOTS
-    ]
-    return [*_SIM_STATIONS, *hardware]
-
-
-def _load(target: str) -> Any:
-    module_name, function_name = target.split(":")
-    return getattr(importlib.import_module(module_name), function_name)
+#: The hardware cameras that show a board that was (a recording), and the hardware arms that
+#: move: the first never drives the second.
+_NOT_LIVE = frozenset(c.name for c in names.CAMERAS if not c.simulated and not c.live)
+_MOVING = frozenset(r.name for r in names.ROBOTS if not r.simulated and r.moves)
+#: The backends that exist only inside a simulated station.
+_SIMULATED = frozenset(c.name for c in names.CAMERAS if c.simulated) | frozenset(
+    r.name for r in names.ROBOTS if r.simulated
+)
 
 
 def _check_pair(config: StationConfig) -> tuple[str, str]:
     pair = (config.camera.backend, config.robot.backend)
-    if pair[0] in _CAMERAS and pair[0] not in _LIVE_CAMERAS and pair[1] in _MOVING_ROBOTS:
+    if pair[0] in _NOT_LIVE and pair[1] in _MOVING:
         raise ConfigError(
             f"[camera] backend {pair[0]!r} with [robot] backend {pair[1]!r}: a {pair[0]} camera "
             "shows a recording, not the dough the arm would press, so it never drives an arm "
@@ -81,7 +66,7 @@ def _check_pair(config: StationConfig) -> tuple[str, str]:
         known = ", ".join(f"camera {c!r} with robot {r!r}" for c, r in known_stations())
         why = (
             "the simulated camera sees the simulated arm's scene"
-            if "sim" in pair
+            if _SIMULATED & set(pair)
             else "no such station"
         )
         raise ConfigError(
@@ -104,50 +89,48 @@ def open_station(config: StationConfig, rng: np.random.Generator, timing: str = 
             the pairs there are), or an unknown timing profile.
     """
     pair = _check_pair(config)
-    if pair in _SIM_STATIONS:
-        build: SimBuilder = _load(_SIM_STATIONS[pair])
+    simulated = names.simulated_station(*pair)
+    if simulated is not None:
+        build: SimBuilder = _load(simulated.builds)
         return build(config, rng, timing)
     clock = WallClock()
-    camera: Camera = _load(_CAMERAS[pair[0]])(config, clock)
-    robot: Robot = _load(_ROBOTS[pair[1]])(config, safety_envelope(config), clock)
+    camera: Camera = _load(names.camera_backend(pair[0]).opens)(config, clock)
+    robot: Robot = _load(names.robot_backend(pair[1]).opens)(config, safety_envelope(config), clock)
     return Station(camera, robot, clock)
 
 
 def open_camera(config: StationConfig, rng: np.random.Generator) -> Camera:
     """The station's camera alone, not yet connected (``capture``, ``calibrate``, ``record``).
 
-    The simulated camera comes with its scene (a dough drawn from ``rng``, the arm at Home); a
-    hardware camera is opened without touching the robot.
+    A simulated camera comes with its scene (a dough drawn from ``rng``, the arm at Home: the
+    station of the camera with its own simulated robot); a hardware camera is opened without
+    touching the robot.
 
     Raises:
         ConfigError: an unknown camera backend.
     """
-    backend = config.camera.backend
-    if backend == "sim":
-        build: SimBuilder = _load(_SIM_STATIONS[("sim", "sim")])
+    camera = names.camera_backend(config.camera.backend)
+    if camera.simulated:
+        station = names.simulated_station(camera.name, camera.name)
+        assert station is not None, f"pinsa bug: no simulated station for camera {camera.name}"
+        build: SimBuilder = _load(station.builds)
         return build(config, rng, "paper").camera
-    if backend not in _CAMERAS:
-        raise ConfigError(
-            f"[camera] backend {backend!r}: unknown; known: sim, {', '.join(_CAMERAS)}"
-        )
-    camera: Camera = _load(_CAMERAS[backend])(config, WallClock())
-    return camera
+    opened: Camera = _load(camera.opens)(config, WallClock())
+    return opened
 
 
 def open_robot(config: StationConfig) -> Robot | None:
     """The station's robot alone, not yet connected (``pinsa station --check``).
 
-    None for the simulated arm, which exists only inside its simulated station.
+    None for a simulated arm, which exists only inside its simulated station.
 
     Raises:
         ConfigError: an unknown robot backend.
     """
-    backend = config.robot.backend
-    if backend == "sim":
+    robot = names.robot_backend(config.robot.backend)
+    if robot.simulated:
         return None
-    if backend in _MOVING_ROBOTS:
+    if robot.moves:
         _check_pair(config)  # not even a check connects an arm a replayed camera would drive
-    if backend not in _ROBOTS:
-        raise ConfigError(f"[robot] backend {backend!r}: unknown; known: sim, {', '.join(_ROBOTS)}")
-    robot: Robot = _load(_ROBOTS[backend])(config, safety_envelope(config), WallClock())
-    return robot
+    opened: Robot = _load(robot.opens)(config, safety_envelope(config), WallClock())
+    return opened

@@ -32,13 +32,11 @@ import numpy as np
 from numpy.typing import NDArray
 
 from pinsa.geometry import apply, look_at, make_transform, rot_z
+from pinsa.names import CAMERA_BACKENDS
 from pinsa.types import Intrinsics
 
 F64 = NDArray[np.float64]
 
-#: The camera backends a station file may name (``pinsa.station.factory`` opens them): the
-#: simulated camera, an Azure Kinect DK through pyk4a, and a recording made by ``pinsa record``.
-CAMERA_BACKENDS = ("sim", "kinect", "replay")
 #: How the simulated camera renders (``[camera] renderer``): every frame with MuJoCo, or the
 #: static scene once and the dough in numpy per frame (``pinsa.sim.fastcam``).
 CAMERA_RENDERERS = ("mujoco", "fast")
@@ -174,7 +172,7 @@ class CameraConfig:
         position_world_m: optical centre in the world frame.
         target_world_m: a point on the optical axis.
         fps: frame rate.
-        backend: which camera the station opens (``CAMERA_BACKENDS``).
+        backend: which camera the station opens (``pinsa.names.CAMERA_BACKENDS``).
         replay_path: for ``backend = "replay"``: a recording written by ``pinsa record``
             (relative to the station file's folder).
         kinect: the Azure Kinect's settings (``[camera.kinect]``).

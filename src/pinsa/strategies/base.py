@@ -1,16 +1,15 @@
-"""The Strategy contract, the registry, and the workspace clipping every plan goes through."""
+"""The Strategy contract, building one by name, and the workspace clipping every plan gets."""
 
 from __future__ import annotations
 
 import abc
-import importlib
 from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import TYPE_CHECKING
 
 import numpy as np
 
-from pinsa.errors import InputError
+from pinsa import names
 from pinsa.types import DoughState, PressPoint
 
 if TYPE_CHECKING:
@@ -125,54 +124,8 @@ def clip_to_workspace(
     return replace(point, xy_m=(cx, cy), note=(point.note + "; " if point.note else "") + note)
 
 
-# name -> "module:Class", resolved lazily so an optional dependency (torch) loads only when chosen.
-_REGISTRY: dict[str, str] = {
-    "greedy": "pinsa.strategies.greedy:Greedy",
-    "nn-greedy": "pinsa.strategies.nn_greedy:NNGreedy",
-    "human-like": "pinsa.strategies.human_like:HumanLike",
-    "greedy-random": "pinsa.strategies.greedy:GreedyRandom",
-    # beyond the paper: several presses per scan planned on a dough model
-    "twin-greedy": "pinsa.strategies.twin:TwinGreedy",
-    "twin-search": "pinsa.strategies.twin:TwinSearch",
-    "twin-search-online": "pinsa.strategies.twin:TwinSearchOnline",
-    # beyond the paper: press place and yaw searched several presses ahead (and its bound)
-    "mpc": "pinsa.strategies.mpc:MPC",
-    "oracle": "pinsa.strategies.mpc:Oracle",
-}
-
-# the strategies that read StrategyContext.model_path; `pinsa run --model` refuses the others
-_TAKES_MODEL = frozenset({"nn-greedy"})
-
-# the strategies that press StrategyContext.dough_model; `--dough-model` is refused for the others
-_TAKES_DOUGH_MODEL = frozenset({"twin-greedy", "twin-search", "twin-search-online", "mpc"})
-
-
-# the strategies that plan on the simulator's true dough: bounds, refused on any other station
-_SIMULATION_ONLY = frozenset({"oracle"})
-
-
-def simulation_only() -> list[str]:
-    """Names of the strategies that read the simulator's truth (``Strategy.attach_truth``)."""
-    return [name for name in _REGISTRY if name in _SIMULATION_ONLY]
-
-
-def known_strategies() -> list[str]:
-    """Names accepted by ``make_strategy``."""
-    return list(_REGISTRY)
-
-
-def strategies_taking_model() -> list[str]:
-    """Names of the strategies that read ``StrategyContext.model_path`` (a predictor file)."""
-    return [name for name in _REGISTRY if name in _TAKES_MODEL]
-
-
-def strategies_taking_dough_model() -> list[str]:
-    """Names of the strategies that press ``StrategyContext.dough_model`` (a dough model file)."""
-    return [name for name in _REGISTRY if name in _TAKES_DOUGH_MODEL]
-
-
 def make_strategy(name: str, context: StrategyContext) -> Strategy:
-    """Build the strategy registered under ``name``.
+    """Build the strategy registered under ``name`` (``pinsa.names.STRATEGIES``).
 
     Raises:
         InputError: unknown name (the message lists the known ones).
@@ -182,10 +135,7 @@ def make_strategy(name: str, context: StrategyContext) -> Strategy:
         >>> s.name
         'greedy'
     """
-    target = _REGISTRY.get(name)
-    if target is None:
-        raise InputError(f"unknown strategy {name!r}; known: {', '.join(known_strategies())}")
-    module_name, cls_name = target.split(":")
-    cls = getattr(importlib.import_module(module_name), cls_name)
+    # resolved only now, so an optional dependency (torch) loads only when its strategy is chosen
+    cls = names.resolve(names.strategy_spec(name).entry)
     strategy: Strategy = cls(context)
     return strategy

@@ -37,7 +37,7 @@ def _median_ms(fn, repeats: int = 30) -> float:
 
 
 def kinect_rows() -> list[str]:
-    from pinsa.station.depthframe import frame_from_depth, fuse_depth_mm, ir_to_uint8
+    from pinsa.backends.depthframe import frame_from_depth, fuse_depth_mm, ir_to_uint8
     from pinsa.station.lens import pixel_rays
     from pinsa.types import Intrinsics
 
@@ -85,7 +85,7 @@ import roslibpy
 sys.path.insert(0, sys.argv[2])
 from pinsa.config import DoosanConfig
 from pinsa.station.base import WallClock
-from pinsa.station.doosan import DoosanRobot
+from pinsa.backends.doosan.robot import DoosanRobot
 from pinsa.station.safety import SafetyEnvelope
 robot = DoosanRobot(DoosanConfig(port=int(sys.argv[1])), (0, -40, 132, 0, 88, 0),
                     SafetyEnvelope(workspace_m=(-0.19, 0.19, -0.19, 0.19)), WallClock())

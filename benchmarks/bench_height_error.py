@@ -18,9 +18,9 @@ os.environ.setdefault("OMP_NUM_THREADS", "1")
 
 import numpy as np
 
+from pinsa.backends.factory import open_station
 from pinsa.config import load_station
 from pinsa.loop import ScanRecord, run_episode
-from pinsa.station.factory import open_station
 from pinsa.strategies import StrategyContext, make_strategy
 
 SEEDS = range(20, 30)

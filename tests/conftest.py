@@ -42,8 +42,8 @@ def recording(tmp_path_factory, gl_ok: bool):
     """
     if not gl_ok:
         pytest.skip("no headless OpenGL context (set MUJOCO_GL=egl)")
-    from pinsa.station.factory import open_camera
-    from pinsa.station.recording import record_frames
+    from pinsa.backends.factory import open_camera
+    from pinsa.backends.replay import record_frames
 
     path = tmp_path_factory.mktemp("rec") / "rec.npz"
     with open_camera(StationConfig(), np.random.default_rng(0)) as camera:

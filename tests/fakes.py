@@ -31,7 +31,7 @@ FAKE_PYK4A = Path(__file__).resolve().parent / "station" / "fake_pyk4a"
 def recorded_kinect(recording: str | Path) -> tuple[str, dict[str, str]]:
     """A live camera for a ``pinsa`` subprocess that shows ``recording``: the fake Kinect.
 
-    A replayed camera never drives an arm that moves (``pinsa.station.factory``), so a test
+    A replayed camera never drives an arm that moves (``pinsa.backends.factory``), so a test
     that drives the fake Doosan end to end does it from the Kinect backend, the fake pyk4a
     plugged in with the recording's frames (``pyk4a.RecordedDevice``).
 

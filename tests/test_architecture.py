@@ -122,6 +122,12 @@ def test_no_import_cycle_between_modules():
         ("pinsa.station", "pinsa.sim"),
         ("pinsa.station", "pinsa.strategies"),
         ("pinsa.station", "pinsa.learning"),
+        # the hardware backends implement the station's contracts; the simulator is not theirs
+        ("pinsa.backends", "pinsa.perception"),
+        ("pinsa.backends", "pinsa.sim"),
+        ("pinsa.backends", "pinsa.strategies"),
+        ("pinsa.backends", "pinsa.learning"),
+        ("pinsa.backends", "pinsa.loop"),
         ("pinsa.hardware", "pinsa.sim"),
     ],
 )
@@ -140,7 +146,7 @@ def test_the_factory_is_the_only_way_run_and_collect_reach_the_simulator():
     for name in ("pinsa.run", "pinsa.learning.collect", "pinsa.bench.table1"):
         assert not any(b.startswith("pinsa.sim") for b in GRAPH[name]), name
     # and it names the simulator only as a registry string, imported when chosen
-    assert not any(b.startswith("pinsa.sim") for b in GRAPH["pinsa.station.factory"])
+    assert not any(b.startswith("pinsa.sim") for b in GRAPH["pinsa.backends.factory"])
 
 
 def test_hardware_sdks_are_imported_only_inside_the_backends_that_use_them():

@@ -26,7 +26,7 @@ def _station(tmp_path, text: str):
 
 def test_world_is_refused_on_a_hardware_station(tmp_path, capsys, monkeypatch):
     # nothing may open: the refusal comes before any device is touched
-    monkeypatch.setattr("pinsa.station.factory.open_station", pytest.fail)
+    monkeypatch.setattr("pinsa.backends.factory.open_station", pytest.fail)
     station = _station(tmp_path, '[camera]\nbackend = "replay"\nreplay_path = "r.npz"\n')
     for verb in (["run"], ["bench", "--strategies", "greedy"], ["collect"]):
         out = ["--out", str(tmp_path / "out.h5" if verb == ["collect"] else tmp_path / "o")]

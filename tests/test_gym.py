@@ -100,8 +100,8 @@ def test_model_env_seeding_is_deterministic():
 
 @pytest.mark.parametrize("world", [None, "creep"])
 def test_model_env_dough_is_the_station_dough_of_the_seed(world):
+    from pinsa.backends.factory import open_station
     from pinsa.config import with_options
-    from pinsa.station.factory import open_station
 
     env = pg.DoughFlattenModelEnv(world=world)
     env.reset(seed=3)

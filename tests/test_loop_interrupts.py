@@ -30,7 +30,7 @@ CTX = StrategyContext(workspace_m=(-0.19, 0.19, -0.19, 0.19))
 
 @dataclasses.dataclass(frozen=True)
 class Stopped(PressResult):
-    """What a force-guarded robot returns (``pinsa.station.doosan.StoppedPress``)."""
+    """What a force-guarded robot returns (``pinsa.backends.doosan.robot.StoppedPress``)."""
 
     stop_height_m: float = float("nan")
 

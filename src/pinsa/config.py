@@ -278,7 +278,7 @@ class DoosanConfig:
     """A Doosan arm driven through doosan-robot2 and ``rosbridge_server`` (``[robot.doosan]``).
 
     Lengths are metres and angles degrees, as everywhere in a station file; the adapter converts
-    them to the controller's millimetres once (``pinsa.station.doosan``).
+    them to the controller's millimetres once (``pinsa.backends.doosan.robot``).
 
     Attributes:
         host: the robot PC's rosbridge_server address.

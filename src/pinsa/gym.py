@@ -84,6 +84,7 @@ from gymnasium.error import ResetNeeded
 from numpy.typing import ArrayLike, NDArray
 from scipy import sparse
 
+from pinsa.backends.factory import open_station
 from pinsa.config import StationConfig, load_station, with_options
 from pinsa.dough import Dough
 from pinsa.dough.world import new_dough
@@ -93,7 +94,6 @@ from pinsa.perception.heightmap import height_map
 from pinsa.perception.pipeline import CameraPerception, roi_edge
 from pinsa.perception.segment import ROI_EDGE_MARGIN_M, ROI_EDGE_POINTS
 from pinsa.station.base import Station
-from pinsa.station.factory import open_station
 from pinsa.strategies.base import Strategy, StrategyContext, clip_to_workspace
 from pinsa.task import Task
 from pinsa.types import DoughCloud, DoughState, Plane, PressPoint

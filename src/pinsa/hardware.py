@@ -26,13 +26,13 @@ from pathlib import Path
 import numpy as np
 
 from pinsa.atomic import check_output_path, replaced_atomically, write_bytes_atomic
+from pinsa.backends.factory import open_camera, open_robot
 from pinsa.config import StationConfig, station_inputs
 from pinsa.errors import HardwareError, InputError, PerceptionError
 from pinsa.outputs import CALIBRATION, CLOUD_NPY, PNG, RECORDING, FileKind
 from pinsa.perception.markers import calibrate
 from pinsa.perception.pipeline import CalibrationFile
 from pinsa.station.base import Camera
-from pinsa.station.factory import open_camera, open_robot
 from pinsa.types import Calibration, Frame
 
 
@@ -321,7 +321,7 @@ class RecordResult:
 
 
 def record_station(job: RecordJob) -> RecordResult:
-    """Record ``frames`` frames of the station's camera (``pinsa.station.recording``).
+    """Record ``frames`` frames of the station's camera (``pinsa.backends.replay``).
 
     Raises:
         InputError: a bad frame count or output path.
@@ -333,7 +333,7 @@ def record_station(job: RecordJob) -> RecordResult:
     # map is a SIGBUS, not an error), 3 bytes a pixel: refuse now if even they do not fit
     needs = 3 * _pixels(job.config) * job.frames
     out = _out_path(job.out_path, ".npz", "--out", job, RECORDING, needs_bytes=needs)
-    from pinsa.station.recording import record_frames
+    from pinsa.backends.replay import record_frames
 
     with open_camera(job.config, np.random.default_rng(job.seed)) as camera:
         source = camera.describe()

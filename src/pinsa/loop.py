@@ -435,7 +435,7 @@ class _Run:
 
         Args:
             exc: the interrupt; a robot that stopped the arm says how in its message
-                (``pinsa.station.doosan``: "the arm was stopped mid-press (move_stop sent)").
+                (``pinsa.backends.doosan.robot``: "the arm was stopped mid-press (move_stop sent)").
             outcome: the outcome already reached when Ctrl-C came on the way Home ("" before).
         """
         robot = self.station.robot

@@ -174,18 +174,18 @@ CAMERAS: tuple[CameraBackend, ...] = (
     # the simulated camera renders the MuJoCo scene the simulated arm moves in
     CameraBackend("sim"),
     # an Azure Kinect DK through pyk4a
-    CameraBackend("kinect", "pinsa.station.kinect:open_kinect", live=True),
+    CameraBackend("kinect", "pinsa.backends.kinect.camera:open_kinect", live=True),
     # a recording made by `pinsa record`
-    CameraBackend("replay", "pinsa.station.recording:open_replay"),
+    CameraBackend("replay", "pinsa.backends.replay:open_replay"),
     # the dough model's true height field, no rendering (pinsa.sim.model)
     CameraBackend("model"),
 )
 ROBOTS: tuple[RobotBackend, ...] = (
     RobotBackend("sim", moves=True),
     # a Doosan A0509 over its ROS 2 driver and rosbridge
-    RobotBackend("doosan", "pinsa.station.doosan:open_doosan", moves=True),
+    RobotBackend("doosan", "pinsa.backends.doosan.robot:open_doosan", moves=True),
     # a dry run: every target checked and kept, nothing moves
-    RobotBackend("none", "pinsa.station.dryrun:open_dry_run"),
+    RobotBackend("none", "pinsa.backends.dryrun:open_dry_run"),
     # presses the dough model on a simulated clock (pinsa.sim.model)
     RobotBackend("model", moves=True),
 )

@@ -19,13 +19,13 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from pinsa.atomic import check_output_path, json_bytes, write_files_atomic
+from pinsa.backends.factory import open_station
 from pinsa.config import StationConfig, load_station, station_inputs, with_options
 from pinsa.dough import DoughParams
 from pinsa.errors import ConfigError, InputError, PinsaError
 from pinsa.loop import Confirm, Episode, EpisodeInterrupted, ScanRecord, run_episode
 from pinsa.outputs import EPISODE, PNG, RERUN
 from pinsa.shape import Shape, shape_of
-from pinsa.station.factory import open_station
 from pinsa.strategies import StrategyContext, make_strategy, simulation_only
 from pinsa.types import DoughState, PressPoint
 

@@ -71,9 +71,9 @@ DOOSAN_FAULTS: list[tuple[str, str, dict[str, Any]]] = [
 def _recording(folder: Path) -> Path:
     import numpy as np
 
+    from pinsa.backends.factory import open_camera
+    from pinsa.backends.replay import record_frames
     from pinsa.config import StationConfig
-    from pinsa.station.factory import open_camera
-    from pinsa.station.recording import record_frames
 
     path = folder / "hardware_rec.npz"
     with open_camera(StationConfig(), np.random.default_rng(0)) as camera:
@@ -164,9 +164,9 @@ def kinect_faults() -> tuple[list[str], int, int]:
 
 
 def _kinect_rows(fake: Any) -> tuple[list[str], int, int]:
+    from pinsa.backends.kinect.camera import KinectCamera
     from pinsa.errors import HardwareError
     from pinsa.station.base import WallClock
-    from pinsa.station.kinect import KinectCamera
     from pinsa.station.layout import KinectConfig
 
     cases: list[tuple[str, Any]] = [

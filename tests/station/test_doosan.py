@@ -19,10 +19,7 @@ import numpy as np
 import pytest
 from fake_rosbridge import SCHEMAS, FakeRosbridge, Fault, validate_request
 
-from pinsa.config import DoosanConfig, RobotConfig, StationConfig
-from pinsa.errors import HardwareError, SafetyError
-from pinsa.station.base import SimClock
-from pinsa.station.doosan import (
+from pinsa.backends.doosan.robot import (
     ROBOT_STATES,
     SERVICES,
     DoosanRobot,
@@ -31,6 +28,9 @@ from pinsa.station.doosan import (
     robot_state_problem,
     world_from_posx,
 )
+from pinsa.config import DoosanConfig, RobotConfig, StationConfig
+from pinsa.errors import HardwareError, SafetyError
+from pinsa.station.base import SimClock
 from pinsa.station.safety import SafetyEnvelope, safety_envelope
 
 CLIENT = Path(__file__).with_name("doosan_client.py")

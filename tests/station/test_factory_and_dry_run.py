@@ -6,12 +6,12 @@ import numpy as np
 import pytest
 
 from fakes import ScriptedPerception, fake_station
+from pinsa.backends.dryrun import DryRunRobot
+from pinsa.backends.factory import known_stations, open_camera, open_robot, open_station
 from pinsa.config import RobotConfig, StationConfig, TaskConfig
 from pinsa.errors import ConfigError
 from pinsa.loop import run_episode
 from pinsa.run import simulate_episode
-from pinsa.station.dryrun import DryRunRobot
-from pinsa.station.factory import known_stations, open_camera, open_robot, open_station
 from pinsa.station.layout import CameraConfig
 from pinsa.strategies import StrategyContext, make_strategy
 from pinsa.strategies.base import Strategy
@@ -37,7 +37,7 @@ def test_the_live_camera_pairs_with_every_robot_a_replay_only_with_none_the_sim_
 def test_the_model_station_pairs_only_with_itself_refused_before_anything_opens(
     monkeypatch, camera, robot
 ):
-    monkeypatch.setattr("pinsa.station.factory._load", pytest.fail)
+    monkeypatch.setattr("pinsa.backends.factory._load", pytest.fail)
     cfg = StationConfig(camera=CameraConfig(backend=camera), robot=RobotConfig(backend=robot))
     with pytest.raises(ConfigError, match="simulated camera sees the simulated arm") as err:
         open_station(cfg, np.random.default_rng(0))
@@ -46,7 +46,7 @@ def test_the_model_station_pairs_only_with_itself_refused_before_anything_opens(
 
 def test_a_replayed_camera_never_drives_a_moving_arm(monkeypatch):
     # refused before anything opens: neither the recording nor rosbridge is touched
-    monkeypatch.setattr("pinsa.station.factory._load", pytest.fail)
+    monkeypatch.setattr("pinsa.backends.factory._load", pytest.fail)
     cfg = StationConfig(
         camera=CameraConfig(backend="replay", replay_path="r.npz"),
         robot=RobotConfig(backend="doosan"),

@@ -15,11 +15,11 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from pinsa.backends.depthframe import fuse_depth_mm, ir_to_uint8
+from pinsa.backends.kinect.camera import KinectCamera, open_kinect
 from pinsa.config import StationConfig
 from pinsa.errors import HardwareError
 from pinsa.station.base import SimClock
-from pinsa.station.depthframe import fuse_depth_mm, ir_to_uint8
-from pinsa.station.kinect import KinectCamera, open_kinect
 from pinsa.station.layout import KinectConfig
 from pinsa.types import Intrinsics
 
@@ -280,7 +280,7 @@ def test_without_pyk4a_the_error_names_the_extra_and_the_sdk(monkeypatch):
 
 def test_the_module_imports_and_opens_without_pyk4a(monkeypatch):
     monkeypatch.setitem(sys.modules, "pyk4a", None)
-    path = Path(importlib.import_module("pinsa.station.kinect").__file__)
+    path = Path(importlib.import_module("pinsa.backends.kinect.camera").__file__)
     spec = importlib.util.spec_from_file_location("kinect_without_pyk4a", path)
     module = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(module)  # a module-level `import pyk4a` would raise here
@@ -289,7 +289,7 @@ def test_the_module_imports_and_opens_without_pyk4a(monkeypatch):
 
 
 def test_the_factory_opens_the_kinect(k4a):
-    from pinsa.station.factory import open_camera
+    from pinsa.backends.factory import open_camera
 
     base = StationConfig()
     config = replace(

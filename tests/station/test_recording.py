@@ -10,18 +10,18 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from pinsa.config import StationConfig
-from pinsa.errors import HardwareError, InputError
-from pinsa.station.base import Camera, SimClock
-from pinsa.station.kinect import KinectCamera
-from pinsa.station.layout import KinectConfig
-from pinsa.station.recording import (
+from pinsa.backends.kinect.camera import KinectCamera
+from pinsa.backends.replay import (
     FORMAT_VERSION,
     ReplayCamera,
     load_recording,
     open_replay,
     record_frames,
 )
+from pinsa.config import StationConfig
+from pinsa.errors import HardwareError, InputError
+from pinsa.station.base import Camera, SimClock
+from pinsa.station.layout import KinectConfig
 from pinsa.types import Frame, Intrinsics
 
 LENS = Intrinsics(8, 6, 5.0, 5.5, 3.6, 2.4, (0.1, -0.01, 0.0, 0.0, 0.0))
@@ -154,7 +154,7 @@ def test_open_replay_reads_the_station_files_path_as_given(tmp_path, monkeypatch
     monkeypatch.chdir(tmp_path)
     base = StationConfig()
     config = replace(base, camera=replace(base.camera, backend="replay", replay_path="rec.npz"))
-    from pinsa.station.factory import open_camera
+    from pinsa.backends.factory import open_camera
 
     cam = open_camera(config, np.random.default_rng(0))
     assert isinstance(cam, ReplayCamera) and cam.path == Path("rec.npz")
@@ -304,8 +304,8 @@ def test_a_file_that_is_no_recording_is_an_input_error(tmp_path, make, message):
 
 
 def test_a_simulated_camera_recording_replays_and_calibrates(need_gl, tmp_path):
+    from pinsa.backends.factory import open_camera
     from pinsa.perception.markers import calibrate
-    from pinsa.station.factory import open_camera
 
     config = StationConfig()
     path = tmp_path / "sim.npz"

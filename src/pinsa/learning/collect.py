@@ -17,7 +17,7 @@ with exactly the samples of an uninterrupted run, and a finished one can be exte
 at most the dough being pressed, never a committed one.
 
 Backends: ``station`` (the default: the station the station file names, opened by
-``pinsa.station.factory``, through the loop: its camera, marker calibration and segmentation,
+``pinsa.backends.factory``, through the loop: its camera, marker calibration and segmentation,
 exactly what the loop sees; the simulated station by default) and ``model`` (the dough model of
 ``pinsa.dough`` alone, the cloud taken from the true height field's cells; no camera, for fast
 ablations and tests). Both end a dough by the same rules (``pinsa.task.Task``).
@@ -54,6 +54,7 @@ from typing import Any
 import numpy as np
 
 from pinsa import __version__
+from pinsa.backends.factory import open_station
 from pinsa.config import StationConfig, load_station, with_options
 from pinsa.dough.world import new_dough
 from pinsa.errors import InputError, PerceptionError
@@ -69,7 +70,6 @@ from pinsa.learning.dataset import (
 )
 from pinsa.loop import ScanRecord, run_episode
 from pinsa.perception.measure import measure
-from pinsa.station.factory import open_station
 from pinsa.strategies.base import Strategy, StrategyContext
 from pinsa.strategies.greedy import random_footprint_point
 from pinsa.task import Task

@@ -1,6 +1,6 @@
 """The simulated station: the MuJoCo scene, a noisy depth camera, the arm and its timing, faults.
 
-The dough it presses is the model of ``pinsa.dough``; ``pinsa.station.factory`` opens this station
+The dough it presses is the model of ``pinsa.dough``; ``pinsa.backends.factory`` opens this station
 when the station file names the ``sim`` backends.
 """
 

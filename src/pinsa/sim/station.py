@@ -144,7 +144,7 @@ def build_sim_dry_run(
 
     The arm stays at Home in the scene; every planned press is checked and kept, none is made.
     """
-    from pinsa.station.dryrun import DryRunRobot
+    from pinsa.backends.dryrun import DryRunRobot
 
     sim = build_sim_station(cfg, rng, timing)
     return Station(sim.camera, DryRunRobot(safety_envelope(cfg)), sim.clock, truth=sim.truth)

@@ -1,7 +1,8 @@
-"""The station: the Camera and Robot contracts, the safety envelope, the layout, the factory.
+"""The station's contracts and layout: what every backend implements and reads.
 
 ``base`` holds the seams every backend implements (``Camera``, ``Robot``, ``Clock``, ``Station``),
 ``safety`` the envelope each motion target is checked against, ``layout`` the board, markers and
-camera placement, ``aruco`` the printed markers, and ``factory.open_station`` builds the backends a
-station file names.
+camera placement, ``arm`` the A0509-class arm as geometry, ``lens`` pixels to rays through a real
+lens, and ``aruco`` the printed markers. The backends themselves, and the factory that opens the
+ones a station file names, are ``pinsa.backends`` (hardware) and ``pinsa.sim`` (simulated).
 """

@@ -55,10 +55,10 @@ import numpy as np
 from numpy.typing import NDArray
 
 from pinsa.atomic import check_output_path, replaced_atomically
+from pinsa.backends.depthframe import depth_m_from_mm, depth_mm_from_m, frame_from_depth
 from pinsa.config import StationConfig
 from pinsa.errors import HardwareError, InputError
 from pinsa.station.base import Camera, Clock
-from pinsa.station.depthframe import depth_m_from_mm, depth_mm_from_m, frame_from_depth
 from pinsa.types import Frame, Intrinsics
 
 FORMAT_VERSION = 1

@@ -1,0 +1,10 @@
+"""The station's hardware backends and the factory that opens any station: ``factory.open_station``.
+
+One module or package per ``[camera] backend`` and ``[robot] backend`` a station file names
+(``pinsa.names`` lists them): ``kinect`` (an Azure Kinect DK through pyk4a), ``doosan`` (a
+Doosan A0509 through its ROS 2 driver and rosbridge), ``replay`` (a recording made by ``pinsa
+record``), ``dryrun`` (``none``: every target checked, nothing moved), and ``depthframe`` (sensor
+depth and IR to a ``Frame``, shared by the Kinect and the replay). The simulated backends are
+``pinsa.sim``. Each implements the contracts of ``pinsa.station``; each imports its SDK only when
+opened. Nothing is imported here.
+"""

@@ -1,0 +1,1 @@
+"""``[camera] backend = "kinect"``: the Azure Kinect DK through pyk4a (``camera``)."""

@@ -83,7 +83,7 @@ _POLL_CLIENT = r"""
 import json, sys, time
 import roslibpy
 sys.path.insert(0, sys.argv[2])
-from pinsa.config import DoosanConfig
+from pinsa.backends.doosan.config import DoosanConfig
 from pinsa.station.base import WallClock
 from pinsa.backends.doosan.robot import DoosanRobot
 from pinsa.station.safety import SafetyEnvelope

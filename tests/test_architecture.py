@@ -7,6 +7,7 @@ functions too), so a lazy import cannot hide an upward arrow.
 from __future__ import annotations
 
 import ast
+import json
 import subprocess
 import sys
 from pathlib import Path
@@ -319,3 +320,60 @@ def test_every_backend_entry_names_a_function_of_its_module():
     for camera in names.CAMERAS:
         if camera.simulated:
             assert (camera.name, camera.name) in built, camera
+
+
+BACKEND_CONFIGS = sorted(
+    m for m in MODULES if m.startswith("pinsa.backends.") and m.endswith(".config")
+)
+
+
+def test_each_backend_with_keys_keeps_their_section_beside_it():
+    assert BACKEND_CONFIGS == ["pinsa.backends.doosan.config", "pinsa.backends.kinect.config"]
+
+
+@pytest.mark.parametrize("name", BACKEND_CONFIGS)
+def test_a_backend_config_imports_the_standard_library_alone(name):
+    """``pinsa.config`` composes them: nothing heavy, nothing above, no backend, no SDK."""
+    imported = set()
+    for node in ast.walk(ast.parse(MODULES[name].read_text(encoding="utf-8"))):
+        if isinstance(node, ast.Import):
+            imported.update(a.name.split(".")[0] for a in node.names)
+        elif isinstance(node, ast.ImportFrom):
+            imported.add((node.module or "").split(".")[0] if not node.level else "pinsa")
+    assert imported - {"__future__"} <= sys.stdlib_module_names, imported
+
+
+def test_below_config_only_the_backends_configs_are_read():
+    """The station's contracts and the station file reach into backends/ for the keys alone."""
+    wrong = sorted(
+        f"{a} -> {b}"
+        for a, deps in GRAPH.items()
+        if a == "pinsa.config" or a.startswith("pinsa.station")
+        for b in deps
+        if b.startswith("pinsa.backends") and b not in BACKEND_CONFIGS
+    )
+    assert wrong == []
+    for package in ("pinsa.backends", "pinsa.backends.kinect", "pinsa.backends.doosan"):
+        assert GRAPH[package] == set(), package  # reading a config loads no backend with it
+
+
+_CONFIG_ALONE = """
+import json, sys
+from pinsa.config import load_station
+load_station(None)
+print(json.dumps(sorted(m for m in sys.modules if m.startswith("pinsa.backends"))))
+"""
+
+
+def test_loading_a_station_file_loads_no_backend():
+    done = subprocess.run(
+        [sys.executable, "-c", _CONFIG_ALONE], capture_output=True, text=True, timeout=120
+    )
+    assert done.returncode == 0, done.stderr
+    loaded = set(json.loads(done.stdout))
+    assert loaded <= {
+        *BACKEND_CONFIGS,
+        "pinsa.backends",
+        "pinsa.backends.kinect",
+        "pinsa.backends.doosan",
+    }

@@ -165,9 +165,9 @@ def kinect_faults() -> tuple[list[str], int, int]:
 
 def _kinect_rows(fake: Any) -> tuple[list[str], int, int]:
     from pinsa.backends.kinect.camera import KinectCamera
+    from pinsa.backends.kinect.config import KinectConfig
     from pinsa.errors import HardwareError
     from pinsa.station.base import WallClock
-    from pinsa.station.layout import KinectConfig
 
     cases: list[tuple[str, Any]] = [
         ("no device", lambda: []),

@@ -33,8 +33,9 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # tests/: fakes
 
 import numpy as np
 
+from pinsa.backends.doosan.config import DoosanConfig
 from pinsa.backends.doosan.robot import DoosanRobot
-from pinsa.config import DoosanConfig, RobotConfig, StationConfig
+from pinsa.config import RobotConfig, StationConfig
 from pinsa.station.base import WallClock
 from pinsa.station.safety import safety_envelope
 from pinsa.types import PressPoint

@@ -19,6 +19,7 @@ import numpy as np
 import pytest
 from fake_rosbridge import SCHEMAS, FakeRosbridge, Fault, validate_request
 
+from pinsa.backends.doosan.config import DoosanConfig
 from pinsa.backends.doosan.robot import (
     ROBOT_STATES,
     SERVICES,
@@ -28,7 +29,7 @@ from pinsa.backends.doosan.robot import (
     robot_state_problem,
     world_from_posx,
 )
-from pinsa.config import DoosanConfig, RobotConfig, StationConfig
+from pinsa.config import RobotConfig, StationConfig
 from pinsa.errors import HardwareError, SafetyError
 from pinsa.station.base import SimClock
 from pinsa.station.safety import SafetyEnvelope, safety_envelope

@@ -17,10 +17,10 @@ import pytest
 
 from pinsa.backends.depthframe import fuse_depth_mm, ir_to_uint8
 from pinsa.backends.kinect.camera import KinectCamera, open_kinect
+from pinsa.backends.kinect.config import KinectConfig
 from pinsa.config import StationConfig
 from pinsa.errors import HardwareError
 from pinsa.station.base import SimClock
-from pinsa.station.layout import KinectConfig
 from pinsa.types import Intrinsics
 
 

@@ -11,6 +11,7 @@ import numpy as np
 import pytest
 
 from pinsa.backends.kinect.camera import KinectCamera
+from pinsa.backends.kinect.config import KinectConfig
 from pinsa.backends.replay import (
     FORMAT_VERSION,
     ReplayCamera,
@@ -21,7 +22,6 @@ from pinsa.backends.replay import (
 from pinsa.config import StationConfig
 from pinsa.errors import HardwareError, InputError
 from pinsa.station.base import Camera, SimClock
-from pinsa.station.layout import KinectConfig
 from pinsa.types import Frame, Intrinsics
 
 LENS = Intrinsics(8, 6, 5.0, 5.5, 3.6, 2.4, (0.1, -0.01, 0.0, 0.0, 0.0))

@@ -6,5 +6,8 @@ Doosan A0509 through its ROS 2 driver and rosbridge), ``replay`` (a recording ma
 record``), ``dryrun`` (``none``: every target checked, nothing moved), and ``depthframe`` (sensor
 depth and IR to a ``Frame``, shared by the Kinect and the replay). The simulated backends are
 ``pinsa.sim``. Each implements the contracts of ``pinsa.station``; each imports its SDK only when
-opened. Nothing is imported here.
+opened. A backend with keys of its own keeps their section beside its class, as
+``<backend>/config.py`` (``[camera.kinect]``, ``[robot.doosan]``), standard library only, so
+``pinsa.config`` composes the station file from them without loading a backend. Nothing is
+imported here: reading a backend's config loads nothing else.
 """

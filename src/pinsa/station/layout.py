@@ -26,11 +26,12 @@ Example:
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 from numpy.typing import NDArray
 
+from pinsa.backends.kinect.config import KinectConfig
 from pinsa.geometry import apply, look_at, make_transform, rot_z
 from pinsa.names import CAMERA_BACKENDS
 from pinsa.types import Intrinsics
@@ -51,52 +52,6 @@ MIN_FOV_DEG = 10.0
 MAX_FPS = 30.0
 #: Largest board side: nothing beyond twice the arm's reach (0.85 m) can be pressed.
 MAX_BOARD_SIDE_M = 1.7
-#: The Azure Kinect depth modes pinsa reads (``[camera.kinect] depth_mode``), as pyk4a names them.
-KINECT_DEPTH_MODES = ("NFOV_UNBINNED", "NFOV_2X2BINNED", "WFOV_2X2BINNED", "WFOV_UNBINNED")
-
-
-@dataclass(frozen=True)
-class KinectConfig:
-    """The Azure Kinect DK (``[camera.kinect]``), read when ``[camera] backend = "kinect"``.
-
-    The intrinsics and lens distortion always come from the device's factory calibration, never
-    from ``[camera]``: those keys are the simulated camera's and the nominal view for checks.
-
-    Attributes:
-        device_id: which connected device (pyk4a's ``device_id``, 0 for the first).
-        depth_mode: pyk4a ``DepthMode`` name; the paper uses NFOV unbinned, (576, 640).
-        frames_to_average: frames fused into one capture (per-pixel mean of the valid depths;
-            a pixel invalid in more than half of them stays invalid).
-        timeout_s: the longest wait for one frame.
-        warmup_frames: frames dropped after the device starts (auto-exposure settles).
-        ir_clip_percentile: the IR image is clipped at this percentile of its valid pixels and
-            scaled to 0..255 for the marker detector (the IR saturates at 65535 where it
-            reflects).
-    """
-
-    device_id: int = 0
-    depth_mode: str = "NFOV_UNBINNED"
-    frames_to_average: int = 1
-    timeout_s: float = 1.0
-    warmup_frames: int = 5
-    ir_clip_percentile: float = 99.0
-
-    def validate(self) -> None:
-        """Check the mode, counts and timeout."""
-        if self.device_id < 0:
-            raise ValueError("device_id must be >= 0")
-        if self.depth_mode not in KINECT_DEPTH_MODES:
-            raise ValueError(
-                f"depth_mode {self.depth_mode!r} is not one of {', '.join(KINECT_DEPTH_MODES)}"
-            )
-        if not 1 <= self.frames_to_average <= 30:
-            raise ValueError("frames_to_average must be in [1, 30]")
-        if not 0.05 <= self.timeout_s <= 30.0:
-            raise ValueError("timeout_s must be in [0.05, 30] s")
-        if not 0 <= self.warmup_frames <= 120:
-            raise ValueError("warmup_frames must be in [0, 120]")
-        if not 50.0 <= self.ir_clip_percentile <= 100.0:
-            raise ValueError("ir_clip_percentile must be in [50, 100]")
 
 
 @dataclass(frozen=True)
@@ -190,7 +145,7 @@ class CameraConfig:
     fps: float = 30.0
     backend: str = "sim"
     replay_path: str = ""
-    kinect: KinectConfig = KinectConfig()
+    kinect: KinectConfig = field(default_factory=KinectConfig)
     renderer: str = "mujoco"
 
     def validate(self) -> None:

@@ -1,1 +1,1 @@
-"""``[robot] backend = "doosan"``: a Doosan A0509 on doosan-robot2 through rosbridge (``robot``)."""
+"""``[robot] backend = "doosan"``: a Doosan A0509; ``robot`` drives it, ``config`` its keys."""

@@ -61,7 +61,8 @@ from typing import Any, NoReturn
 import numpy as np
 from numpy.typing import ArrayLike
 
-from pinsa.config import DoosanConfig, StationConfig
+from pinsa.backends.doosan.config import DoosanConfig
+from pinsa.config import StationConfig
 from pinsa.errors import HardwareError, SafetyError
 from pinsa.station.base import Clock, Robot
 from pinsa.station.safety import SafetyEnvelope

@@ -1,1 +1,1 @@
-"""``[camera] backend = "kinect"``: the Azure Kinect DK through pyk4a (``camera``)."""
+"""``[camera] backend = "kinect"``: an Azure Kinect; ``camera`` opens it, ``config`` its keys."""

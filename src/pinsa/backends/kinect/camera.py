@@ -27,10 +27,10 @@ from typing import Any
 import numpy as np
 
 from pinsa.backends.depthframe import frame_from_depth, fuse_depth_mm, ir_to_uint8
+from pinsa.backends.kinect.config import KinectConfig
 from pinsa.config import StationConfig
 from pinsa.errors import HardwareError
 from pinsa.station.base import Camera, Clock
-from pinsa.station.layout import KinectConfig
 from pinsa.types import Frame, Intrinsics
 
 log = logging.getLogger(__name__)

@@ -102,7 +102,7 @@ print("RESULT " + json.dumps(periods))
 
 
 def doosan_rows() -> list[str]:
-    sys.path.insert(0, str(HERE.parent / "tests" / "station"))
+    sys.path.insert(0, str(HERE.parent / "tests" / "backends"))
     from fake_rosbridge import FakeRosbridge
 
     with FakeRosbridge(time_factor=0.02) as fake:

@@ -24,8 +24,8 @@ from pinsa.types import (
 
 WORKSPACE = (-0.19, 0.19, -0.19, 0.19)
 
-#: The fake ``pyk4a`` package (``tests/station/fake_pyk4a``): the Azure Kinect SDK's surface.
-FAKE_PYK4A = Path(__file__).resolve().parent / "station" / "fake_pyk4a"
+#: The fake ``pyk4a`` package (``tests/backends/fake_pyk4a``): the Azure Kinect SDK's surface.
+FAKE_PYK4A = Path(__file__).resolve().parent / "backends" / "fake_pyk4a"
 
 
 def recorded_kinect(recording: str | Path) -> tuple[str, dict[str, str]]:

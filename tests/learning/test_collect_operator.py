@@ -30,7 +30,7 @@ from pinsa.learning import collect
 from pinsa.learning.collect import CollectJob, parts_dir_for, run_collect
 from pinsa.learning.dataset import load_dataset
 
-STATION_TESTS = Path(__file__).parents[1] / "station"
+BACKEND_TESTS = Path(__file__).parents[1] / "backends"
 
 
 class Operator(io.StringIO):
@@ -279,7 +279,7 @@ def _read_until(fd: int, text: bytes, process: subprocess.Popen, timeout_s: floa
 def test_on_the_fake_kinect_and_the_fake_doosan_the_cli_asks_on_its_terminal(
     tmp_path, recording, monkeypatch
 ):
-    monkeypatch.syspath_prepend(str(STATION_TESTS))
+    monkeypatch.syspath_prepend(str(BACKEND_TESTS))
     from fake_rosbridge import FakeRosbridge
 
     # the live camera (a replayed one never drives a moving arm), showing the recording

@@ -34,7 +34,7 @@ CASES: list[tuple[str, str, list[str]]] = [
     (
         "a replayed camera with the Doosan",
         "refused before anything opens (run and `station --check`): replay is for dry runs",
-        ["station/test_factory_and_dry_run.py::test_a_replayed_camera_never_drives_a_moving_arm"],
+        ["backends/test_factory_and_dry_run.py::test_a_replayed_camera_never_drives_a_moving_arm"],
     ),
     (
         "`collect` on a hardware station",
@@ -60,10 +60,10 @@ CASES: list[tuple[str, str, list[str]]] = [
         "the arm stopped, `episode.json` and `.png` written with every press (the cut one "
         "marked), the message says to jog the arm clear; exit 130",
         [
-            "station/test_hardware_interrupts.py::"
+            "backends/test_hardware_interrupts.py::"
             "test_ctrl_c_mid_press_writes_the_record_and_says_to_jog_the_arm_clear",
             "test_loop_interrupts.py",
-            "station/test_doosan.py::test_ctrl_c_during_a_motion_stops_the_arm_and_latches",
+            "backends/test_doosan.py::test_ctrl_c_during_a_motion_stops_the_arm_and_latches",
         ],
     ),
     (
@@ -71,9 +71,9 @@ CASES: list[tuple[str, str, list[str]]] = [
         "one line: the arm may still be moving, stop it at the teach pendant; no library "
         "traceback on the terminal",
         [
-            "station/test_doosan.py::"
+            "backends/test_doosan.py::"
             "test_a_lost_rosbridge_mid_descent_says_the_arm_may_still_be_moving",
-            "station/test_hardware_interrupts.py::"
+            "backends/test_hardware_interrupts.py::"
             "test_a_lost_rosbridge_is_one_line_without_library_tracebacks",
         ],
     ),
@@ -93,7 +93,7 @@ CASES: list[tuple[str, str, list[str]]] = [
         "the reason ends with the device's own error; retries 0.25 s doubling to 2 s on the "
         "wall clock",
         [
-            "station/test_kinect.py::"
+            "backends/test_kinect.py::"
             "test_a_kinect_lost_mid_episode_ends_it_with_the_devices_cause_after_spaced_retries",
         ],
     ),
@@ -107,7 +107,7 @@ CASES: list[tuple[str, str, list[str]]] = [
         "says how high above the board the hand stopped and what it met (the dough, "
         "something above it, the board)",
         [
-            "station/test_hardware_interrupts.py::"
+            "backends/test_hardware_interrupts.py::"
             "test_a_force_trip_says_where_the_hand_stopped_against_the_measured_dough",
         ],
     ),
@@ -156,7 +156,7 @@ def run_cases(folder: Path) -> tuple[list[str], int, int]:
         failed = any(case.find(tag) is not None for tag in ("failure", "error"))
         if case.find("skipped") is not None:
             continue
-        # tests.station.test_doosan -> station/test_doosan.py, as CASES names it
+        # tests.backends.test_doosan -> backends/test_doosan.py, as CASES names it
         file = case.get("classname", "").removeprefix("tests.").replace(".", "/") + ".py"
         results.append((file, case.get("name", ""), not failed))
     rows, held = [], 0

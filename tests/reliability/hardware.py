@@ -17,8 +17,8 @@ from pathlib import Path
 from typing import Any
 
 HERE = Path(__file__).resolve().parent
-STATION_TESTS = HERE.parent / "station"
-sys.path.insert(0, str(STATION_TESTS))
+BACKEND_TESTS = HERE.parent / "backends"
+sys.path.insert(0, str(BACKEND_TESTS))
 sys.path.insert(0, str(HERE.parent))
 
 from fake_rosbridge import FakeRosbridge, Fault  # noqa: E402
@@ -153,7 +153,7 @@ def doosan_faults(folder: Path) -> tuple[list[str], int, int]:
 
 def kinect_faults() -> tuple[list[str], int, int]:
     """Each fault of the fake Azure Kinect through the adapter: a HardwareError, device released."""
-    root = str(STATION_TESTS / "fake_pyk4a")
+    root = str(BACKEND_TESTS / "fake_pyk4a")
     sys.path.insert(0, root)
     sys.modules.pop("pyk4a", None)
     try:

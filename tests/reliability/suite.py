@@ -1146,11 +1146,12 @@ def _hardware_report(hw: dict[str, tuple[list[str], int, int]]) -> str:
         "## 5. Hardware faults",
         "",
         "The real station's adapters against fakes that behave like the devices "
-        "(`tests/reliability/hardware.py`; the same faults are tests in `tests/station/`). "
+        "(`tests/reliability/hardware.py`; the same faults are tests in `tests/backends/`). "
         "Doosan: `pinsa run --max-presses 2` on the Kinect adapter, the fake pyk4a showing a "
         "recording of the simulated station (a replayed camera never drives a moving arm), "
-        "the Doosan adapter talking to the fake rosbridge robot (`tests/station/fake_rosbridge.py`:"
-        " rosbridge v2 JSON, motions that take time, a tool force that rises in the dough, "
+        "the Doosan adapter talking to the fake rosbridge robot "
+        "(`tests/backends/fake_rosbridge.py`: rosbridge v2 JSON, motions that take time, a tool "
+        "force that rises in the dough, "
         "faults). *Held*: the episode ended with the reason (or refused to start), `move_stop` "
         "was attempted whenever the arm had been moving, no descent was sent after it, and no "
         "traceback. *Moves after the stop*: what was sent after `move_stop` (only the force guard "
@@ -1164,7 +1165,7 @@ def _hardware_report(hw: dict[str, tuple[list[str], int, int]]) -> str:
         f"**{d_held} of {d_n} Doosan rows held.**",
         "",
         "Azure Kinect: the adapter opened on the fake pyk4a device (the measured lens, "
-        "`tests/station/fake_pyk4a/`), 5 warm-up frames then one capture, with each fault.",
+        "`tests/backends/fake_pyk4a/`), 5 warm-up frames then one capture, with each fault.",
         "",
         "| fault | the error (one line) | device released | held |",
         "|---|---|---|---|",

@@ -1,4 +1,4 @@
-"""Shared fixtures of the station tests: the fake pyk4a, imported once per process."""
+"""Shared fixtures of the backend tests: the fake pyk4a, imported once per process."""
 
 from __future__ import annotations
 

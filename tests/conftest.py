@@ -1,6 +1,11 @@
-"""Shared test set-up: headless MuJoCo, one BLAS thread (the suite runs two workers, two cores)."""
+"""Shared test set-up: headless MuJoCo, one BLAS thread (the suite runs two workers, two cores).
 
+And the fixtures: a GL check, a recording, the fake pyk4a the backend tests plug in.
+"""
+
+import importlib
 import os
+import sys
 
 os.environ.setdefault("MUJOCO_GL", "egl")
 os.environ.setdefault("OMP_NUM_THREADS", "1")
@@ -9,6 +14,7 @@ os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 import numpy as np
 import pytest
 
+from fakes import FAKE_PYK4A
 from pinsa.config import StationConfig
 from pinsa.errors import HardwareError
 
@@ -49,3 +55,24 @@ def recording(tmp_path_factory, gl_ok: bool):
     with open_camera(StationConfig(), np.random.default_rng(0)) as camera:
         record_frames(camera, 3, path)
     return path
+
+
+_FAKE_K4A: list = []  # the fake module, imported once per process (its lens tables are slow)
+
+
+@pytest.fixture
+def k4a(monkeypatch):
+    """The fake pyk4a as ``pyk4a``, one healthy device plugged in (a test may replace it).
+
+    Here rather than in ``tests/backends/conftest.py``: a second ``conftest`` module sorted
+    before this one would shadow it when ``--doctest-modules`` collects this file.
+    """
+    if not _FAKE_K4A:
+        monkeypatch.syspath_prepend(str(FAKE_PYK4A))
+        monkeypatch.delitem(sys.modules, "pyk4a", raising=False)
+        _FAKE_K4A.append(importlib.import_module("pyk4a"))
+    fake = _FAKE_K4A[0]
+    monkeypatch.setitem(sys.modules, "pyk4a", fake)
+    fake.DEVICES[:] = [fake.FakeDevice()]
+    fake.INSTANCES.clear()
+    return fake

@@ -39,7 +39,7 @@ def _median_ms(fn, repeats: int = 30) -> float:
 
 
 def kinect_rows() -> list[str]:
-    from pinsa.station.depthframe import frame_from_depth, fuse_depth_mm, ir_to_uint8
+    from pinsa.backends.depthframe import frame_from_depth, fuse_depth_mm, ir_to_uint8
     from pinsa.station.lens import pixel_rays
     from pinsa.types import Intrinsics
 
@@ -85,9 +85,9 @@ _POLL_CLIENT = r"""
 import json, sys, time
 import roslibpy
 sys.path.insert(0, sys.argv[2])
-from pinsa.config import DoosanConfig
+from pinsa.backends.doosan.config import DoosanConfig
 from pinsa.station.base import WallClock
-from pinsa.station.doosan import DoosanRobot
+from pinsa.backends.doosan.robot import DoosanRobot
 from pinsa.station.safety import SafetyEnvelope
 robot = DoosanRobot(DoosanConfig(port=int(sys.argv[1])), (0, -40, 132, 0, 88, 0),
                     SafetyEnvelope(workspace_m=(-0.19, 0.19, -0.19, 0.19)), WallClock())
@@ -104,7 +104,7 @@ print("RESULT " + json.dumps(periods))
 
 
 def doosan_rows() -> list[str]:
-    sys.path.insert(0, str(ROOT / "tests" / "station"))
+    sys.path.insert(0, str(ROOT / "tests" / "backends"))
     from fake_rosbridge import FakeRosbridge
 
     with FakeRosbridge(time_factor=0.02) as fake:

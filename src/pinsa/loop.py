@@ -375,7 +375,7 @@ class Flattening:
     Example:
         >>> import numpy as np
         >>> from pinsa.config import StationConfig, model_station
-        >>> from pinsa.station.factory import open_station
+        >>> from pinsa.backends.factory import open_station
         >>> from pinsa.strategies import StrategyContext, make_strategy
         >>> cfg = model_station(StationConfig())
         >>> rng = np.random.default_rng(0)
@@ -536,7 +536,7 @@ class Flattening:
 
         Args:
             exc: the interrupt; a robot that stopped the arm says how in its message
-                (``pinsa.station.doosan``: "the arm was stopped mid-press (move_stop sent)").
+                (``pinsa.backends.doosan.robot``: "the arm was stopped mid-press (move_stop sent)").
             outcome: the outcome already reached when Ctrl-C came on the way Home ("" before).
         """
         robot = self.station.robot

@@ -17,8 +17,8 @@ from pathlib import Path
 from typing import Any
 
 HERE = Path(__file__).resolve().parent
-STATION_TESTS = HERE.parent / "station"
-sys.path.insert(0, str(STATION_TESTS))
+BACKEND_TESTS = HERE.parent / "backends"
+sys.path.insert(0, str(BACKEND_TESTS))
 sys.path.insert(0, str(HERE.parent))
 
 from fake_rosbridge import FakeRosbridge, Fault  # noqa: E402
@@ -71,9 +71,9 @@ DOOSAN_FAULTS: list[tuple[str, str, dict[str, Any]]] = [
 def _recording(folder: Path) -> Path:
     import numpy as np
 
+    from pinsa.backends.factory import open_camera
+    from pinsa.backends.replay import record_frames
     from pinsa.config import StationConfig
-    from pinsa.station.factory import open_camera
-    from pinsa.station.recording import record_frames
 
     path = folder / "hardware_rec.npz"
     with open_camera(StationConfig(), np.random.default_rng(0)) as camera:
@@ -153,7 +153,7 @@ def doosan_faults(folder: Path) -> tuple[list[str], int, int]:
 
 def kinect_faults() -> tuple[list[str], int, int]:
     """Each fault of the fake Azure Kinect through the adapter: a HardwareError, device released."""
-    root = str(STATION_TESTS / "fake_pyk4a")
+    root = str(BACKEND_TESTS / "fake_pyk4a")
     sys.path.insert(0, root)
     sys.modules.pop("pyk4a", None)
     try:
@@ -164,10 +164,10 @@ def kinect_faults() -> tuple[list[str], int, int]:
 
 
 def _kinect_rows(fake: Any) -> tuple[list[str], int, int]:
+    from pinsa.backends.kinect.camera import KinectCamera
+    from pinsa.backends.kinect.config import KinectConfig
     from pinsa.errors import HardwareError
     from pinsa.station.base import WallClock
-    from pinsa.station.kinect import KinectCamera
-    from pinsa.station.layout import KinectConfig
 
     cases: list[tuple[str, Any]] = [
         ("no device", lambda: []),

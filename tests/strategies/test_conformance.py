@@ -126,8 +126,8 @@ MODEL_STATION_PRESSES = 12
 def test_it_runs_on_the_model_station_through_the_engine(name, model_path):
     from dataclasses import replace
 
+    from pinsa.backends.factory import open_station
     from pinsa.config import model_station
-    from pinsa.station.factory import open_station
 
     base = StationConfig()
     cfg = model_station(base.replace(task=replace(base.task, max_presses=MODEL_STATION_PRESSES)))

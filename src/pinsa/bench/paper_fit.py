@@ -49,12 +49,12 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 from numpy.typing import NDArray
 
+from pinsa.backends.factory import open_station
 from pinsa.config import StationConfig, model_station
 from pinsa.dough import DoughParams, HandParams
 from pinsa.dough.calibration import sample_press_effects
 from pinsa.learning.fit import PARAMETER_BOXES, FreeParameter
 from pinsa.loop import run_episode
-from pinsa.station.factory import open_station
 from pinsa.strategies.base import Strategy, StrategyContext, make_strategy
 
 if TYPE_CHECKING:

@@ -32,7 +32,7 @@ from pinsa.dough.world import new_dough
 from pinsa.sim.camera import SimCamera
 from pinsa.sim.fastcam import FastSimCamera
 from pinsa.sim.faults import FaultInjector, widen_for_faults
-from pinsa.sim.robot import PROFILES, SimRobot, timing_profile
+from pinsa.sim.robot import SimRobot, timing_profile
 from pinsa.sim.scene import SimScene
 from pinsa.station.base import SimClock, Station
 from pinsa.station.safety import safety_envelope
@@ -144,10 +144,10 @@ def build_sim_dry_run(
 
     The arm stays at Home in the scene; every planned press is checked and kept, none is made.
     """
-    from pinsa.station.dryrun import DryRunRobot
+    from pinsa.backends.dryrun import DryRunRobot
 
     sim = build_sim_station(cfg, rng, timing)
     return Station(sim.camera, DryRunRobot(safety_envelope(cfg)), sim.clock, truth=sim.truth)
 
 
-__all__ = ["PROFILES", "SimStation", "build_sim_dry_run", "build_sim_station", "safety_envelope"]
+__all__ = ["SimStation", "build_sim_dry_run", "build_sim_station", "safety_envelope"]

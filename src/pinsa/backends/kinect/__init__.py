@@ -1,0 +1,1 @@
+"""``[camera] backend = "kinect"``: an Azure Kinect; ``camera`` opens it, ``config`` its keys."""

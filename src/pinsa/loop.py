@@ -1,4 +1,8 @@
-"""The look-and-move loop (paper Alg. 1), on any Station, simulated or real.
+"""The look-and-move loop (paper Alg. 1), on any Station, simulated or real: the one engine.
+
+``Flattening`` is an episode step by step (``begin``, ``press(plan)``, ``finish``) and
+``run_episode`` those steps in a loop; every driver (``pinsa run`` and ``bench``, ``collect``, both
+Gymnasium envs, the paper fit) runs its episodes through them.
 
 ::
 

@@ -105,6 +105,7 @@ def left_to_flatten(
     adds ``shape_weight * (1 - IoU) * the target's area in cells``.
 
     Example:
+        >>> from pinsa.dough import DoughParams
         >>> d = Dough(np.zeros(DoughParams().grid_shape()))
         >>> d.h_m[100, 100:103] = 0.03
         >>> left_to_flatten(d, 0.025)

@@ -147,10 +147,21 @@ def principal_axis(xy: ArrayLike) -> tuple[tuple[float, float], tuple[float, flo
     """
     pts = np.asarray(xy, dtype=np.float64)
     mean = pts.mean(axis=0)
-    d = pts - mean
+    return principal_axis_about((float(mean[0]), float(mean[1])), pts - mean)
+
+
+def principal_axis_about(
+    mean_xy: tuple[float, float], offsets: NDArray[np.float64]
+) -> tuple[tuple[float, float], tuple[float, float]]:
+    """``principal_axis`` of points given as their mean and their (K, 2) offsets from it.
+
+    For a caller that has both at hand (``pinsa.perception.measure``'s compiled footprint);
+    the axis comes out as ``principal_axis`` makes it, sign convention and all.
+    """
+    d = np.asarray(offsets, dtype=np.float64)
     _, vecs = np.linalg.eigh(d.T @ d)
     ux, uy = vecs[:, 1]  # eigenvector of the largest eigenvalue
     if ux < -1e-12 or (abs(ux) <= 1e-12 and uy < 0):
         ux, uy = -ux, -uy
     norm = float(np.hypot(ux, uy))
-    return (float(mean[0]), float(mean[1])), (float(ux / norm), float(uy / norm))
+    return (float(mean_xy[0]), float(mean_xy[1])), (float(ux / norm), float(uy / norm))

@@ -28,18 +28,24 @@ H comes with a standard error (``DoughState.height_se_m``): from one frame, the 
 the points in the 3x3 height cells around the highest one (residuals about a quadratic fit),
 times ``SE_GAIN``; a fused burst's comes from the burst's own per-pixel spread instead
 (``pinsa.perception.pipeline.burst_height_se``).
+
+The numpy code of this module is the definition (``measure_reference``); ``measure`` runs the
+same steps in compiled loops (``pinsa.perception.measure_kernels``, ~10x faster) that give the
+same state bit for bit, and falls back to the definition for what the loops leave to it.
 """
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import NDArray
 from scipy import ndimage
 
+from pinsa.dough.grid import reference_kernels_on
 from pinsa.errors import InputError, PerceptionError
-from pinsa.geometry import principal_axis
+from pinsa.geometry import principal_axis, principal_axis_about
 from pinsa.types import DoughCloud, DoughState
 
 #: Cell size of the height estimate: about 2-3 pixels across at the camera's ~0.9 m.
@@ -64,6 +70,9 @@ SE_GAIN = 0.45
 SE_CLIP = 3.5
 #: Fewest points in the 3x3 cells around the highest one for a noise estimate.
 SE_MIN_POINTS = 12
+#: Largest grid (cells) the compiled path allocates; a cloud spread wider goes to the reference
+#: (a 10 m square of height cells: a cloud that has lost its ROI crop).
+MAX_CELLS = 1 << 22
 
 
 def _dilate3(m: NDArray[np.bool_]) -> NDArray[np.bool_]:
@@ -196,11 +205,15 @@ def _height_se(points_m: NDArray[np.float64], tops: _CellTops, best: int) -> flo
     ``benchmarks/bench_fusion.py``). NaN when the cells hold too few points to fit.
     """
     near = np.all(np.abs(tops.cell[tops.of_point] - tops.cell[best]) <= 1, axis=1)
-    p = points_m[near]
+    return _se_of(points_m[near], (float(tops.xy[best, 0]), float(tops.xy[best, 1])))
+
+
+def _se_of(p: NDArray[np.float64], centre_xy_m: tuple[float, float]) -> float:
+    """``_height_se`` of the points ``p`` around the highest cell, whose mean xy is given."""
     if p.shape[0] < SE_MIN_POINTS:
         return float("nan")
-    x = p[:, 0] - tops.xy[best, 0]
-    y = p[:, 1] - tops.xy[best, 1]
+    x = p[:, 0] - centre_xy_m[0]
+    y = p[:, 1] - centre_xy_m[1]
     A = np.column_stack([np.ones_like(x), x, y, x * x, x * y, y * y])
     try:  # the normal equations: a 6x6 solve is several times cheaper than lstsq's SVD here
         coef = np.linalg.solve(A.T @ A, A.T @ p[:, 2])
@@ -323,6 +336,12 @@ def footprint(
 def measure(cloud: DoughCloud, *, standard_error: bool = True) -> DoughState:
     """Measure the dough: height, highest point, footprint centroid, spine axis.
 
+    Compiled loops (``pinsa.perception.measure_kernels``, numba; imported on the first call)
+    give bit for bit the state of ``measure_reference``, the numpy code they replace, which
+    runs instead inside ``pinsa.dough.grid.reference_kernels()`` (or with
+    ``PINSA_REFERENCE_KERNELS=1``) and for the clouds the kernels leave to it (a non-finite
+    coordinate or viewpoint, a cloud spread over more than ``MAX_CELLS`` cells).
+
     Args:
         cloud: the segmented dough (board frame, z above the board).
         standard_error: estimate H's standard error (False: NaN, a sixth of the time saved,
@@ -344,19 +363,34 @@ def measure(cloud: DoughCloud, *, standard_error: bool = True) -> DoughState:
         >>> round(s.height_m, 3), s.axis_xy
         (0.03, (1.0, 0.0))
     """
+    pts = _points(cloud)
+    fields = None if reference_kernels_on() else _compiled(pts, cloud.viewpoint_m, standard_error)
+    if fields is None:
+        fields = _reference(pts, cloud.viewpoint_m, standard_error)
+    return _state(cloud, pts, fields)
+
+
+def measure_reference(cloud: DoughCloud, *, standard_error: bool = True) -> DoughState:
+    """``measure`` in numpy: the definition its compiled loops are held to, bit for bit."""
+    pts = _points(cloud)
+    return _state(cloud, pts, _reference(pts, cloud.viewpoint_m, standard_error))
+
+
+#: What ``measure`` computes: H, the highest point, the centroid, the axis, H's standard error.
+_Fields = tuple[float, tuple[float, float], tuple[float, float], tuple[float, float], float]
+
+
+def _points(cloud: DoughCloud) -> NDArray[np.float64]:
     pts = np.asarray(cloud.points_m)
     if pts.ndim != 2 or pts.shape[1] != 3 or not np.issubdtype(pts.dtype, np.floating):
         raise InputError(f"measure: cloud.points_m must be an (N, 3) float array, got {pts.shape}")
     if pts.shape[0] == 0:
         raise PerceptionError("measure: the dough cloud is empty")
-    pts = pts.astype(np.float64, copy=False)
-    tops = _cell_tops(pts, HEIGHT_CELL_M)
-    best = _best_cell(tops, MIN_CELL_SUPPORT)
-    height_m = float(tops.top_m[best])
-    highest = (float(tops.xy[best, 0]), float(tops.xy[best, 1]))
-    centroid, axis = principal_axis(
-        _footprint(pts[:, :2], FOOTPRINT_CELL_M, cloud.viewpoint_m, tops)
-    )
+    return pts.astype(np.float64, copy=False)
+
+
+def _state(cloud: DoughCloud, pts: NDArray[np.float64], fields: _Fields) -> DoughState:
+    height_m, highest, centroid, axis, se_m = fields
     return DoughState(
         height_m=height_m,
         highest_xy_m=highest,
@@ -364,5 +398,58 @@ def measure(cloud: DoughCloud, *, standard_error: bool = True) -> DoughState:
         axis_xy=axis,
         n_points=int(pts.shape[0]),
         cloud=cloud,
-        height_se_m=_height_se(pts, tops, best) if standard_error else float("nan"),
+        height_se_m=se_m,
     )
+
+
+def _reference(
+    pts: NDArray[np.float64],
+    viewpoint_m: tuple[float, float, float] | None,
+    standard_error: bool,
+) -> _Fields:
+    tops = _cell_tops(pts, HEIGHT_CELL_M)
+    best = _best_cell(tops, MIN_CELL_SUPPORT)
+    height_m = float(tops.top_m[best])
+    highest = (float(tops.xy[best, 0]), float(tops.xy[best, 1]))
+    centroid, axis = principal_axis(_footprint(pts[:, :2], FOOTPRINT_CELL_M, viewpoint_m, tops))
+    se_m = _height_se(pts, tops, best) if standard_error else float("nan")
+    return height_m, highest, centroid, axis, se_m
+
+
+def _compiled(
+    pts: NDArray[np.float64],
+    viewpoint_m: tuple[float, float, float] | None,
+    standard_error: bool,
+) -> _Fields | None:
+    """``_reference``'s fields from the compiled kernels; None where they leave it the cloud."""
+    import pinsa.dough.grid_kernels as grid_kernels
+    import pinsa.perception.measure_kernels as mk
+
+    view = None
+    if viewpoint_m is not None:
+        view = (float(viewpoint_m[0]), float(viewpoint_m[1]), float(viewpoint_m[2]))
+        if not all(math.isfinite(v) and abs(v) < 1e3 for v in view):  # a camera within 1 km
+            return None
+    pts = np.ascontiguousarray(pts)
+    ok, xy, top_m, count, cell, of_point = mk.cell_tops(pts, HEIGHT_CELL_M, MAX_CELLS)
+    if not ok:
+        return None
+    best = int(mk.best_cell(top_m, count, MIN_CELL_SUPPORT))
+    margin_m = 0.0 if view is None else SHADOW_MARGIN_M
+    ok, i0, j0, occupied = mk.footprint_grid(pts, FOOTPRINT_CELL_M, margin_m, MAX_CELLS)
+    if not ok:
+        return None
+    dough = grid_kernels.solid(occupied)
+    if view is not None:
+        dough = grid_kernels.solid(
+            mk.with_hidden_dough(
+                dough, i0, j0, FOOTPRINT_CELL_M, xy, top_m, count, view, margin_m, HIDDEN_FILL
+            )
+        )
+    mean_x, mean_y, offsets = mk.centred_cells(dough, i0, j0, FOOTPRINT_CELL_M)
+    centroid, axis = principal_axis_about((mean_x, mean_y), offsets)
+    highest = (float(xy[best, 0]), float(xy[best, 1]))
+    se_m = float("nan")
+    if standard_error:
+        se_m = _se_of(mk.near_points(pts, cell, of_point, best), highest)
+    return float(top_m[best]), highest, centroid, axis, se_m

@@ -5,7 +5,7 @@ footprint. Each kernel gives, bit for bit, what the numpy/scipy reference it rep
 same float operations in the same order (a cell's sum is the sequential sum of its points in
 input order, as ``np.bincount`` adds them), and, where the reference picks one of several equal
 candidates, the same pick (``nearest_occupied`` follows ``scipy.ndimage``'s feature transform,
-tie for tie). ``tests/perception/test_kernels_exact.py`` holds them to it.
+tie for tie). ``tests/dough/test_grid_kernels.py`` holds them to it.
 
 The kernels are compiled on first use and cached on disk (``cache=True``: next to this file, or
 under ``NUMBA_CACHE_DIR``), so only a process that finds no cache pays the compile. No kernel

@@ -5,7 +5,7 @@ same state bit for bit: each kernel does the reference's float operations in the
 order, and picks what the reference picks where values tie (see each kernel). The 3x3 closing
 and the hole filling of the footprint are ``pinsa.dough.grid_kernels``'; ``measure`` calls them
 between these kernels, as no kernel here calls one of another module (numba's on-disk cache
-would not notice that module changing). ``tests/perception/test_kernels_exact.py`` compares
+would not notice that module changing). ``tests/perception/test_measure_kernels.py`` compares
 the two paths.
 
 A kernel that meets what the reference handles only by accident (a non-finite coordinate, a

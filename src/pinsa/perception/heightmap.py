@@ -6,9 +6,10 @@ the value is the dough height in metres, 0 where there is no dough.
 
 Two methods, one signature:
 
-- ``"bin"`` (default, ~1 ms): each cell gets the mean height of the points in it; empty cells
-  inside the footprint (the occupied cells closed with a 3x3 element and hole-filled) take the
-  value of the nearest occupied cell (``scipy.ndimage.distance_transform_edt`` indices).
+- ``"bin"`` (default, ~0.05 ms: ``pinsa.dough.grid.bin_heights``, compiled): each cell gets the
+  mean height of the points in it; empty cells inside the footprint (the occupied cells closed
+  with a 3x3 element and hole-filled) take the value of the nearest occupied cell (the indices
+  of ``scipy.ndimage.distance_transform_edt``, ties resolved as there).
 - ``"delaunay"`` (the paper's path, 0.1-1 s): linear interpolation on a Delaunay triangulation of
   the points, sampled on a ``fine_m`` (1 mm) grid, then each cell is the mean of its samples
   inside the triangulation. Like the paper it interpolates across the whole convex hull, so

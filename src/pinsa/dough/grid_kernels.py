@@ -8,8 +8,10 @@ candidates, the same pick (``nearest_occupied`` follows ``scipy.ndimage``'s feat
 tie for tie). ``tests/dough/test_grid_kernels.py`` holds them to it.
 
 The kernels are compiled on first use and cached on disk (``cache=True``: next to this file, or
-under ``NUMBA_CACHE_DIR``), so only a process that finds no cache pays the compile. No kernel
-here calls one of another module: numba's cache would not notice that module changing.
+under ``NUMBA_CACHE_DIR``), so only a process that finds no cache pays the compile: ~6 s for
+these and ``pinsa.perception.measure_kernels`` together, against ~0.3 s to import numba and
+load them from the cache (``benchmarks/bench_measure.py``). No kernel here calls one of another
+module: numba's cache would not notice that module changing.
 """
 
 from __future__ import annotations

@@ -30,8 +30,9 @@ times ``SE_GAIN``; a fused burst's comes from the burst's own per-pixel spread i
 (``pinsa.perception.pipeline.burst_height_se``).
 
 The numpy code of this module is the definition (``measure_reference``); ``measure`` runs the
-same steps in compiled loops (``pinsa.perception.measure_kernels``, ~10x faster) that give the
-same state bit for bit, and falls back to the definition for what the loops leave to it.
+same steps in compiled loops (``pinsa.perception.measure_kernels``: 5-7x faster on model fields
+and camera clouds, ``benchmarks/bench_measure.py``) that give the same state bit for bit, and
+falls back to the definition for what the loops leave to it.
 """
 
 from __future__ import annotations

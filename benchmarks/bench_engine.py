@@ -5,7 +5,7 @@ The drivers that used to run their own episode loops (the model Gymnasium env, `
 trees in the same run, alternating, on one core each: the model env's steps per second (Greedy
 through ``pinsa.gym.GreedyPolicy``, seeds 0-4, time in ``step`` only) and collect's model presses
 per second (3 collections of 200 presses, seeds 101-103), and where the time of a model env step
-goes now. The tree before is a git revision (``BEFORE``, the commit before the engine), checked
+goes now. An untimed first episode loads whatever is compiled before the timing starts. The tree before is a git revision (``BEFORE``, the commit before the engine), checked
 out into a temporary worktree; each measurement runs in a fresh interpreter with that tree's
 ``src`` first on the path.
 
@@ -42,6 +42,10 @@ from pinsa.learning.collect import CollectJob, run_collect
 
 env = pg.DoughFlattenModelEnv()
 policy = pg.GreedyPolicy(env.mapping)
+# a first episode, untimed: compiled code loads (or compiles) on its first call
+obs, info = env.reset(seed=99)
+for _ in range(3):
+    obs, *_, info = env.step(policy(obs, info))
 steps, step_s = 0, 0.0
 for seed in range(5):
     obs, info = env.reset(seed=seed)
@@ -89,6 +93,11 @@ timed(loop, "roi_edge", "the ROI-edge rule")
 timed(loop, "measured_shape", "the final shape (once an episode)")
 env = pg.DoughFlattenModelEnv()
 policy = pg.GreedyPolicy(env.mapping)
+# a first episode, untimed: compiled code loads (or compiles) on its first call
+obs, info = env.reset(seed=99)
+for _ in range(3):
+    obs, *_, info = env.step(policy(obs, info))
+spent.clear()
 steps, total = 0, 0.0
 for seed in range(5):
     obs, info = env.reset(seed=seed)

@@ -5,9 +5,10 @@ The drivers that used to run their own episode loops (the model Gymnasium env, `
 trees in the same run, alternating, on one core each: the model env's steps per second (Greedy
 through ``pinsa.gym.GreedyPolicy``, seeds 0-4, time in ``step`` only) and collect's model presses
 per second (3 collections of 200 presses, seeds 101-103), and where the time of a model env step
-goes now. An untimed first episode loads whatever is compiled before the timing starts. The tree before is a git revision (``BEFORE``, the commit before the engine), checked
-out into a temporary worktree; each measurement runs in a fresh interpreter with that tree's
-``src`` first on the path.
+goes now. An untimed first episode loads whatever is compiled before the timing starts. The
+tree before is a git revision (``BEFORE``, the commit before the engine), checked out into a
+temporary worktree; each measurement runs in a fresh interpreter with that tree's ``src`` first
+on the path.
 
 Run: ``python benchmarks/bench_engine.py [--before REV] [--rounds N]`` (about 3 min).
 """

@@ -13,16 +13,18 @@ Run: ``python benchmarks/run_all.py --only bench_hardware`` (or ``make bench``).
 
 from __future__ import annotations
 
+# first: one thread a process and headless MuJoCo, before numpy loads (common.py)
+from common import ROOT
+
+# isort: split
 import json
 import statistics
 import subprocess
 import sys
 import time
-from pathlib import Path
 
 import numpy as np
 
-HERE = Path(__file__).resolve().parent
 KINECT_LENS = (0.548, -0.021, 0.0, 0.0, -0.0027, 0.890, 0.086, -0.0139)
 
 
@@ -37,7 +39,7 @@ def _median_ms(fn, repeats: int = 30) -> float:
 
 
 def kinect_rows() -> list[str]:
-    from pinsa.station.depthframe import frame_from_depth, fuse_depth_mm, ir_to_uint8
+    from pinsa.backends.depthframe import frame_from_depth, fuse_depth_mm, ir_to_uint8
     from pinsa.station.lens import pixel_rays
     from pinsa.types import Intrinsics
 
@@ -83,9 +85,9 @@ _POLL_CLIENT = r"""
 import json, sys, time
 import roslibpy
 sys.path.insert(0, sys.argv[2])
-from pinsa.config import DoosanConfig
+from pinsa.backends.doosan.config import DoosanConfig
 from pinsa.station.base import WallClock
-from pinsa.station.doosan import DoosanRobot
+from pinsa.backends.doosan.robot import DoosanRobot
 from pinsa.station.safety import SafetyEnvelope
 robot = DoosanRobot(DoosanConfig(port=int(sys.argv[1])), (0, -40, 132, 0, 88, 0),
                     SafetyEnvelope(workspace_m=(-0.19, 0.19, -0.19, 0.19)), WallClock())
@@ -102,12 +104,12 @@ print("RESULT " + json.dumps(periods))
 
 
 def doosan_rows() -> list[str]:
-    sys.path.insert(0, str(HERE.parent / "tests" / "station"))
+    sys.path.insert(0, str(ROOT / "tests" / "backends"))
     from fake_rosbridge import FakeRosbridge
 
     with FakeRosbridge(time_factor=0.02) as fake:
         done = subprocess.run(
-            [sys.executable, "-c", _POLL_CLIENT, str(fake.port), str(HERE.parent / "src")],
+            [sys.executable, "-c", _POLL_CLIENT, str(fake.port), str(ROOT / "src")],
             capture_output=True,
             text=True,
             timeout=120,

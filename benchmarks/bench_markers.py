@@ -1,16 +1,19 @@
 """Camera calibration from the two ArUco markers: accuracy of the joint vs per-marker solve, time.
 
-Images are rendered by ``pinsa.perception.markers.render_marker_scene`` (exact pinhole homography,
-4x supersampled so edges are anti-aliased, Gaussian blur, 2 grey levels of pixel noise) from
-random oblique camera poses 0.8-1.2 m from the markers (``random_camera_pose``), with the
-default station layout and intrinsics (640x576, f = 504 px). The ground-truth pose is the one
-rendered from, so every error below is measured, not assumed. What this does not model: lens
-distortion, IR speckle, uneven lighting, marker print errors and a real sensor's PSF.
+Images are rendered by ``pinsa.testing.marker_scene.render_marker_scene`` (exact pinhole
+homography, 4x supersampled so edges are anti-aliased, Gaussian blur, 2 grey levels of pixel
+noise) from random oblique camera poses 0.8-1.2 m from the markers (``random_camera_pose``),
+with the default station layout and intrinsics (640x576, f = 504 px). The ground-truth pose is
+the one rendered from, so every error below is measured, not assumed. What this does not model:
+lens distortion, IR speckle, uneven lighting, marker print errors and a real sensor's PSF.
 """
 
 from __future__ import annotations
 
-import platform
+# first: one thread a process and headless MuJoCo, before numpy loads (common.py)
+from common import machine
+
+# isort: split
 import time
 
 import numpy as np
@@ -197,14 +200,10 @@ def run() -> str:
             "a move):",
             _layout(),
             _timing(),
-            "Command: `python benchmarks/bench_markers.py`.",
+            f"Machine: {machine()}. Command: `python benchmarks/bench_markers.py`.",
         ]
     )
 
 
 if __name__ == "__main__":
     print(run())
-    print(
-        f"\n_machine: {platform.processor() or platform.machine()}, Python "
-        f"{platform.python_version()}_"
-    )

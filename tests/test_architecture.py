@@ -7,6 +7,7 @@ functions too), so a lazy import cannot hide an upward arrow.
 from __future__ import annotations
 
 import ast
+import json
 import subprocess
 import sys
 from pathlib import Path
@@ -120,6 +121,12 @@ def test_no_import_cycle_between_modules():
         ("pinsa.station", "pinsa.sim"),
         ("pinsa.station", "pinsa.strategies"),
         ("pinsa.station", "pinsa.learning"),
+        # the hardware backends implement the station's contracts; the simulator is not theirs
+        ("pinsa.backends", "pinsa.perception"),
+        ("pinsa.backends", "pinsa.sim"),
+        ("pinsa.backends", "pinsa.strategies"),
+        ("pinsa.backends", "pinsa.learning"),
+        ("pinsa.backends", "pinsa.loop"),
         ("pinsa.hardware", "pinsa.sim"),
     ],
 )
@@ -164,7 +171,7 @@ def test_the_factory_is_the_only_way_run_and_collect_reach_the_simulator():
     for name in ("pinsa.run", "pinsa.learning.collect", "pinsa.bench.table1"):
         assert not any(b.startswith("pinsa.sim") for b in GRAPH[name]), name
     # and it names the simulator only as a registry string, imported when chosen
-    assert not any(b.startswith("pinsa.sim") for b in GRAPH["pinsa.station.factory"])
+    assert not any(b.startswith("pinsa.sim") for b in GRAPH["pinsa.backends.factory"])
 
 
 def test_hardware_sdks_are_imported_only_inside_the_backends_that_use_them():
@@ -313,3 +320,154 @@ def test_only_the_engine_plans_presses_and_ends_an_episode():
             if called in allowed and name not in allowed[called]:
                 found.append(f"{name}:{line} calls {called}")
     assert found == []
+
+
+_LIGHT_NAMES = """
+import sys
+import pinsa.names
+HEAVY = ("numpy", "scipy", "mujoco", "cv2", "torch")
+heavy = sorted(m for m in sys.modules if m.split(".")[0] in HEAVY)
+ours = sorted(m for m in sys.modules if m.startswith("pinsa"))
+print(heavy, ours)
+"""
+
+
+def test_the_names_import_nothing_heavy():
+    """``pinsa.names`` is read by the CLI's help and the station file's checks: stdlib only."""
+    done = subprocess.run(
+        [sys.executable, "-c", _LIGHT_NAMES], capture_output=True, text=True, timeout=120
+    )
+    assert done.returncode == 0, done.stderr
+    assert done.stdout.strip() == "[] ['pinsa', 'pinsa.errors', 'pinsa.names']"
+    assert GRAPH["pinsa.names"] == {"pinsa.errors"}
+
+
+def _families() -> dict[str, set[str]]:
+    from pinsa import names
+
+    return {
+        "strategies": set(names.known_strategies()),
+        "camera backends": set(names.CAMERA_BACKENDS),
+        "robot backends": set(names.ROBOT_BACKENDS),
+        "timing profiles": set(names.TIMING_PROFILES),
+    }
+
+
+def _name_lists() -> list[set[str]]:
+    """Every list of names ``pinsa.names`` answers, as a set."""
+    from pinsa import names
+
+    return [
+        *_families().values(),
+        set(names.paper_strategies()),
+        set(names.simulation_only()),
+        set(names.strategies_taking_model()),
+        set(names.strategies_taking_dough_model()),
+    ]
+
+
+def test_no_module_but_the_names_lists_the_names():
+    """A literal tuple, list or set of strategies, backends or profiles is ``pinsa.names``'s.
+
+    Flagged: a literal of two or more strings all of one family that is one of the lists
+    ``pinsa.names`` answers, or that holds three or more of the family. A pair chosen for a
+    purpose (the paper fit's two strategies, a ratio of two) is not a list of the names.
+    """
+    families, lists = _families(), _name_lists()
+    found = []
+    for name, path in MODULES.items():
+        if name == "pinsa.names":
+            continue
+        for node in ast.walk(ast.parse(path.read_text(encoding="utf-8"))):
+            if not isinstance(node, ast.Tuple | ast.List | ast.Set):
+                continue
+            values = [e.value for e in node.elts if isinstance(e, ast.Constant)]
+            if len(values) != len(node.elts) or not all(isinstance(v, str) for v in values):
+                continue
+            got = set(values)
+            for family, known in families.items():
+                if len(got) >= 2 and got <= known and (got in lists or len(got) >= 3):
+                    found.append(f"{name}:{node.lineno} lists {family} {sorted(got)}")
+    assert found == []
+
+
+def test_every_strategy_entry_is_a_strategy_under_its_own_name():
+    from pinsa import names
+    from pinsa.strategies.base import Strategy
+
+    for spec in names.STRATEGIES:
+        cls = names.resolve(spec.entry)
+        assert issubclass(cls, Strategy) and cls.name == spec.name, spec
+        # a strategy that reads the truth overrides attach_truth; only those may
+        assert (cls.attach_truth is not Strategy.attach_truth) == spec.simulation_only, spec
+
+
+def test_every_backend_entry_names_a_function_of_its_module():
+    """A hardware backend's entry resolves without opening anything (SDKs load when opened)."""
+    from pinsa import names
+
+    for backend in (*names.CAMERAS, *names.ROBOTS):
+        if not backend.simulated:
+            assert callable(names.resolve(backend.opens)), backend
+    built = {(s.camera, s.robot) for s in names.SIMULATED_STATIONS}
+    # a simulated camera opened alone comes from the station with its own simulated robot
+    for camera in names.CAMERAS:
+        if camera.simulated:
+            assert (camera.name, camera.name) in built, camera
+
+
+BACKEND_CONFIGS = sorted(
+    m for m in MODULES if m.startswith("pinsa.backends.") and m.endswith(".config")
+)
+
+
+def test_each_backend_with_keys_keeps_their_section_beside_it():
+    assert BACKEND_CONFIGS == ["pinsa.backends.doosan.config", "pinsa.backends.kinect.config"]
+
+
+@pytest.mark.parametrize("name", BACKEND_CONFIGS)
+def test_a_backend_config_imports_the_standard_library_alone(name):
+    """``pinsa.config`` composes them: nothing heavy, nothing above, no backend, no SDK."""
+    imported = set()
+    for node in ast.walk(ast.parse(MODULES[name].read_text(encoding="utf-8"))):
+        if isinstance(node, ast.Import):
+            imported.update(a.name.split(".")[0] for a in node.names)
+        elif isinstance(node, ast.ImportFrom):
+            imported.add((node.module or "").split(".")[0] if not node.level else "pinsa")
+    assert imported - {"__future__"} <= sys.stdlib_module_names, imported
+
+
+def test_below_config_only_the_backends_configs_are_read():
+    """The station's contracts and the station file reach into backends/ for the keys alone."""
+    wrong = sorted(
+        f"{a} -> {b}"
+        for a, deps in GRAPH.items()
+        if a == "pinsa.config" or a.startswith("pinsa.station")
+        for b in deps
+        if b.startswith("pinsa.backends") and b not in BACKEND_CONFIGS
+    )
+    assert wrong == []
+    for package in ("pinsa.backends", "pinsa.backends.kinect", "pinsa.backends.doosan"):
+        assert GRAPH[package] == set(), package  # reading a config loads no backend with it
+
+
+_CONFIG_ALONE = """
+import json, sys
+from pinsa.config import load_station
+load_station(None)
+print(json.dumps(sorted(m for m in sys.modules if m.startswith("pinsa.backends"))))
+"""
+
+
+def test_loading_a_station_file_loads_no_backend():
+    done = subprocess.run(
+        [sys.executable, "-c", _CONFIG_ALONE], capture_output=True, text=True, timeout=120
+    )
+    assert done.returncode == 0, done.stderr
+    loaded = set(json.loads(done.stdout))
+    assert loaded <= {
+        *BACKEND_CONFIGS,
+        "pinsa.backends",
+        "pinsa.backends.kinect",
+        "pinsa.backends.doosan",
+    }

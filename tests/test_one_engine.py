@@ -14,10 +14,10 @@ from __future__ import annotations
 
 import pytest
 
+from pinsa.backends.factory import open_station
 from pinsa.config import StationConfig, model_station, to_toml
 from pinsa.loop import run_episode
 from pinsa.run import run_on_station
-from pinsa.station.factory import open_station
 from pinsa.strategies import StrategyContext, make_strategy
 
 SEED = 3

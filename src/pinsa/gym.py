@@ -83,6 +83,7 @@ from gymnasium import spaces
 from gymnasium.error import ResetNeeded
 from numpy.typing import ArrayLike, NDArray
 
+from pinsa.backends.factory import open_station, simulated
 from pinsa.config import StationConfig, load_station, model_station, with_options
 from pinsa.dough import Dough
 from pinsa.errors import ConfigError, InputError
@@ -90,7 +91,6 @@ from pinsa.loop import OUTCOMES, Episode, Flattening
 from pinsa.perception.heightmap import height_map
 from pinsa.sim.model import MODEL_TIMING, build_model_station
 from pinsa.station.base import Station
-from pinsa.station.factory import open_station
 from pinsa.strategies.base import clip_to_workspace
 from pinsa.types import DoughState, PressPoint
 
@@ -537,7 +537,7 @@ class DoughFlattenEnv(_EngineEnv):
         render_mode: None or ``"rgb_array"``.
 
     Raises:
-        ConfigError: not a simulated station (``[camera] backend = "sim"``), a bad station
+        ConfigError: not a simulated station (``pinsa.backends.factory.simulated``), a bad station
             file, or an unknown timing profile.
         InputError: an unknown world or a bad option.
     """
@@ -554,10 +554,10 @@ class DoughFlattenEnv(_EngineEnv):
         render_mode: str | None = None,
     ) -> None:
         cfg = station_config(station_path, world, config, max_presses)
-        if cfg.camera.backend != "sim":
+        if not simulated(cfg):
             raise ConfigError(
-                f"{STATION_ENV_ID} runs the simulated station; [camera] backend is "
-                f"{cfg.camera.backend!r}, not 'sim'"
+                f"{STATION_ENV_ID} runs a simulated station; [camera] backend is "
+                f"{cfg.camera.backend!r} with [robot] backend {cfg.robot.backend!r}"
             )
         from pinsa.sim.robot import timing_profile
 

@@ -9,27 +9,28 @@ world's generator state at the end. Per press times are taken in the same run, t
 loop and the compiled one apart (interleaved, each evicts the other's cache). Cold and warm
 start time a fresh process's first compiled press with an empty and a filled numba cache.
 mpc's search time is ``MPC.plan``'s per episode, the compiled path against the reference
-(``Dough.press`` forced to ``reference=True``, candidates pressed one by one), whose plans must
-be the same.
+(inside ``pinsa.dough.grid.reference_kernels()``: every press NumPy's, and ``press_batch``
+presses the candidates one by one, as the planners did; a twin's binning, ``bin_heights``, runs
+its reference there too), whose plans must be the same.
 
-Run: ``python benchmarks/bench_press.py`` (about 3 minutes on one core).
+Run: ``python benchmarks/bench_press.py`` (about a minute on one core, once compiled).
 """
 
 from __future__ import annotations
 
-import contextlib
+# first: one thread a process and headless MuJoCo, before numpy loads (common.py)
+from common import machine
+
+# isort: split
 import json
 import os
 import subprocess
 import sys
 import tempfile
 import time
-from collections.abc import Iterator
 from typing import Any
 
 import numpy as np
-
-os.environ.setdefault("MUJOCO_GL", "egl")
 
 DOUGHS = 40
 PRESSES = 26
@@ -50,12 +51,6 @@ dough.press((0.01, 0.0), 0.4)
 t3 = time.perf_counter()
 print(t1 - t0, t2 - t1, t3 - t2)
 """
-
-
-def _machine() -> str:
-    from run_all import machine  # the one description of the machine, beside this file
-
-    return machine()
 
 
 def _choose(dough: Any, rng: np.random.Generator, k: int) -> tuple[tuple[float, float], float]:
@@ -145,30 +140,6 @@ def first_press(cache_dir: str) -> tuple[float, float, float]:
     return a, b, c
 
 
-@contextlib.contextmanager
-def reference_physics() -> Iterator[None]:
-    """Every press the NumPy reference and every candidate pressed one by one (the old path)."""
-    import pinsa.strategies.mpc as mpc
-    from pinsa.dough import heightfield
-
-    real_press = heightfield.Dough.press
-    real_batch = mpc.press_batch
-
-    def press(self: Any, xy_m: Any, yaw_rad: float, lift_m: float = 0.0, reference: bool = True):
-        return real_press(self, xy_m, yaw_rad, lift_m, reference=True)
-
-    def batch(dough: Any, presses: Any, level_m: float = 0.0, **_: Any) -> Any:
-        return real_batch(dough, presses, level_m, reference=True)
-
-    heightfield.Dough.press = press
-    mpc.press_batch = batch
-    try:
-        yield
-    finally:
-        heightfield.Dough.press = real_press
-        mpc.press_batch = real_batch
-
-
 def mpc_search(seed: int) -> tuple[float, list[Any]]:
     """``MPC.plan``'s time over one default-world episode, and the presses it planned."""
     from pinsa.config import load_station
@@ -199,6 +170,7 @@ def _ms(values: list[float], q: float) -> float:
 
 def run() -> str:
     """Measure and return the Markdown section."""
+    from pinsa.dough.grid import reference_kernels
     from pinsa.dough.world import WORLDS
 
     rows = [equivalence(w) for w in WORLDS]
@@ -208,7 +180,7 @@ def run() -> str:
     searches = []
     for seed in MPC_SEEDS:
         fast_s, fast_plan = mpc_search(seed)
-        with reference_physics():
+        with reference_kernels():  # every press NumPy's, candidates pressed one by one
             ref_s, ref_plan = mpc_search(seed)
         searches.append((seed, ref_s, fast_s, fast_plan == ref_plan, len(fast_plan)))
 
@@ -218,7 +190,7 @@ def run() -> str:
     lines = [
         "## The compiled press (`bench_press`)",
         "",
-        f"Machine: {_machine()}. Command: `python benchmarks/bench_press.py`.",
+        f"Machine: {machine()}. Command: `python benchmarks/bench_press.py`.",
         "",
         f"Equivalence: {DOUGHS} doughs x {PRESSES} presses per world, fixed seeds "
         "(`_choose`: near the top, jittered, or anywhere on the board every sixth press).",

@@ -28,9 +28,11 @@ volume ever leaves the grid: a press that would put dough on the grid's outermos
 ``InputError`` and leaves the dough unchanged.
 
 The press below, in NumPy and SciPy, is the definition (``Dough.press(..., reference=True)``).
-By default the same arithmetic runs compiled (``pinsa.dough.kernels``, numba): the same field
-bit for bit and the same ``PressEffect``, ~4x faster (``benchmarks/bench_press.py``).
-``press_batch`` presses many candidates on copies of one dough in one call, for planners.
+By default the same arithmetic runs compiled (``pinsa.dough.heightfield_kernels``, numba): the
+same field bit for bit and the same ``PressEffect``, ~4x faster (``benchmarks/bench_press.py``);
+inside ``pinsa.dough.grid.reference_kernels()``, or with ``PINSA_REFERENCE_KERNELS=1``, every
+press, relaxation and contact look-up here runs its reference. ``press_batch`` presses many
+candidates on copies of one dough in one call, for planners.
 
 Assumptions, stated: the dough is a single-valued height field (no overhangs, no sticking to the
 hand); the hand is rigid and comes straight down; the flow rules of steps 3-4 are a cheap stand-in
@@ -70,7 +72,7 @@ from numpy.typing import ArrayLike, NDArray
 from scipy import ndimage
 
 from pinsa import geometry
-from pinsa.dough.grid import bin_heights
+from pinsa.dough.grid import bin_heights, reference_kernels_on
 from pinsa.dough.hand import HandParams, HandProfile, hand_profile
 from pinsa.dough.params import DoughParams
 from pinsa.errors import InputError
@@ -125,12 +127,12 @@ def relax(
             None: all.
         tol_m: stop once no excess exceeds this.
         reference: run the NumPy sweeps below instead of their compiled twin
-            (``pinsa.dough.kernels.relax_in_place``, the same floats).
+            (``pinsa.dough.heightfield_kernels.relax_in_place``, the same floats).
 
     Returns:
         The sweeps done (fewer than ``iterations`` once no excess above ``tol_m`` is left).
     """
-    if not reference:
+    if not (reference or reference_kernels_on()):
         use = mobile is not None
         # the kernel's loops vectorize on contiguous rows; a view (a dough's bounding box) is
         # swept in a contiguous copy, three times faster than in place
@@ -185,14 +187,14 @@ _NO_MASK = np.ones((1, 1), dtype=np.bool_)
 
 def _kernels() -> ModuleType:
     """The compiled kernels, imported on first use: numba costs ~0.5 s to import."""
-    import pinsa.dough.kernels as kernels
+    import pinsa.dough.heightfield_kernels as kernels
 
     return kernels
 
 
 @functools.lru_cache(maxsize=64)
 def _material_vector(p: DoughParams) -> Array:
-    """The press's material values as ``kernels.press_in_place`` takes them.
+    """The press's material values as ``heightfield_kernels.press_in_place`` takes them.
 
     Each is computed as the reference press computes it, so the kernel sees the same floats.
     """
@@ -220,7 +222,7 @@ def _material_vector(p: DoughParams) -> Array:
 
 @functools.lru_cache(maxsize=16)
 def _hand_vector(prof: HandProfile) -> Array:
-    """The hand profile's grid as ``kernels.press_in_place`` takes it."""
+    """The hand profile's grid as ``heightfield_kernels.press_in_place`` takes it."""
     v = np.array([prof.u0_m, prof.v0_m, 1.0 / prof.res_m, *prof.extent_m])
     v.setflags(write=False)
     return v
@@ -458,7 +460,7 @@ class Dough:
             (mask, rows, cols): ``h_m > hand_surface_m(xy_m, yaw_rad) + lift_m``, and its
             cells in row-major order (``np.nonzero``'s).
         """
-        if reference:
+        if reference or reference_kernels_on():
             mask = np.asarray(h_m > self.hand_surface_m(xy_m, yaw_rad) + lift_m)
             rows, cols = np.nonzero(mask)
             return mask, rows, cols
@@ -478,7 +480,7 @@ class Dough:
     def initial_height_m(self, xy_m: tuple[float, float], reference: bool = False) -> float:
         """``sample_height_m`` at one point, as a press reads it (compiled unless ``reference``)."""
         x, y = float(xy_m[0]), float(xy_m[1])
-        if reference or not (math.isfinite(x) and math.isfinite(y)):
+        if reference or reference_kernels_on() or not (math.isfinite(x) and math.isfinite(y)):
             return float(self.sample_height_m(x, y))  # (the kernel indexes by the point)
         return float(
             _kernels().sample_height(self.h_m, self.x_m[0], self.y_m[0], self.cell_m, x, y)
@@ -522,8 +524,10 @@ class Dough:
             lift_m: the TCP stops this far above the board instead (a force-limited press on
                 a stiff dough; ``pinsa.dough.world``); 0: it touches the board.
             reference: press with the NumPy reference (the model's definition, ~1 ms) instead
-                of its compiled twin (``pinsa.dough.kernels``: the same field bit for bit and
-                the same effect, ~4 times faster: ``benchmarks/bench_press.py``).
+                of its compiled twin (``pinsa.dough.heightfield_kernels``: the same field bit
+                for bit and the same effect, ~4 times faster: ``benchmarks/bench_press.py``);
+                inside ``pinsa.dough.grid.reference_kernels()`` (or with
+                ``PINSA_REFERENCE_KERNELS=1``) always.
 
         Returns:
             What the press did (see ``PressEffect``).
@@ -537,7 +541,7 @@ class Dough:
         lift_m = float(lift_m)
         if not all(math.isfinite(v) for v in (x, y, yaw, lift_m)) or lift_m < 0.0:
             raise InputError(f"Dough.press: non-finite press ({x}, {y}) yaw {yaw} lift {lift_m}")
-        if reference:
+        if reference or reference_kernels_on():
             return self._press_reference(x, y, yaw, lift_m)
         status, h0, n_contact, displaced, r0, r1, c0, c1 = _kernels().press_in_place(
             self.h_m,
@@ -711,15 +715,17 @@ def press_batch(
     """Each press on its own copy of ``dough``, and the scores planners rank them by.
 
     The same as ``c = dough.copy(); c.press(xy, yaw)`` for each press in turn, bit for bit
-    (``tests/dough/test_kernels.py``). A plain ``Dough`` is pressed by one compiled call
-    (``kernels.press_batch``, a ``prange`` over the presses); a subclass with a press of its
-    own (``WorldDough``, ``LearnedDough``) is copied and pressed one press at a time.
+    (``tests/dough/test_heightfield_kernels.py``). A plain ``Dough`` is pressed by one
+    compiled call (``heightfield_kernels.press_batch``, a ``prange`` over the presses); a
+    subclass with a press of its own (``WorldDough``, ``LearnedDough``) is copied and pressed
+    one press at a time.
 
     Args:
         dough: the dough every press starts from (left unchanged).
         presses: (xy, yaw) of each press.
         level_m: the height ``Trial.cells_above`` and ``excess_above_m`` count from.
-        reference: press with the NumPy reference, one at a time.
+        reference: press with the NumPy reference, one at a time (also inside
+            ``pinsa.dough.grid.reference_kernels()``).
         threads: threads the compiled call may run presses on. One by default: more pay off
             only on idle cores (on a 2-core machine shared with other work, 32 presses took
             24 ms on 2 threads and 11 ms on 1), and a bench already runs one episode per core.
@@ -738,6 +744,7 @@ def press_batch(
         >>> bool(np.array_equal(trials[1].dough.h_m, c.h_m)) and trials[1].height_m == c.height_m()
         True
     """
+    reference = reference or reference_kernels_on()
     if reference or type(dough) is not Dough or not presses:
         return [_trial_one_by_one(dough, xy, yaw, level_m, reference) for xy, yaw in presses]
     rows = []

@@ -1,24 +1,26 @@
-"""The press's hot loops compiled with numba: the same floats as the NumPy reference, faster.
+"""Compiled (numba) loops of the dough's press: the reference's floats, bit for bit, faster.
 
 ``pinsa.dough.heightfield`` keeps the press written in NumPy and SciPy (``Dough.press(...,
 reference=True)``): that is the model's definition. These kernels do the same arithmetic, one
 IEEE operation for one, in the same order, so they give the reference's field bit for bit and
-the same ``PressEffect`` (``tests/dough/test_kernels.py`` and ``benchmarks/bench_press.py``
-check it): where the reference leaves an order to a library, the kernel copies the library's
-order, namely
+the same ``PressEffect``; ``tests/dough/test_heightfield_kernels.py`` holds them to it and
+``benchmarks/bench_press.py`` checks 1,040 presses per world. Where the reference leaves an
+order to a library, the kernel copies the library's order:
 
 - NumPy's ``sum`` of a float64 array: pairwise, 8 accumulators in blocks of at most 128
   (``pairwise_sum``); ``cumsum`` and ``searchsorted`` go one by one and bisect as NumPy does;
-- a stable ``argsort``: ties in the order the cells came in;
+- a stable ``argsort``: ties in the order the cells came in (``stable_argsort``);
 - SciPy's ``distance_transform_edt(..., return_indices=True)``: Maurer's feature transform as
   ``scipy/ndimage/src/ni_morphology.c`` runs it (down the columns, then along the rows), whose
-  tie-breaks decide which contact cell is a cell's nearest (``feature_transform``).
+  tie-breaks decide which contact cell is a cell's nearest (``feature_transform``; the same
+  transform as ``pinsa.dough.grid_kernels.nearest_occupied``, kept apart because no kernel
+  calls one of another module: numba's cache would not notice that module changing).
 
 Nothing here is compiled with ``fastmath``: reassociation or fused multiply-adds would change
 the last bits; ``error_model="numpy"`` divides as NumPy does (no zero-division checks in the
 loops). Every kernel is ``cache=True``, compiled once per machine into ``__pycache__`` (or
-``NUMBA_CACHE_DIR``; ~20 s) and loaded from there (~0.1 s), and none is recursive: numba's
-cache could not load one that was. All are ``nogil``.
+``NUMBA_CACHE_DIR``; ~10 s) and loaded from there (~0.4 s with numba's import), and none is
+recursive: numba's cache could not load one that was. All are ``nogil``.
 
 The dough model's classes know nothing of numba: they call these with arrays and floats.
 """

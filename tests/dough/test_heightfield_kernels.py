@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 from scipy import ndimage
 
-from pinsa.dough import kernels
+from pinsa.dough import heightfield_kernels as kernels
 from pinsa.dough.heightfield import (
     Dough,
     DoughParams,

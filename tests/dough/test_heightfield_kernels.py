@@ -187,3 +187,18 @@ def test_press_batch_is_the_presses_one_by_one(world):
         assert trial.excess_above_m == float(np.clip(copy.h_m - 0.025, 0.0, None).sum())
         assert trial.height_m == float(copy.h_m.max())
     assert np.array_equal(dough.h_m, before)  # the batch pressed copies only
+
+
+def test_inside_reference_kernels_nothing_compiled_runs(monkeypatch):
+    import pinsa.dough.heightfield as hf
+    from pinsa.dough.grid import reference_kernels
+
+    def compiled():
+        raise AssertionError("a compiled kernel ran inside reference_kernels()")
+
+    monkeypatch.setattr(hf, "_kernels", compiled)
+    with reference_kernels():
+        dough = new_dough(WORLDS["sticky-stiff"].config, P, np.random.default_rng(10), None)
+        xy = dough.highest_xy_m()
+        assert dough.copy().press(xy, 0.4).contact_area_m2 > 0.0
+        assert press_batch(Dough(dough.h_m, P), [(xy, 0.4)])[0] is not None

@@ -52,10 +52,14 @@ MODEL_TIMING = "paper"
 
 def field_cloud(dough: Dough, min_z_m: float) -> DoughCloud:
     """The true height field as a cloud: one point per cell centre higher than ``min_z_m``."""
-    h_m = dough.h_m
-    i, j = np.nonzero(h_m > min_z_m)
-    pts = np.column_stack([dough.x_m[j], dough.y_m[i], h_m[i, j]]).astype(np.float64)
-    return DoughCloud(points_m=pts, plane=Plane((0.0, 0.0, 1.0), 0.0), n_roi_points=len(pts))
+    h_m = np.asarray(dough.h_m, dtype=np.float64).ravel()
+    flat = np.flatnonzero(h_m > min_z_m)  # row-major: the order np.nonzero gives
+    i, j = np.divmod(flat, dough.h_m.shape[1])
+    pts = np.empty((flat.size, 3))
+    pts[:, 0] = dough.x_m[j]
+    pts[:, 1] = dough.y_m[i]
+    pts[:, 2] = h_m[flat]
+    return DoughCloud(points_m=pts, plane=Plane((0.0, 0.0, 1.0), 0.0), n_roi_points=flat.size)
 
 
 class FieldCamera(Camera):

@@ -32,7 +32,16 @@ from pinsa.perception.fusion import check_burst, fuse_depths
 from pinsa.perception.markers import calibrate
 from pinsa.perception.measure import HEIGHT_CELL_M, SE_GAIN, measure
 from pinsa.perception.pixels import RoiPixels, roi_box_pixels
-from pinsa.perception.segment import roi_touched, segment_dough, take_rows
+from pinsa.perception.segment import (
+    MIN_ROI_POINTS,
+    Arithmetic,
+    arithmetic_of,
+    check_settings,
+    roi_touched,
+    segment_checked,
+    segment_dough,
+    take_rows,
+)
 from pinsa.station.lens import pixel_rays, project
 from pinsa.types import Calibration, DoughState, Frame, Intrinsics
 
@@ -59,7 +68,8 @@ class _View:
 
     ``box`` are the pixels that can see the ROI box (segmentation works on them only);
     ``roi`` the pixels whose ray meets the board inside the ROI (the frame checks), and
-    ``roi_in_box`` where each of them sits in ``box.index``.
+    ``roi_in_box`` where each of them sits in ``box.index``; ``T`` is the calibration's
+    ``T_board_camera`` as ``check_transform`` returned it when the view was made.
     """
 
     calibration: Calibration  # held, so its id cannot be reused while it is cached
@@ -68,6 +78,7 @@ class _View:
     box: RoiPixels
     roi: NDArray[np.intp]
     roi_in_box: NDArray[np.intp]
+    T: NDArray[np.float64]
 
 
 class Perception(Protocol):
@@ -166,8 +177,28 @@ class CameraPerception:
             cloud = segment_dough(points, calibration.T_board_camera, self.config.perception, rng)
             return measure(cloud)
         view = self._view(k, calibration)
+        flat = points.reshape(-1, 3)
+        arith = arithmetic_of(flat, view.box.index.size) if _depth_ok(depth) else None
+        if arith is not None:
+            # compiled: check and crop read the pixels in place (pinsa.perception.segment_kernels)
+            if not self._check_compiled(depth, flat, view.roi, calibration, arith):
+                roi_depth = depth[view.roi]
+                self._check(
+                    _any_depth(depth, roi_depth),
+                    roi_depth,
+                    lambda ok: take_rows(flat, view.roi[ok]),
+                    calibration,
+                )
+            T = view.T
+            if not np.array_equal(T, calibration.T_board_camera):  # changed in place since
+                T = check_transform(calibration.T_board_camera, "segment_dough: T_board_camera")
+            check_settings(self.config.perception)
+            cloud = segment_checked(
+                flat, view.box.index, T, self.config.perception, rng, pixels_given=False
+            )
+            return measure(cloud)
         # the points of the pixels that can see the ROI box, gathered once for check and crop
-        seen = take_rows(points.reshape(-1, 3), view.box.index)
+        seen = take_rows(flat, view.box.index)
         roi_depth = depth[view.roi]
         self._check(
             _any_depth(depth, roi_depth),
@@ -195,12 +226,17 @@ class CameraPerception:
         )
         fused = fuse_depths(depths)
         points = view.box.rays * fused.depth_m[:, None]
-        self._check(
-            bool(np.any(fused.depth_m > 0)),
-            fused.depth_m[view.roi_in_box],
-            lambda ok: take_rows(points, view.roi_in_box[ok]),
-            calibration,
-        )
+        any_depth = bool(np.any(fused.depth_m > 0))
+        arith = arithmetic_of(points, points.shape[0]) if _depth_ok(fused.depth_m) else None
+        if arith is None or not self._check_compiled(
+            fused.depth_m, points, view.roi_in_box, calibration, arith
+        ):
+            self._check(
+                any_depth,
+                fused.depth_m[view.roi_in_box],
+                lambda ok: take_rows(points, view.roi_in_box[ok]),
+                calibration,
+            )
         cloud = segment_dough(points, calibration.T_board_camera, self.config.perception, rng)
         state = measure(cloud)
         se = burst_height_se(state, points, fused.se_m, view.box, k, calibration)
@@ -224,7 +260,8 @@ class CameraPerception:
         if roi.size and not np.array_equal(box.index[pos], roi):
             # cannot happen (a ray that meets the board in the ROI passes through the box)
             raise AssertionError("pinsa bug: an ROI pixel outside the ROI box's pixels")
-        v = _View(calibration, intrinsics, roi_m, box, roi, pos)
+        T = check_transform(calibration.T_board_camera, "segment_dough: T_board_camera")
+        v = _View(calibration, intrinsics, roi_m, box, roi, pos, T)
         self._view_cache = v
         return v
 
@@ -253,7 +290,6 @@ class CameraPerception:
         calibration: Calibration,
     ) -> None:
         """``check_frame`` on the depth of the ROI pixels and a getter of their points."""
-        task = self.config.task
         if not any_depth:
             raise FrameRejectedError("frame rejected: no valid depth at all (an empty frame)")
         if roi_depth.size == 0:
@@ -261,17 +297,52 @@ class CameraPerception:
                 "frame rejected: the calibration puts no pixel on the board ROI"
             )
         ok = roi_depth > 0
-        fraction = float(ok.mean())
+        self._check_coverage(float(ok.mean()))
+        pts = roi_points(ok)
+        # in the points' own precision: a fraction of points far below the board, not a value
+        T = calibration.T_board_camera
+        z = pts @ T[2, :3].astype(pts.dtype)
+        self._check_below(float(np.mean(z < -BELOW_BOARD_M - T[2, 3])))
+
+    def _check_compiled(
+        self,
+        depth: NDArray[np.floating],
+        points: NDArray[np.floating],
+        roi: NDArray[np.intp],
+        calibration: Calibration,
+        arith: Arithmetic,
+    ) -> bool:
+        """``_check`` of the ROI pixels ``roi`` of flat ``depth`` and ``points``, compiled.
+
+        One pass counts the pixels with depth and their points under the board, as ``_check``
+        computes them (``pinsa.perception.segment_kernels.check_counts``). False, having
+        checked nothing, when fewer than ``MIN_ROI_POINTS`` pixels have depth (numpy's product
+        of a handful of points may round otherwise): ``_check`` then decides.
+        """
+        import pinsa.perception.segment_kernels as sk
+
+        T = calibration.T_board_camera
+        row = T[2, :3].astype(points.dtype)  # as _check rotates, and compares in float64:
+        below_m = float(-BELOW_BOARD_M - T[2, 3])
+        n_ok, n_below = sk.check_counts(depth, points, roi, row, below_m, arith.dot)
+        if n_ok < MIN_ROI_POINTS:
+            return False
+        self._check_coverage(n_ok / roi.size)
+        self._check_below(n_below / n_ok)
+        return True
+
+    def _check_coverage(self, fraction: float) -> None:
+        """Reject a frame with depth on less than ``min_valid_fraction`` of the ROI pixels."""
+        task = self.config.task
         if fraction < task.min_valid_fraction:
             raise FrameRejectedError(
                 f"frame rejected: only {fraction:.0%} of the board ROI has depth (need "
                 f"{task.min_valid_fraction:.0%}): part of the frame was dropped"
             )
-        pts = roi_points(ok)
-        # in the points' own precision: a fraction of points far below the board, not a value
-        T = calibration.T_board_camera
-        z = pts @ T[2, :3].astype(pts.dtype)
-        below = float(np.mean(z < -BELOW_BOARD_M - T[2, 3]))
+
+    def _check_below(self, below: float) -> None:
+        """Reject a frame with over ``max_below_board_fraction`` of the points under the board."""
+        task = self.config.task
         if below > task.max_below_board_fraction:
             raise FrameRejectedError(
                 f"frame rejected: {below:.1%} of the ROI points lie over "
@@ -279,6 +350,11 @@ class CameraPerception:
                 f"{task.max_below_board_fraction:.1%}): a noise burst or a calibration that "
                 "no longer fits"
             )
+
+
+def _depth_ok(depth: NDArray[Any]) -> bool:
+    """Whether the compiled frame check reads this depth image as it is (float32/64, flat)."""
+    return depth.dtype in (np.float32, np.float64) and depth.ndim == 1
 
 
 def _any_depth(depth: NDArray[np.floating], roi_depth: NDArray[np.floating]) -> bool:

@@ -21,6 +21,8 @@ band, and would be lost (the design notes measured ~19 % of the dough points the
 
 from __future__ import annotations
 
+import functools
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
@@ -28,6 +30,7 @@ from numpy.typing import ArrayLike, NDArray
 from scipy import ndimage
 
 from pinsa.config import PerceptionConfig
+from pinsa.dough.grid import reference_kernels_on
 from pinsa.errors import ConfigError, InputError, PerceptionError
 from pinsa.geometry import check_transform
 from pinsa.types import DoughCloud, Plane
@@ -57,6 +60,8 @@ ROI_EDGE_POINTS = 10
 SCORE_BLOCK = 16
 #: The faces of the ROI box ``roi_touched`` names, in its order.
 ROI_FACES = ("x_min", "x_max", "y_min", "y_max", "top")
+#: Largest speck grid (cells) the compiled path allocates; a wider one goes to the reference.
+MAX_CELLS = 1 << 22
 
 
 def _as_points(points_m: ArrayLike) -> NDArray[np.floating]:
@@ -150,13 +155,17 @@ def _crop(
 
 
 def _ransac(
-    pts: NDArray[np.floating], cfg: PerceptionConfig, rng: np.random.Generator
+    pts: NDArray[np.floating],
+    cfg: PerceptionConfig,
+    rng: np.random.Generator,
+    compiled: bool = False,
 ) -> tuple[NDArray[np.float64], float, float]:
     """Best plane hypothesis on a subsample: (unit normal up, offset, fraction of inliers).
 
     Score = inliers - points clearly below the plane. The camera cannot see through the board, so
     the board is the lowest large plane; the penalty keeps a flat dough top (a plane parallel to
     the board with the board below it) from winning when the dough covers much of the ROI.
+    ``compiled`` scores the hypotheses with ``_score_compiled`` (the same counts).
     """
     n = pts.shape[0]
     sample = take_rows(pts, rng.integers(0, n, min(cfg.ransac_sample, n))).astype(np.float64)
@@ -181,7 +190,8 @@ def _ransac(
     normals[normals[:, 2] < 0] *= -1.0  # every normal points up, so "above" means +distance
     ok &= normals[:, 2] >= np.cos(np.radians(MAX_TILT_DEG))
     offsets = -np.einsum("ij,ij->i", normals, tri[:, 0])
-    inliers, below = _score(sample, normals, offsets, cfg.ransac_inlier_m)
+    scorer = _score_compiled if compiled else _score
+    inliers, below = scorer(sample, normals, offsets, cfg.ransac_inlier_m)
     score = np.where(ok, inliers - below, -1)
     best = int(np.argmax(score))  # first maximum: deterministic
     return normals[best], float(offsets[best]), max(float(score[best]), 0.0) / sample.shape[0]
@@ -225,6 +235,50 @@ def _refit(
         inl[:, axis] -= mean[axis]
     _, vecs = np.linalg.eigh(inl.T @ inl)
     n = vecs[:, 0]  # eigenvector of the smallest eigenvalue
+    if n[2] < 0:
+        n = -n
+    return n, -float(n @ mean), inl.shape[0]
+
+
+def _score_compiled(
+    sample: NDArray[np.float64],
+    normals: NDArray[np.float64],
+    offsets: NDArray[np.float64],
+    thr: float,
+) -> tuple[NDArray[np.intp], NDArray[np.intp]]:
+    """``_score``'s counts from ``segment_kernels.score``; ``_score`` where it cannot decide."""
+    import pinsa.perception.segment_kernels as sk
+
+    inliers, below, decided = sk.score(sample, normals, offsets, float(thr), float(-3.0 * thr))
+    if not decided:
+        return _score(sample, normals, offsets, thr)
+    return inliers, below
+
+
+def _refit_compiled(
+    pts: NDArray[np.floating],
+    normal: NDArray[np.float64],
+    offset: float,
+    thr: float,
+    arith: Arithmetic,
+) -> tuple[NDArray[np.float64], float, int]:
+    """``_refit`` with the inliers taken and their scatter summed in compiled loops."""
+    import pinsa.perception.segment_kernels as sk
+
+    dtype = pts.dtype
+    inl = sk.plane_inliers(
+        pts, normal.astype(dtype), dtype.type(offset), _compared(thr, dtype), arith.dot
+    )
+    if inl.shape[0] < 3:
+        return normal, offset, inl.shape[0]
+    mean = np.ones(inl.shape[0]) @ inl / inl.shape[0]  # numpy's sum, as in _refit
+    if arith.gram_q and inl.shape[0] >= MIN_ROI_POINTS:
+        scatter = sk.gram(inl, mean, arith.gram_q)
+    else:
+        sk.centre(inl, mean)
+        scatter = inl.T @ inl
+    _, vecs = np.linalg.eigh(scatter)
+    n = vecs[:, 0]
     if n[2] < 0:
         n = -n
     return n, -float(n @ mean), inl.shape[0]
@@ -340,53 +394,245 @@ def segment_dough(
     """
     pts = _as_points(points_m)
     T = check_transform(T_board_camera, "segment_dough: T_board_camera")
+    check_settings(cfg)
+    index = None if pixels is None else _check_pixels(pixels, pts.shape[0])
+    return segment_checked(pts, index, T, cfg, rng, pixels_given=pixels is not None)
+
+
+def check_settings(cfg: PerceptionConfig) -> None:
+    """Raise ``ConfigError`` for settings ``segment_dough`` cannot work with."""
     try:
         cfg.validate()
     except ValueError as exc:
         raise ConfigError(f"segment_dough: bad perception settings: {exc}") from None
-    where = "the cloud has"
-    if pixels is not None:
-        pts = take_rows(pts, _check_pixels(pixels, pts.shape[0]))
-        where = "the pixels that can see the ROI have"
-    roi, n_valid = _crop(pts, T, cfg.roi_m)
+
+
+def segment_checked(
+    pts: NDArray[np.floating],
+    index: NDArray[np.intp] | None,
+    T: NDArray[np.float64],
+    cfg: PerceptionConfig,
+    rng: np.random.Generator,
+    *,
+    pixels_given: bool,
+) -> DoughCloud:
+    """``segment_dough`` of checked arguments: (N, 3) points, rows, transform and settings.
+
+    For ``CameraPerception``, which checks the transform and the rows once per calibration
+    (and the settings with ``check_settings``).
+    ``index`` are the rows of ``pts`` to look at (None: all); ``pixels_given`` says whether the
+    messages speak of the pixels that can see the ROI (``segment_dough``'s ``pixels``) or of the
+    cloud. The compiled loops (``segment_kernels``) run here unless ``arithmetic_of`` leaves
+    the cloud to the numpy reference.
+    """
+    where = "the pixels that can see the ROI have" if pixels_given else "the cloud has"
+    n_rows = pts.shape[0] if index is None else index.shape[0]
+    arith = arithmetic_of(pts, n_rows)
+    if arith is None:
+        if index is not None:
+            pts = take_rows(pts, index)
+        roi, n_valid = _crop(pts, T, cfg.roi_m)
+    else:
+        roi, n_valid = _crop_compiled(pts, index, T, cfg.roi_m, arith)
     if n_valid == 0:
         raise PerceptionError(f"segment_dough: {where} no valid points (all zero or NaN)")
     if roi.shape[0] < MIN_ROI_POINTS:
-        seen = "" if pixels is None else " seen by the pixels that can see it"
+        seen = " seen by the pixels that can see it" if pixels_given else ""
         raise PerceptionError(
             f"segment_dough: only {roi.shape[0]} of {n_valid} valid points{seen} fall in the "
             f"ROI {cfg.roi_m} (need {MIN_ROI_POINTS}); check the extrinsics and the ROI"
         )
-    normal, offset, fraction = _ransac(roi, cfg, rng)
+    normal, offset, fraction = _ransac(roi, cfg, rng, compiled=arith is not None)
     if fraction < MIN_PLANE_FRACTION:
         raise PerceptionError(
             f"segment_dough: no board plane in the ROI (best plane holds {fraction:.0%} of the "
             f"points, need {MIN_PLANE_FRACTION:.0%}); check the extrinsics and the ROI"
         )
     for _ in range(2):
-        normal, offset, _n_inliers = _refit(roi, normal, offset, cfg.ransac_inlier_m)
-    height = roi @ normal.astype(roi.dtype) + roi.dtype.type(offset)
-    above = height > cfg.above_plane_m
-    if not np.any(above):
-        raise PerceptionError(
-            f"segment_dough: no dough on the board: nothing lies {cfg.above_plane_m * 1e3:.1f} mm "
-            "above the fitted plane in the ROI"
-        )
-    dough = _compress_rows(above, roi).astype(np.float64)
-    dough[:, 2] = np.compress(above, height)
-    dough = np.compress(_drop_floaters(dough), dough, axis=0)
-    keep = _drop_specks(dough[:, :2]) if dough.shape[0] else np.zeros(0, dtype=bool)
-    if not np.any(keep):
-        raise PerceptionError(
-            f"segment_dough: no dough on the board: only specks under {MIN_BLOB_M2 * 1e4:.0f} cm² "
-            "lie above the fitted plane in the ROI"
-        )
+        if arith is None:
+            normal, offset, _n_inliers = _refit(roi, normal, offset, cfg.ransac_inlier_m)
+        else:
+            normal, offset, _n_inliers = _refit_compiled(
+                roi, normal, offset, cfg.ransac_inlier_m, arith
+            )
+    if arith is None:
+        height = roi @ normal.astype(roi.dtype) + roi.dtype.type(offset)
+        above = height > cfg.above_plane_m
+        if not np.any(above):
+            raise _nothing_above(cfg)
+        dough = _compress_rows(above, roi).astype(np.float64)
+        dough[:, 2] = np.compress(above, height)
+        dough = np.compress(_drop_floaters(dough), dough, axis=0)
+        keep = _drop_specks(dough[:, :2]) if dough.shape[0] else np.zeros(0, dtype=bool)
+        if not np.any(keep):
+            raise _only_specks()
+        dough = dough[keep]
+    else:
+        dough = _dough_compiled(roi, normal, offset, cfg, arith)
     plane = Plane(normal=(float(normal[0]), float(normal[1]), float(normal[2])), offset_m=offset)
     cam = T[:3, 3]
     viewpoint = (float(cam[0]), float(cam[1]), float(normal @ cam + offset))
     return DoughCloud(
-        points_m=dough[keep], plane=plane, n_roi_points=int(roi.shape[0]), viewpoint_m=viewpoint
+        points_m=dough, plane=plane, n_roi_points=int(roi.shape[0]), viewpoint_m=viewpoint
     )
+
+
+def _nothing_above(cfg: PerceptionConfig) -> PerceptionError:
+    return PerceptionError(
+        f"segment_dough: no dough on the board: nothing lies {cfg.above_plane_m * 1e3:.1f} mm "
+        "above the fitted plane in the ROI"
+    )
+
+
+def _only_specks() -> PerceptionError:
+    return PerceptionError(
+        f"segment_dough: no dough on the board: only specks under {MIN_BLOB_M2 * 1e4:.0f} cm² "
+        "lie above the fitted plane in the ROI"
+    )
+
+
+@dataclass(frozen=True)
+class Arithmetic:
+    """How numpy's products of points round on this machine, in ``segment_kernels``' terms.
+
+    Attributes:
+        dot: the ``segment_kernels.dot3`` order of ``pts @ x`` (BLAS ``gemv``).
+        transform: the order of each entry of ``pts @ R.T`` (BLAS ``gemm``).
+        gram_q: the row block of ``inl.T @ inl`` (BLAS ``syrk``) for ``segment_kernels.gram``,
+            or 0 where its sum is not one ``gram`` knows (numpy then makes it).
+    """
+
+    dot: int
+    transform: int
+    gram_q: int
+
+
+#: Row blocks (OpenBLAS's ``GEMM_Q``) ``arithmetic`` tries for ``segment_kernels.gram``.
+GRAM_BLOCKS = (256, 128, 192, 320, 384, 512)
+#: Rows of the probe arrays: over ``MIN_ROI_POINTS`` (the compiled path's least), with every
+#: remainder of a 4-, 8- and 16-row unrolled loop, and for ``gram`` the halved last blocks.
+_PROBE_ROWS = (500, 501, 502, 503, 509, 515, 4099)
+_GRAM_ROWS = (500, 513, 700, 769, 1030, 4099, 20011)
+
+
+@functools.cache
+def arithmetic(dtype: np.dtype[Any]) -> Arithmetic | None:
+    """The orders numpy's products of ``dtype`` points follow here, or None if not known ones.
+
+    Found once per process and dtype: numpy's ``pts @ x``, ``pts @ R.T`` and (float64)
+    ``inl.T @ inl`` against each order of ``segment_kernels`` on random points of the sizes the
+    compiled path meets, bit for bit. None (no order agrees) leaves ``dtype`` clouds to the numpy
+    reference.
+    """
+    import pinsa.perception.segment_kernels as sk
+
+    dtype = np.dtype(dtype)
+    rng = np.random.default_rng(20240613)
+    rot = np.linalg.qr(rng.normal(size=(3, 3)))[0].astype(dtype)
+    probes = []
+    for n in _PROBE_ROWS:
+        p = rng.uniform(-0.6, 0.6, (n, 3)) + np.array([0.0, 0.1, 0.9])
+        probes.append(p.astype(dtype))
+
+    def first(agrees: Any) -> int | None:
+        return next((order for order in sk.DOT3_ORDERS if agrees(order)), None)
+
+    dot = first(
+        lambda o: all(
+            np.array_equal(p @ rot[j], sk.dot_rows(p, rot[j], o)) for p in probes for j in range(3)
+        )
+    )
+    transform = first(
+        lambda o: all(np.array_equal(p @ rot.T, sk.transform_rows(p, rot, o)) for p in probes)
+    )
+    if dot is None or transform is None:
+        return None
+    zero = np.zeros(3)
+    grams = [rng.normal(size=(n, 3)) * 0.01 for n in _GRAM_ROWS]
+    gram_q = next(
+        (
+            q
+            for q in GRAM_BLOCKS
+            if all(np.array_equal(g.T @ g, sk.gram(g, zero, q)) for g in grams)
+        ),
+        0,
+    )
+    return Arithmetic(dot, transform, gram_q)
+
+
+def arithmetic_of(pts: NDArray[np.floating], n_rows: int) -> Arithmetic | None:
+    """``arithmetic`` for a cloud the compiled path takes, or None (the numpy reference).
+
+    It takes float32 and float64 C-contiguous clouds of at least ``MIN_ROI_POINTS`` rows
+    (fewer cannot hold a board and a dough; numpy's products of a handful of rows may round
+    otherwise), outside ``pinsa.dough.grid.reference_kernels()``.
+    """
+    if (
+        reference_kernels_on()
+        or pts.dtype not in (np.float32, np.float64)
+        or not pts.flags.c_contiguous
+        or n_rows < MIN_ROI_POINTS
+    ):
+        return None
+    return arithmetic(pts.dtype)
+
+
+def _compared(thr: float, dtype: np.dtype[Any]) -> float:
+    """``thr`` as numpy compares a ``dtype`` array with it (a Python float: in ``dtype``)."""
+    return float(np.result_type(dtype, thr).type(thr))
+
+
+def _crop_compiled(
+    pts: NDArray[np.floating],
+    index: NDArray[np.intp] | None,
+    T: NDArray[np.float64],
+    roi_m: tuple[float, ...],
+    arith: Arithmetic,
+) -> tuple[NDArray[np.floating], int]:
+    """``_crop`` of ``pts[index]`` (all of ``pts`` for None) in one compiled pass."""
+    import pinsa.perception.segment_kernels as sk
+
+    dtype = pts.dtype
+    R = T[:3, :3].astype(dtype)
+    t = T[:3, 3]
+    lo = np.empty(3, dtype)
+    hi = np.empty(3, dtype)
+    for axis in range(3):
+        a, b = roi_m[2 * axis], roi_m[2 * axis + 1]
+        lo[axis], hi[axis] = _bounds(a - t[axis], b - t[axis], dtype)
+    rows = np.empty(0, np.intp) if index is None else index
+    board, n_valid = sk.crop(
+        pts, rows, index is None, R, lo, hi, t.astype(dtype), arith.dot, arith.transform
+    )
+    return board, int(n_valid)
+
+
+def _dough_compiled(
+    roi: NDArray[np.floating],
+    normal: NDArray[np.float64],
+    offset: float,
+    cfg: PerceptionConfig,
+    arith: Arithmetic,
+) -> NDArray[np.float64]:
+    """The points above the plane less floaters and specks, in compiled loops."""
+    import pinsa.perception.segment_kernels as sk
+
+    dtype = roi.dtype
+    thr = _compared(cfg.above_plane_m, dtype)
+    dough = sk.above_plane(roi, normal.astype(dtype), dtype.type(offset), thr, arith.dot)
+    if dough.shape[0] == 0:
+        raise _nothing_above(cfg)
+    ok, floats = sk.floating(dough, SPECK_CELL_M, FLOAT_TOL_M, MAX_CELLS)
+    dough = sk.take(dough, floats if ok else _drop_floaters(dough))
+    if dough.shape[0] == 0:
+        raise _only_specks()
+    ok, keep = sk.big_blobs(dough, SPECK_CELL_M, SPECK_CELL_M**2, MIN_BLOB_M2, MAX_CELLS)
+    if not ok:
+        keep = _drop_specks(dough[:, :2])
+    if not np.any(keep):
+        raise _only_specks()
+    out: NDArray[np.float64] = sk.take(dough, keep)
+    return out
 
 
 def roi_touched(cloud: DoughCloud, roi_m: tuple[float, ...]) -> tuple[str, ...]:

@@ -11,9 +11,12 @@ off vertical (the ROI is a sixth of the image or less); a shallow camera (60°);
 reaching the ROI's side.
 
 - ours: ``CameraPerception.measure`` as the loop calls it (frame checks, ``segment_dough`` on
-  the pixels that can see the ROI box, computed once per calibration, ``measure``), cache warm.
-  "whole frame" is ``segment_dough`` + ``measure`` on every pixel, as before the pixel mask:
-  the result is checked to be bit for bit the same.
+  the pixels that can see the ROI box, computed once per calibration, ``measure``), cache warm,
+  compiled (``pinsa.perception.segment_kernels``, ``measure_kernels``) and its numpy reference
+  (inside ``pinsa.dough.grid.reference_kernels()``), alternating on the same frame; the two
+  are checked to give the same cloud, plane and state bit for bit. "whole frame" is
+  ``segment_dough`` + ``measure`` on every pixel (compiled), as before the pixel mask: the
+  result is checked to be bit for bit the same.
 - Open3D at its best: crop first (the faster of cropping the camera-frame cloud with an
   ``OrientedBoundingBox`` before transforming the crop, and transforming the cloud then
   cropping an ``AxisAlignedBoundingBox``), then ``segment_plane`` (3 mm, 3 points) with the
@@ -25,9 +28,13 @@ reaching the ROI's side.
   fitted plane, centroid and axis by PCA of their xy.
 - Open3D, paper recipe: the same with 1000 iterations.
 
-Times: median of ``REPEATS`` runs per frame (Open3D ``O3D_REPEATS``), then the median over the
-scene's frames; the fastest single run in brackets (the machine is shared). One thread
-(OMP/OpenBLAS = 1: ``common``, imported before numpy).
+Times: every pipeline (ours compiled, ours numpy, ours whole frame, Open3D best, Open3D 1000)
+runs once in turn on a frame, ``REPEATS`` rounds, so that a shared machine's load falls on all
+alike; median and 90th percentile over the rounds of the scene's frames together (Open3D's
+crop is chosen on ``O3D_REPEATS`` runs of each). One thread (OMP/OpenBLAS = 1: ``common``,
+imported before numpy). Then the first call in a fresh process, where the kernels are compiled
+(empty ``NUMBA_CACHE_DIR``) or loaded from the cache, and numpy's rounding is probed
+(``pinsa.perception.segment.arithmetic``).
 Run: ``python benchmarks/bench_perception.py`` (a few minutes).
 """
 
@@ -37,15 +44,22 @@ from __future__ import annotations
 from common import machine
 
 # isort: split
+import json
+import os
 import statistics
+import subprocess
+import sys
+import tempfile
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
+from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 from pinsa.config import StationConfig
+from pinsa.dough.grid import reference_kernels
 from pinsa.geometry import invert, make_transform, rot_x, rot_y
 from pinsa.perception.measure import measure, principal_axis
 from pinsa.perception.pipeline import CameraPerception
@@ -67,6 +81,8 @@ O3D_SEEDS = 5
 O3D_SWEEP = (3, 4, 6, 8, 12, 16, 24, 32, 64, 128, 256, 1000)
 #: Open3D "reaches our plane accuracy" within this many mm of height anywhere in the ROI.
 PLANE_TOL_MM = 0.1
+#: The speed target of issue 24: ours at least this many times faster than Open3D at its best.
+TARGET_X = 5.0
 CONFIG = StationConfig()
 CFG = CONFIG.perception
 GRID = np.arange(-0.2, 0.2001, 0.002)
@@ -197,6 +213,19 @@ def _accuracy(
     }
 
 
+def _cloud_bytes(state: DoughState) -> tuple[Any, ...]:
+    c = state.cloud
+    floats = [state.height_m, *state.highest_xy_m, *state.centroid_xy_m, *state.axis_xy]
+    floats.append(state.height_se_m)
+    return (
+        c.points_m.tobytes(),
+        c.plane,
+        c.n_roi_points,
+        c.viewpoint_m,
+        np.array(floats).tobytes(),
+    )
+
+
 def _ours(s: Shot) -> dict[str, Any]:
     perception = CameraPerception(CONFIG)
     T = s.calibration.T_board_camera
@@ -204,14 +233,17 @@ def _ours(s: Shot) -> dict[str, Any]:
     def scan() -> DoughState:
         return perception.measure(s.frame, s.calibration, np.random.default_rng(0))
 
+    def scan_reference() -> DoughState:
+        with reference_kernels():
+            return scan()
+
     def whole() -> DoughState:
         return measure(segment_dough(s.frame.points_m, T, CFG, np.random.default_rng(0)))
 
     t_mask0 = time.perf_counter()
     pixels = roi_box_pixels(s.frame.intrinsics, T, CFG.roi_m)
     t_mask = (time.perf_counter() - t_mask0) * 1e3
-    t, best, state = _time_ms(scan, REPEATS)
-    t_whole, _, before = _time_ms(whole, REPEATS)
+    state, reference, before = scan(), scan_reference(), whole()  # warm: kernels, pixel cache
     same = (
         np.array_equal(state.cloud.points_m, before.cloud.points_m)
         and state.cloud.plane == before.cloud.plane
@@ -222,17 +254,73 @@ def _ours(s: Shot) -> dict[str, Any]:
     acc = _accuracy(s, plane.normal, plane.offset_m, state.height_m, state.centroid_xy_m,
                     state.axis_xy)  # fmt: skip
     return {
-        "total": t,
-        "best": best,
-        "whole": t_whole,
+        "fns": {"fast": scan, "ref": scan_reference, "whole": whole},
         "mask_ms": t_mask,
         "pixels": int(pixels.index.size),
         "roi_points": state.cloud.n_roi_points,
         "valid": int(np.count_nonzero(s.frame.depth_m > 0)),
         "same": same,
+        "same_ref": _cloud_bytes(state) == _cloud_bytes(reference),
         "clipped": bool(roi_touched(state.cloud, CFG.roi_m)),
         **acc,
     }
+
+
+_FIRST_CALL = """
+import json, sys, time
+t0 = time.perf_counter()
+import numpy as np
+from pinsa.config import StationConfig
+from pinsa.perception.pipeline import CameraPerception
+from pinsa.types import Calibration, Frame, Intrinsics
+t1 = time.perf_counter()
+d = np.load(sys.argv[1])
+k = d["k"].tolist()
+K = Intrinsics(int(k[0]), int(k[1]), *k[2:6], tuple(k[6:]))
+frame = Frame(d["depth"], d["points"], np.zeros(d["depth"].shape, np.uint8), K, 0.0)
+cal = Calibration(d["T"], d["T"], 0.1, (0, 1))
+p = CameraPerception(StationConfig())
+t2 = time.perf_counter()
+p.measure(frame, cal, np.random.default_rng(0))
+t3 = time.perf_counter()
+p.measure(frame, cal, np.random.default_rng(0))
+t4 = time.perf_counter()
+print(json.dumps([t1 - t0, t3 - t2, t4 - t3, "numba" in sys.modules]))
+"""
+
+
+def _first_calls(s: Shot) -> list[tuple[str, list[Any]]]:
+    """Import and first two scans in fresh processes: cold cache, warm cache, reference."""
+    rows = []
+    k = s.frame.intrinsics
+    with tempfile.TemporaryDirectory() as tmp:
+        data = Path(tmp) / "frame.npz"
+        np.savez(
+            data,
+            depth=s.frame.depth_m,
+            points=s.frame.points_m,
+            T=s.calibration.T_board_camera,
+            k=np.array([k.width, k.height, k.fx, k.fy, k.cx, k.cy, *k.distortion]),
+        )
+        cache = Path(tmp) / "numba-cache"
+        cache.mkdir()
+        src = str(Path(__file__).resolve().parents[1] / "src")
+        path = os.pathsep.join([src, os.environ.get("PYTHONPATH", "")])
+        for name, extra in (
+            ("cold (empty `NUMBA_CACHE_DIR`)", {"NUMBA_CACHE_DIR": str(cache)}),
+            ("warm (the cache the cold run left)", {"NUMBA_CACHE_DIR": str(cache)}),
+            ("reference (`PINSA_REFERENCE_KERNELS=1`)", {"PINSA_REFERENCE_KERNELS": "1"}),
+        ):
+            env = os.environ | {"PYTHONPATH": path} | extra
+            out = subprocess.run(
+                [sys.executable, "-c", _FIRST_CALL, str(data)],
+                env=env,
+                capture_output=True,
+                text=True,
+                check=True,
+            )
+            rows.append((name, json.loads(out.stdout.strip().splitlines()[-1])))
+    return rows
 
 
 def _o3d_crops(s: Shot, o3d: Any) -> dict[str, Callable[[], Any]]:
@@ -282,8 +370,8 @@ def _o3d_run(s: Shot, o3d: Any, crop: Callable[[], Any], iterations: int) -> dic
         centroid, axis = principal_axis(pts[:, :2])
         return model, H, centroid, axis
 
-    t, best, (model, H, centroid, axis) = _time_ms(full, O3D_REPEATS)
-    return {"total": t, "best": best, **_accuracy(s, model[:3], float(model[3]), H, centroid, axis)}
+    model, H, centroid, axis = full()
+    return {"fn": full, **_accuracy(s, model[:3], float(model[3]), H, centroid, axis)}
 
 
 def _o3d_best_iterations(s: Shot, o3d: Any, roi: Any, target_mm: float) -> tuple[int, bool]:
@@ -314,6 +402,25 @@ def _open3d(s: Shot, o3d: Any, ours: dict[str, Any]) -> dict[str, dict[str, Any]
     paper = _o3d_run(s, o3d, crops["transform, crop"], 1000)
     best |= {"iterations": iterations, "reached": reached, "crop": crop_name}
     return {"best": best, "paper": paper}
+
+
+def _timed(fns: dict[str, Callable[[], Any]], repeats: int) -> dict[str, list[float]]:
+    """Times (ms) of each of ``fns`` over ``repeats`` rounds, one run of each a round, in turn.
+
+    Taking turns lets the load of a shared machine fall on all of them alike, so their ratios
+    hold better than their times.
+    """
+    times: dict[str, list[float]] = {k: [] for k in fns}
+    for _ in range(repeats):
+        for key, fn in fns.items():
+            t0 = time.perf_counter()
+            fn()
+            times[key].append((time.perf_counter() - t0) * 1e3)
+    return times
+
+
+def _ms(t: list[float]) -> str:
+    return f"{statistics.median(t):.2f} / {float(np.percentile(t, 90)):.2f}"
 
 
 def _med(rows: list[dict[str, Any]], key: str) -> float:
@@ -351,41 +458,53 @@ def run() -> str:
         shots = _shots(scene)
         ours = [_ours(s) for s in shots]
         theirs = [_open3d(s, o3d, r) for s, r in zip(shots, ours, strict=True)] if o3d else None
+        for i, r in enumerate(ours):
+            fns = dict(r["fns"])
+            if theirs is not None:
+                fns |= {"o3d": theirs[i]["best"]["fn"], "o3d_1000": theirs[i]["paper"]["fn"]}
+            r["times"] = _timed(fns, REPEATS)
         results.append((scene, ours, theirs))
 
     lines = [
         "## Perception: segment + measure per frame, on several scenes, against Open3D",
         "",
         f"{DOUGHS_PER_SCENE} rendered 640x576 frames per scene, ~5 cm lumpy dough, 1.5 mm noise"
-        " at 1 m, outliers, flying pixels, clutter; extrinsics off by 0.5° / 4 mm. Times:"
-        f" median of {REPEATS} runs per frame (Open3D {O3D_REPEATS}), median over the frames,"
-        " fastest single run in brackets; one core (OMP/OpenBLAS = 1). Ours is"
+        " at 1 m, outliers, flying pixels, clutter; extrinsics off by 0.5° / 4 mm. Ours is"
         " `CameraPerception.measure` (frame checks + segment + measure on the pixels that can"
-        ' see the ROI box); "whole frame" is the same on every pixel, as before.',
+        " see the ROI box), compiled (`pinsa.perception.segment_kernels`, `measure_kernels`)"
+        ' and its numpy reference (`reference_kernels()`); "whole frame" is the compiled path'
+        " on every pixel. Every pipeline, Open3D's included, runs once in turn on the same"
+        f" frame, {REPEATS} rounds a frame: ms, median / 90th percentile over the rounds of the"
+        " scene's frames; ratios of the medians. One core (OMP/OpenBLAS = 1).",
         "",
-        "| scene | valid points / ROI points / pixels used | ours ms | ours, whole frame ms |"
-        " Open3D best ms (iterations; crop) | Open3D 1000 it. ms | Open3D best / ours |"
-        " same as whole frame |",
-        "|---|---|---|---|---|---|---|---|",
+        "| scene | valid points / ROI points / pixels used | ours, compiled ms |"
+        " ours, numpy reference ms | speed-up | whole frame ms |"
+        " Open3D best ms (iterations; crop) | Open3D 1000 it. ms |"
+        f" Open3D best / compiled (>= {TARGET_X:.0f}x) | Open3D best / reference |"
+        " compiled = reference | same as whole frame |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for scene, ours, theirs in results:
+        t = {k: [v for r in ours for v in r["times"][k]] for k in ours[0]["times"]}
+        fast, ref = statistics.median(t["fast"]), statistics.median(t["ref"])
         cells = (
             f"| {scene.name} | {_med(ours, 'valid'):.0f} / {_med(ours, 'roi_points'):.0f} /"
-            f" {_med(ours, 'pixels'):.0f} | {_med(ours, 'total'):.1f}"
-            f" ({min(r['best'] for r in ours):.1f}) | {_med(ours, 'whole'):.1f} |"
+            f" {_med(ours, 'pixels'):.0f} | {_ms(t['fast'])} | {_ms(t['ref'])} |"
+            f" {ref / fast:.1f}x | {_ms(t['whole'])} |"
         )
         if theirs is None:
-            cells += " skipped | skipped | - |"
+            cells += " skipped | skipped | - | - |"
         else:
-            best = [t["best"] for t in theirs]
-            paper = [t["paper"] for t in theirs]
+            best = [b["best"] for b in theirs]
             its = ", ".join(f"{b['iterations']}{'' if b['reached'] else '*'}" for b in best)
             crop = statistics.mode(b["crop"] for b in best)
+            o3d_best = statistics.median(t["o3d"])
+            mark = "✓" if o3d_best / fast >= TARGET_X else "✗"
             cells += (
-                f" {_med(best, 'total'):.1f} ({min(b['best'] for b in best):.1f}; {its};"
-                f" {crop}) | {_med(paper, 'total'):.1f} |"
-                f" {_med(best, 'total') / _med(ours, 'total'):.1f}x |"
+                f" {_ms(t['o3d'])} ({its}; {crop}) | {_ms(t['o3d_1000'])} |"
+                f" {o3d_best / fast:.1f}x {mark} | {o3d_best / ref:.1f}x |"
             )
+        cells += f" {'yes' if all(r['same_ref'] for r in ours) else 'NO'} |"
         cells += f" {'yes' if all(r['same'] for r in ours) else 'NO'} |"
         lines.append(cells)
     lines += [
@@ -425,7 +544,19 @@ def run() -> str:
         )
     else:
         lines.append(f"Open3D comparison skipped: {o3d_note}.")
+    starts = _first_calls(_shots(SCENES[0])[0])
     lines += [
+        "",
+        "First scans in a fresh process, s (the station camera's first frame): the compiled"
+        " path compiles its kernels or loads them from numba's cache, and probes how numpy's"
+        " products round (`pinsa.perception.segment.arithmetic`) once:",
+        "",
+        "| process | import | first scan | second scan | numba imported |",
+        "|---|---|---|---|---|",
+        *(
+            f"| {name} | {imp:.2f} | {first:.3f} | {second:.4f} | {'yes' if nb else 'no'} |"
+            for name, (imp, first, second, nb) in starts
+        ),
         "",
         f"Machine: {machine()}. Command: `python benchmarks/bench_perception.py`.",
     ]

@@ -6,8 +6,9 @@ scan) share this one function, so a map and a model of the same cloud agree cell
 ``bin_heights`` runs compiled loops (``pinsa.dough.grid_kernels``, numba, imported on the first
 call so that what never bins never imports numba); ``bin_heights_reference`` is the numpy and
 scipy code they replace, kept as the definition they are tested against bit for bit. Inside
-``reference_kernels()``, or in a process started with ``PINSA_REFERENCE_KERNELS=1``, both
-``bin_heights`` and ``pinsa.perception.measure.measure`` run their references instead (the
+``reference_kernels()``, or in a process started with ``PINSA_REFERENCE_KERNELS=1``,
+``bin_heights``, ``pinsa.perception.measure.measure`` and ``pinsa.perception.segment``'s
+``segment_dough`` (with ``CameraPerception``'s frame check) run their references instead (the
 benchmarks compare the two that way).
 """
 
@@ -34,7 +35,7 @@ _REFERENCE: ContextVar[bool] = ContextVar(
 
 @contextmanager
 def reference_kernels(on: bool = True) -> Iterator[None]:
-    """Run ``bin_heights`` and ``measure`` on their numpy references inside the block.
+    """Run ``bin_heights``, ``measure`` and ``segment_dough`` on their numpy references meanwhile.
 
     Args:
         on: False runs the compiled kernels inside the block whatever ``PINSA_REFERENCE_KERNELS``
@@ -55,7 +56,7 @@ def reference_kernels(on: bool = True) -> Iterator[None]:
 
 
 def reference_kernels_on() -> bool:
-    """Whether ``bin_heights`` and ``measure`` run their numpy references now."""
+    """Whether ``bin_heights``, ``measure`` and ``segment_dough`` run their numpy references now."""
     return _REFERENCE.get()
 
 

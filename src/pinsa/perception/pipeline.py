@@ -127,6 +127,11 @@ class CameraPerception:
     transformed, cropped and fitted: the result is bit for bit that of the whole frame. A scan
     of several frames (``[perception] scan_frames``, ``burst``) is fused per pixel first
     (``pinsa.perception.fusion``) and H's standard error comes from the burst's spread.
+
+    The check, the crop and the fit run in compiled loops that read the frame's pixels in place
+    (``pinsa.perception.segment_kernels``; the transform is checked once per calibration);
+    inside ``pinsa.dough.grid.reference_kernels()`` the numpy steps they replace run, with
+    the same state bit for bit.
     """
 
     #: the markers seen decide (``pinsa.loop``)

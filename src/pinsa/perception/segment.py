@@ -1,6 +1,6 @@
 """Dough segmentation (paper 3.1): board frame, ROI crop, board plane by RANSAC, points above it.
 
-Pipeline, all vectorised numpy on one core::
+Pipeline, on one core::
 
     camera cloud [--pixels that can see the ROI box--> their points]
       --T_board_camera--> board frame --ROI box--> roi points
@@ -17,6 +17,14 @@ bit for bit the whole cloud's.
 Dough is what lies more than ``above_plane_m`` above the fitted plane, not "whatever RANSAC
 did not explain": the dough's rim lies within a few millimetres of the board, inside the inlier
 band, and would be lost (the design notes measured ~19 % of the dough points there).
+
+The numpy code of this module is the definition; ``segment_dough`` runs the same steps in
+compiled loops (``pinsa.perception.segment_kernels``, numba, imported on the first call) that
+give the same cloud bit for bit, the RANSAC draws still made here from the caller's generator.
+The numpy steps run instead inside ``pinsa.dough.grid.reference_kernels()`` (or with
+``PINSA_REFERENCE_KERNELS=1``), for clouds the loops leave to them (not float32/float64, not
+C-contiguous, fewer than ``MIN_ROI_POINTS`` rows) and on a machine whose numpy products round
+in an order the loops do not know (``arithmetic``).
 """
 
 from __future__ import annotations

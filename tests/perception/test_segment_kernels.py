@@ -274,6 +274,23 @@ def test_the_probe_finds_the_orders_of_this_machine():
         assert np.array_equal(p @ x, sk.dot_rows(p, x, a64.dot))
         if a64.gram_q:
             assert np.array_equal(p.T @ p, sk.gram(p, np.zeros(3), a64.gram_q))
+        if a64.column_sums:
+            assert np.array_equal(np.ones(n) @ p, sk.column_sums(p))
+
+
+@pytest.mark.parametrize("dtype", [np.float32, np.float64])
+def test_ransac_makes_the_same_draws_and_picks_the_same_plane(dtype):
+    rng = np.random.default_rng(4)
+    for n in (600, 5000):
+        board = np.column_stack([rng.uniform(-0.2, 0.2, (n, 2)), rng.normal(0.002, 0.0015, n)])
+        board[: n // 3, 2] += rng.uniform(0.0, 0.05, n // 3)  # dough and clutter above it
+        pts = board.astype(dtype)
+        for seed in range(4):
+            draws = [np.random.default_rng(seed), np.random.default_rng(seed)]
+            fast = seg._ransac_compiled(pts, CFG, draws[0])
+            ref = seg._ransac(pts, CFG, draws[1])
+            assert fast[0].tobytes() == ref[0].tobytes() and fast[1:] == ref[1:]
+            assert draws[0].bit_generator.state == draws[1].bit_generator.state
 
 
 def test_scoring_near_the_thresholds_goes_to_numpy():

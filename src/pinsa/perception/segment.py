@@ -163,17 +163,13 @@ def _crop(
 
 
 def _ransac(
-    pts: NDArray[np.floating],
-    cfg: PerceptionConfig,
-    rng: np.random.Generator,
-    compiled: bool = False,
+    pts: NDArray[np.floating], cfg: PerceptionConfig, rng: np.random.Generator
 ) -> tuple[NDArray[np.float64], float, float]:
     """Best plane hypothesis on a subsample: (unit normal up, offset, fraction of inliers).
 
     Score = inliers - points clearly below the plane. The camera cannot see through the board, so
     the board is the lowest large plane; the penalty keeps a flat dough top (a plane parallel to
     the board with the board below it) from winning when the dough covers much of the ROI.
-    ``compiled`` scores the hypotheses with ``_score_compiled`` (the same counts).
     """
     n = pts.shape[0]
     sample = take_rows(pts, rng.integers(0, n, min(cfg.ransac_sample, n))).astype(np.float64)
@@ -198,8 +194,7 @@ def _ransac(
     normals[normals[:, 2] < 0] *= -1.0  # every normal points up, so "above" means +distance
     ok &= normals[:, 2] >= np.cos(np.radians(MAX_TILT_DEG))
     offsets = -np.einsum("ij,ij->i", normals, tri[:, 0])
-    scorer = _score_compiled if compiled else _score
-    inliers, below = scorer(sample, normals, offsets, cfg.ransac_inlier_m)
+    inliers, below = _score(sample, normals, offsets, cfg.ransac_inlier_m)
     score = np.where(ok, inliers - below, -1)
     best = int(np.argmax(score))  # first maximum: deterministic
     return normals[best], float(offsets[best]), max(float(score[best]), 0.0) / sample.shape[0]
@@ -248,6 +243,36 @@ def _refit(
     return n, -float(n @ mean), inl.shape[0]
 
 
+#: ``_ransac``'s least z of a unit normal (``MAX_TILT_DEG``), as numpy computes it there.
+_MIN_UP = float(np.cos(np.radians(MAX_TILT_DEG)))
+
+
+def _ransac_compiled(
+    pts: NDArray[np.floating], cfg: PerceptionConfig, rng: np.random.Generator
+) -> tuple[NDArray[np.float64], float, float]:
+    """``_ransac`` with its gathers, hypotheses and scoring in compiled loops.
+
+    The same draws from ``rng`` in the same order; the norms and offsets of the hypotheses by
+    the same numpy calls on arrays laid out as ``_ransac``'s (``einsum`` of a strided view).
+    """
+    import pinsa.perception.segment_kernels as sk
+
+    n = pts.shape[0]
+    sample, near = sk.ransac_sample(
+        pts, rng.integers(0, n, min(cfg.ransac_sample, n)), PRIOR_BAND_M
+    )
+    n_iter = cfg.ransac_iterations
+    n_guided = n_iter // 2 if near.size >= 3 else 0
+    guided = rng.integers(0, max(near.size, 1), (n_guided, 3))
+    free = rng.integers(0, sample.shape[0], (n_iter - n_guided, 3))
+    tri, normals = sk.hypotheses(sample, near, guided, free)
+    ok = sk.orient(normals, np.linalg.norm(normals, axis=1), _MIN_UP)
+    offsets = -np.einsum("ij,ij->i", normals, tri[:, 0])
+    inliers, below = _score_compiled(sample, normals, offsets, cfg.ransac_inlier_m)
+    best, best_score = sk.pick(ok, inliers, below)
+    return normals[best], float(offsets[best]), max(float(best_score), 0.0) / sample.shape[0]
+
+
 def _score_compiled(
     sample: NDArray[np.float64],
     normals: NDArray[np.float64],
@@ -279,7 +304,10 @@ def _refit_compiled(
     )
     if inl.shape[0] < 3:
         return normal, offset, inl.shape[0]
-    mean = np.ones(inl.shape[0]) @ inl / inl.shape[0]  # numpy's sum, as in _refit
+    if arith.column_sums and inl.shape[0] >= MIN_ROI_POINTS:
+        mean = sk.column_sums(inl) / inl.shape[0]
+    else:
+        mean = np.ones(inl.shape[0]) @ inl / inl.shape[0]
     if arith.gram_q and inl.shape[0] >= MIN_ROI_POINTS:
         scatter = sk.gram(inl, mean, arith.gram_q)
     else:
@@ -450,7 +478,8 @@ def segment_checked(
             f"segment_dough: only {roi.shape[0]} of {n_valid} valid points{seen} fall in the "
             f"ROI {cfg.roi_m} (need {MIN_ROI_POINTS}); check the extrinsics and the ROI"
         )
-    normal, offset, fraction = _ransac(roi, cfg, rng, compiled=arith is not None)
+    ransac = _ransac if arith is None else _ransac_compiled
+    normal, offset, fraction = ransac(roi, cfg, rng)
     if fraction < MIN_PLANE_FRACTION:
         raise PerceptionError(
             f"segment_dough: no board plane in the ROI (best plane holds {fraction:.0%} of the "
@@ -508,11 +537,14 @@ class Arithmetic:
         transform: the order of each entry of ``pts @ R.T`` (BLAS ``gemm``).
         gram_q: the row block of ``inl.T @ inl`` (BLAS ``syrk``) for ``segment_kernels.gram``,
             or 0 where its sum is not one ``gram`` knows (numpy then makes it).
+        column_sums: whether ``np.ones(n) @ inl`` (BLAS ``gemv``) adds as
+            ``segment_kernels.column_sums`` does (else numpy adds).
     """
 
     dot: int
     transform: int
     gram_q: int
+    column_sums: bool
 
 
 #: Row blocks (OpenBLAS's ``GEMM_Q``) ``arithmetic`` tries for ``segment_kernels.gram``.
@@ -528,9 +560,9 @@ def arithmetic(dtype: np.dtype[Any]) -> Arithmetic | None:
     """The orders numpy's products of ``dtype`` points follow here, or None if not known ones.
 
     Found once per process and dtype: numpy's ``pts @ x``, ``pts @ R.T`` and (float64)
-    ``inl.T @ inl`` against each order of ``segment_kernels`` on random points of the sizes the
-    compiled path meets, bit for bit. None (no order agrees) leaves ``dtype`` clouds to the numpy
-    reference.
+    ``inl.T @ inl`` and ``np.ones(n) @ inl`` against each order of ``segment_kernels`` on
+    random points of the sizes the compiled path meets, bit for bit. None (no order agrees for
+    the first two) leaves ``dtype`` clouds to the numpy reference.
     """
     import pinsa.perception.segment_kernels as sk
 
@@ -565,7 +597,8 @@ def arithmetic(dtype: np.dtype[Any]) -> Arithmetic | None:
         ),
         0,
     )
-    return Arithmetic(dot, transform, gram_q)
+    sums = all(np.array_equal(np.ones(g.shape[0]) @ g, sk.column_sums(g)) for g in grams)
+    return Arithmetic(dot, transform, gram_q, sums)
 
 
 def arithmetic_of(pts: NDArray[np.floating], n_rows: int) -> Arithmetic | None:

@@ -11,18 +11,21 @@ plane. Three kinds of arithmetic meet that bar in three ways:
   ``pinsa.perception.segment`` runs numpy's product and each ``dot3`` next to each other on
   probe arrays once per process and uses the one that agrees, bit for bit, or the numpy
   reference where none does.
-- **Sums over all the inliers** (the refit's scatter matrix ``inl.T @ inl``): ``gram`` follows
-  OpenBLAS's ``syrk`` (Haswell kernels: a fused multiply-add chain per block of ``GEMM_Q``
-  rows, blocks added in order), checked the same way; elsewhere numpy makes the matrix.
+- **Sums over all the inliers** (the refit's mean ``np.ones(n) @ inl`` and scatter matrix
+  ``inl.T @ inl``): ``column_sums`` and ``gram`` follow OpenBLAS's ``dgemv_n`` and ``syrk``
+  (Haswell kernels: pairs of rows into one accumulator; a fused multiply-add chain per block
+  of ``GEMM_Q`` rows, blocks added in order), checked the same way; elsewhere numpy sums.
 - **Counts only** (RANSAC's inliers and points below each hypothesis): ``score`` needs no
   rounding of numpy's: it brackets each distance between bounds that hold whatever order BLAS
   adds in, counts what the bracket decides, and says so when a distance lies too close to a
   threshold to be decided (never on the benchmark frames; numpy then scores).
 
-The grids of ``_drop_floaters`` and ``_drop_specks`` are integer work and comparisons and come
-out the same by construction (``clean``). No kernel here calls one of another module (numba's
-on-disk cache would not notice that module changing). ``tests/perception/test_segment_kernels.py``
-compares the two paths.
+RANSAC's hypotheses (``hypotheses``, ``orient``) are numpy's elementwise products and
+quotients, the same by construction; their norms and offsets stay numpy's reductions, and its
+draws numpy's generator. The grids of ``_drop_floaters`` and ``_drop_specks`` are integer work
+and comparisons and come out the same by construction (``floating``, ``big_blobs``). No kernel
+here calls one of another module (numba's on-disk cache would not notice that module
+changing). ``tests/perception/test_segment_kernels.py`` compares the two paths.
 """
 
 from __future__ import annotations
@@ -172,6 +175,84 @@ def crop(
 
 
 @njit(cache=True)
+def ransac_sample(pts: F, rows: I64, band_m: float) -> tuple[F64, I64]:
+    """``_ransac``'s sample ``pts[rows]`` as float64, and which of it lies within ``band_m``."""
+    n = rows.shape[0]
+    sample = np.empty((n, 3))
+    near = np.empty(n, np.int64)
+    m = 0
+    for i in range(n):
+        k = rows[i]
+        sample[i, 0] = pts[k, 0]
+        sample[i, 1] = pts[k, 1]
+        sample[i, 2] = pts[k, 2]
+        if abs(sample[i, 2]) < band_m:
+            near[m] = i
+            m += 1
+    return sample, near[:m]
+
+
+@njit(cache=True)
+def hypotheses(sample: F64, near: I64, guided: I64, free: I64) -> tuple[F64, F64]:
+    """``_ransac``'s triplets and their (unnormalised) normals, as numpy makes them.
+
+    The triplets are ``sample[near[guided]]`` then ``sample[free]``, as an (n, 3, 3) array;
+    each normal is ``np.cross(b - a, c - a)``: ``(u1 v2 - u2 v1, u2 v0 - u0 v2, u0 v1 - u1 v0)``,
+    every product rounded.
+    """
+    n_g = guided.shape[0]
+    n = n_g + free.shape[0]
+    tri = np.empty((n, 3, 3))
+    normals = np.empty((n, 3))
+    for h in range(n):
+        for c in range(3):
+            k = near[guided[h, c]] if h < n_g else free[h - n_g, c]
+            tri[h, c, 0] = sample[k, 0]
+            tri[h, c, 1] = sample[k, 1]
+            tri[h, c, 2] = sample[k, 2]
+        u0 = tri[h, 1, 0] - tri[h, 0, 0]
+        u1 = tri[h, 1, 1] - tri[h, 0, 1]
+        u2 = tri[h, 1, 2] - tri[h, 0, 2]
+        v0 = tri[h, 2, 0] - tri[h, 0, 0]
+        v1 = tri[h, 2, 1] - tri[h, 0, 1]
+        v2 = tri[h, 2, 2] - tri[h, 0, 2]
+        normals[h, 0] = u1 * v2 - u2 * v1
+        normals[h, 1] = u2 * v0 - u0 * v2
+        normals[h, 2] = u0 * v1 - u1 * v0
+    return tri, normals
+
+
+@njit(cache=True)
+def orient(normals: F64, norm: F64, min_up: float) -> B:
+    """``_ransac``'s normals made unit (norm > 1e-12) and up, in place; which are up enough."""
+    n = normals.shape[0]
+    ok = np.empty(n, np.bool_)
+    for h in range(n):
+        ok[h] = norm[h] > 1e-12
+        if ok[h]:
+            for c in range(3):
+                normals[h, c] /= norm[h]
+        if normals[h, 2] < 0:
+            for c in range(3):
+                normals[h, c] *= -1.0
+        ok[h] = ok[h] and normals[h, 2] >= min_up
+    return ok
+
+
+@njit(cache=True)
+def pick(ok: B, inliers: I64, below: I64) -> tuple[int, int]:
+    """The first hypothesis of the highest score (``inliers - below``, -1 where not ``ok``)."""
+    best = 0
+    best_score = inliers[0] - below[0] if ok[0] else -1
+    for h in range(1, ok.shape[0]):
+        v = inliers[h] - below[h] if ok[h] else -1
+        if v > best_score:
+            best = h
+            best_score = v
+    return best, best_score
+
+
+@njit(cache=True)
 def score(
     sample: F64, normals: F64, offsets: F64, thr: float, floor_m: float
 ) -> tuple[I64, I64, bool]:
@@ -240,6 +321,29 @@ def plane_inliers(pts: F, normal: F, offset: Any, thr: float, order: int) -> F64
             out[m, 2] = p2
             m += 1
     return out[:m]
+
+
+@njit(cache=True)
+def column_sums(pts: F64) -> F64:
+    """``np.ones(n) @ pts`` of (n, 3) points as OpenBLAS's ``dgemv_n`` adds them.
+
+    Each column runs through one accumulator, two rows added together first, four rows a step
+    (``t += p[j] + p[j + 1]; t += p[j + 2] + p[j + 3]``), the last ``n % 4`` one by one.
+    """
+    n = pts.shape[0]
+    out = np.zeros(3)
+    for c in range(3):
+        t = 0.0
+        j = 0
+        while j + 4 <= n:
+            t += pts[j, c] + pts[j + 1, c]
+            t += pts[j + 2, c] + pts[j + 3, c]
+            j += 4
+        while j < n:
+            t += pts[j, c]
+            j += 1
+        out[c] = t
+    return out
 
 
 @njit(cache=True)

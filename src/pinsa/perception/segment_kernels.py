@@ -331,18 +331,23 @@ def column_sums(pts: F64) -> F64:
     (``t += p[j] + p[j + 1]; t += p[j + 2] + p[j + 3]``), the last ``n % 4`` one by one.
     """
     n = pts.shape[0]
-    out = np.zeros(3)
-    for c in range(3):
-        t = 0.0
-        j = 0
-        while j + 4 <= n:
-            t += pts[j, c] + pts[j + 1, c]
-            t += pts[j + 2, c] + pts[j + 3, c]
-            j += 4
-        while j < n:
-            t += pts[j, c]
-            j += 1
-        out[c] = t
+    t0 = t1 = t2 = 0.0  # the three columns side by side: three independent chains of adds
+    j = 0
+    while j + 4 <= n:
+        t0 += pts[j, 0] + pts[j + 1, 0]
+        t1 += pts[j, 1] + pts[j + 1, 1]
+        t2 += pts[j, 2] + pts[j + 1, 2]
+        t0 += pts[j + 2, 0] + pts[j + 3, 0]
+        t1 += pts[j + 2, 1] + pts[j + 3, 1]
+        t2 += pts[j + 2, 2] + pts[j + 3, 2]
+        j += 4
+    while j < n:
+        t0 += pts[j, 0]
+        t1 += pts[j, 1]
+        t2 += pts[j, 2]
+        j += 1
+    out = np.empty(3)
+    out[0], out[1], out[2] = t0, t1, t2
     return out
 
 

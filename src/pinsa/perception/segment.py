@@ -455,11 +455,11 @@ def segment_checked(
     """``segment_dough`` of checked arguments: (N, 3) points, rows, transform and settings.
 
     For ``CameraPerception``, which checks the transform and the rows once per calibration
-    (and the settings with ``check_settings``).
-    ``index`` are the rows of ``pts`` to look at (None: all); ``pixels_given`` says whether the
-    messages speak of the pixels that can see the ROI (``segment_dough``'s ``pixels``) or of the
-    cloud. The compiled loops (``segment_kernels``) run here unless ``arithmetic_of`` leaves
-    the cloud to the numpy reference.
+    (and the settings with ``check_settings``). ``index`` are the rows of ``pts`` to look at
+    (None: all); ``pixels_given`` says whether the messages speak of the pixels that can see
+    the ROI (``segment_dough``'s ``pixels``) or of the cloud. The compiled loops
+    (``segment_kernels``) run here unless ``arithmetic_of`` leaves the cloud to the numpy
+    reference.
     """
     where = "the pixels that can see the ROI have" if pixels_given else "the cloud has"
     n_rows = pts.shape[0] if index is None else index.shape[0]

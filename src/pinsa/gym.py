@@ -139,11 +139,14 @@ class PressMapping:
 
     def to_press(self, action: ArrayLike) -> PressPoint:
         """The press an action asks for (components outside [-1, 1] are clipped)."""
-        a = np.clip(np.asarray(action, dtype=np.float64).reshape(3), -1.0, 1.0)
+        # Python floats: the same IEEE double arithmetic as numpy's scalars, a third of the time
+        ax, ay, ayaw = (
+            min(max(v, -1.0), 1.0) for v in np.asarray(action, dtype=np.float64).reshape(3).tolist()
+        )
         x0, x1, y0, y1 = self.workspace_m
-        x = x0 + (a[0] + 1.0) / 2.0 * (x1 - x0)
-        y = y0 + (a[1] + 1.0) / 2.0 * (y1 - y0)
-        return PressPoint((float(x), float(y)), float(a[2] * math.pi), "action")
+        x = x0 + (ax + 1.0) / 2.0 * (x1 - x0)
+        y = y0 + (ay + 1.0) / 2.0 * (y1 - y0)
+        return PressPoint((x, y), ayaw * math.pi, "action")
 
     def to_action(self, xy_m: ArrayLike, yaw_rad: ArrayLike) -> F32:
         """The action of a press (vectorised: ``xy_m`` (..., 2) and ``yaw_rad`` (...)).
@@ -323,7 +326,7 @@ class _DoughEnv(gymnasium.Env[Obs, F32]):
                 "to start the next one"
             )
         a = np.asarray(action, dtype=np.float64)
-        if a.size != 3 or not np.isfinite(a).all():
+        if a.size != 3 or not all(map(math.isfinite, a.ravel().tolist())):
             raise ValueError(
                 f"action {a.tolist()} is not three finite numbers: (x, y, yaw) in [-1, 1]^3 "
                 "name a press, NaN and inf name none"
@@ -424,7 +427,9 @@ class _EngineEnv(_DoughEnv):
 
     def __init__(self, config: StationConfig, map_cells: int, render_mode: str | None) -> None:
         super().__init__(config, map_cells, render_mode)
-        self.episode: Episode | None = None
+        self._episode: Episode | None = None
+        #: the run that ended, whose ``Episode`` the first read of ``episode`` builds
+        self._ended: Flattening | None = None
         self._station: Station | None = None
         self._run: Flattening | None = None
 
@@ -439,7 +444,7 @@ class _EngineEnv(_DoughEnv):
         self.episode_seed = self._seed(seed)
         self._close_station()
         self._new_episode()
-        self.episode = None
+        self._episode = self._ended = None
         self._map[...] = 0.0
         self._height_m, self._highest_xy_m, self._yaw_rad = 0.0, (0.0, 0.0), 0.0
         rng = np.random.default_rng(self.episode_seed)
@@ -464,7 +469,10 @@ class _EngineEnv(_DoughEnv):
         self._check_step(action)
         t0 = run.station.clock.now_s()
         if not run.done:
-            point = clip_to_workspace(self.mapping.to_press(action), self.mapping.workspace_m)
+            point = self.mapping.to_press(action)
+            (x, y), (x0, x1, y0, y1) = point.xy_m, self.mapping.workspace_m
+            if not (x0 <= x <= x1 and y0 <= y <= y1):  # inside, clipping returns the point as is
+                point = clip_to_workspace(point, self.mapping.workspace_m)
             self._last_press = point
             self._stepped(lambda: run.press([point]))
         reward, terminated, truncated = self._reward(run.station.clock.now_s() - t0)
@@ -474,6 +482,18 @@ class _EngineEnv(_DoughEnv):
         """Close the station (the arm left at Home)."""
         self._close_station()
         super().close()
+
+    @property
+    def episode(self) -> Episode | None:
+        """The loop's ``Episode`` once the episode ended (None before, and after ``reset``).
+
+        Built on the first read, not at the end: its footprint shape (``measured_shape``) costs
+        about as much as three steps, and a training loop never reads it. Nothing it holds
+        changes after the end (the closed station's clock stands still).
+        """
+        if self._episode is None and self._ended is not None:
+            self._episode, self._ended = self._ended.finish(), None
+        return self._episode
 
     @property
     def dough(self) -> Dough | None:
@@ -495,7 +515,7 @@ class _EngineEnv(_DoughEnv):
         if run.done:
             assert run.outcome in OUTCOMES
             self.outcome, self.reason = run.outcome, run.reason
-            self.episode = run.finish()
+            self._ended = run
             self._close_station()
 
     def _observe(self, state: DoughState) -> None:

@@ -10,7 +10,15 @@ extra; ``import pinsa`` never needs it):
   segmentation per scan).
 - ``pinsa/DoughFlattenModel-v0`` (``DoughFlattenModelEnv``): the dough model alone (no camera,
   no arm), as ``press_dough_on_model`` presses it; the observation comes from the true height
-  field. A few hundred steps a second (one ``Dough.press``, ~2 ms, is most of a step).
+  field. ~500 steps a second on a core (one ``Dough.press``, ~1 ms, is over half a step; the
+  scan's cloud and ``measure()``, the engine and the height map most of the rest:
+  ``benchmarks/bench_gym.py``).
+
+``gymnasium.make_vec("pinsa/DoughFlattenModel-v0", num_envs=N)`` gives the model env's batch
+(``DoughFlattenModelVectorEnv``, its ``vector_entry_point``): N envs stepped in this process, or
+with ``workers=W`` in W processes, one request per worker and step; ``vectorization_mode="sync"``
+or ``"async"`` gives Gymnasium's own over the single env. All three return, env by env, what N
+single envs return (``NEXT_STEP`` autoreset; ``tests/test_gym_vector.py``).
 
 ::
 
@@ -71,9 +79,15 @@ Example:
 
 from __future__ import annotations
 
+import itertools
 import math
+import multiprocessing
+import os
+import traceback
 from collections.abc import Callable
 from dataclasses import dataclass, replace
+from multiprocessing.connection import Connection
+from multiprocessing.process import BaseProcess
 from pathlib import Path
 from typing import Any, SupportsFloat
 
@@ -81,6 +95,8 @@ import gymnasium
 import numpy as np
 from gymnasium import spaces
 from gymnasium.error import ResetNeeded
+from gymnasium.vector import AutoresetMode, VectorEnv
+from gymnasium.vector.utils import batch_space
 from numpy.typing import ArrayLike, NDArray
 
 from pinsa.backends.factory import open_station, simulated
@@ -655,12 +671,430 @@ class DoughFlattenModelEnv(_EngineEnv):
         )
 
 
+#: The numeric keys of ``info`` (module docstring) and their batched dtypes: those Gymnasium's
+#: vector envs give them (an ``int`` is int64, a ``float`` float64), after the env axis the shape
+#: of one env's value. ``outcome`` and ``reason`` are strings: object arrays.
+INFO_FIELDS: dict[str, tuple[type[np.generic], tuple[int, ...]]] = {
+    "presses": (np.int64, ()),
+    "scans": (np.int64, ()),
+    "time_s": (np.float64, ()),
+    "height_m": (np.float64, ()),
+    "highest_xy_m": (np.float64, (2,)),
+    "yaw_rad": (np.float64, ()),
+    "seed": (np.int64, ()),
+}
+#: ``info``'s keys in the single env's order (``_DoughEnv._info``), which Gymnasium's batch keeps
+INFO_KEYS = (
+    "presses",
+    "scans",
+    "time_s",
+    "outcome",
+    "reason",
+    "height_m",
+    "highest_xy_m",
+    "yaw_rad",
+    "seed",
+)
+
+
+def _batch_fields(map_cells: int) -> dict[str, tuple[type[np.generic], tuple[int, ...]]]:
+    """Every number a batch step reads or writes, per env: action, observation, step, info."""
+    return {
+        "action": (np.float64, (3,)),
+        "obs:height_map_m": (np.float32, (map_cells, map_cells)),
+        "obs:height_m": (np.float32, (1,)),
+        "reward": (np.float64, ()),
+        "terminated": (np.bool_, ()),
+        "truncated": (np.bool_, ()),
+        **{f"info:{key}": spec for key, spec in INFO_FIELDS.items()},
+    }
+
+
+#: ``info``'s strings, ``(outcome, reason)``, of the envs whose are not both empty, by row: all
+#: a batch step returns besides its arrays (most steps: nothing)
+Strings = dict[int, tuple[str, str]]
+
+
+class _Batch:
+    """Model envs stepped in turn, their results written into batch arrays (one row each).
+
+    Gymnasium's ``NEXT_STEP`` autoreset, as ``SyncVectorEnv`` does it: the step after an env's
+    episode ended resets it (``reset()``, no seed: the env draws the next one) instead of
+    stepping, with reward 0 and neither terminated nor truncated. The arrays are this
+    process's, or a worker's rows of the shared ones.
+    """
+
+    def __init__(self, envs: list[DoughFlattenModelEnv], arrays: dict[str, NDArray[Any]]) -> None:
+        self.envs, self.arrays = envs, arrays
+        self.autoreset = [False] * len(envs)
+
+    def reset(
+        self, seeds: list[int | None], options: dict[str, Any] | None, mask: list[bool] | None
+    ) -> Strings:
+        strings: Strings = {}
+        for i, env in enumerate(self.envs):
+            if mask is None or mask[i]:
+                obs, info = env.reset(seed=seeds[i], options=options)
+                self.arrays["terminated"][i] = self.arrays["truncated"][i] = False
+                self.autoreset[i] = False
+                self._put(i, obs, info, strings)
+        return strings
+
+    def step(self, actions: NDArray[np.float64] | None = None) -> Strings:
+        """Step (or autoreset) every env; ``actions`` None: the rows of the ``action`` array."""
+        a = self.arrays
+        rows = a["action"] if actions is None else actions
+        strings: Strings = {}
+        for i, env in enumerate(self.envs):
+            reward: SupportsFloat
+            if self.autoreset[i]:
+                obs, info = env.reset()
+                reward, terminated, truncated = 0.0, False, False
+            else:
+                obs, reward, terminated, truncated, info = env.step(rows[i])
+            a["reward"][i], a["terminated"][i], a["truncated"][i] = reward, terminated, truncated
+            self.autoreset[i] = terminated or truncated
+            self._put(i, obs, info, strings)
+        return strings
+
+    def get_attr(self, name: str) -> list[Any]:
+        return [getattr(env, name) for env in self.envs]
+
+    def close(self) -> None:
+        for env in self.envs:
+            env.close()
+
+    def _put(self, i: int, obs: Obs, info: dict[str, Any], strings: Strings) -> None:
+        a = self.arrays
+        a["obs:height_map_m"][i] = obs["height_map_m"]
+        a["obs:height_m"][i] = obs["height_m"]
+        for key in INFO_FIELDS:
+            a[f"info:{key}"][i] = info[key]
+        if info["outcome"] or info["reason"]:
+            strings[i] = (info["outcome"], info["reason"])
+
+
+def _batch_worker(
+    pipe: Connection,
+    parent_pipe: Connection,
+    env_kwargs: dict[str, Any],
+    buffers: dict[str, Any],
+    num_envs: int,
+    rows: tuple[int, int],
+) -> None:
+    """A worker process of ``DoughFlattenModelVectorEnv``: its rows' envs, stepped on request.
+
+    Answers each request ``(command, args)`` with ``(True, result)`` or ``(False, exception)``
+    (the worker's traceback added to it as a note); ``close`` closes the envs and ends it.
+    """
+    parent_pipe.close()
+    first, stop = rows
+    arrays = {
+        name: _view(buffers[name], dtype, (num_envs, *shape))[first:stop]
+        for name, (dtype, shape) in _batch_fields(env_kwargs.get("map_cells", 64)).items()
+    }
+    batch = _Batch([DoughFlattenModelEnv(**env_kwargs) for _ in range(stop - first)], arrays)
+    commands: dict[str, Callable[..., Any]] = {
+        "reset": batch.reset,
+        "step": batch.step,
+        "get_attr": batch.get_attr,
+    }
+    while True:
+        try:
+            command, args = pipe.recv()
+            if command == "close":
+                batch.close()
+                pipe.send((True, None))
+                return
+            try:
+                pipe.send((True, commands[command](*args)))
+            except Exception as exc:  # the caller re-raises it, as a step in its process would
+                exc.add_note(f"in worker process {os.getpid()} (envs {first} to {stop - 1}):")
+                exc.add_note(traceback.format_exc())
+                try:
+                    pipe.send((False, exc))
+                except Exception:  # the exception does not pickle: its text does
+                    pipe.send((False, RuntimeError(f"{type(exc).__name__}: {exc}")))
+        except (EOFError, KeyboardInterrupt):  # the parent went away, or Ctrl-C reached us too
+            return
+
+
+def _view(buffer: Any, dtype: type[np.generic], shape: tuple[int, ...]) -> NDArray[Any]:
+    """A numpy array over a shared buffer."""
+    return np.frombuffer(buffer, dtype=dtype, count=math.prod(shape)).reshape(shape)
+
+
+class DoughFlattenModelVectorEnv(VectorEnv[dict[str, NDArray[Any]], NDArray[Any], NDArray[Any]]):
+    """``num_envs`` model envs as one batch: in this process, or split over worker processes.
+
+    The ``vector_entry_point`` of ``pinsa/DoughFlattenModel-v0``: ``gymnasium.make_vec(MODEL_ENV_ID,
+    num_envs=N)`` (or ``vectorization_mode="vector_entry_point"``) builds it. Env by env it
+    returns what ``SyncVectorEnv`` and ``AsyncVectorEnv`` over the single env return: the same
+    observations, rewards, ends and ``info`` (its keys batched as Gymnasium batches them, each
+    with its ``_key`` mask), and the same ``NEXT_STEP`` autoreset (the only mode it has);
+    ``reset(seed=s)`` seeds env i with ``s + i``. What it saves is their per-env overhead: one
+    request per worker and step, not one per env, the actions, observations and numbers passed
+    through shared arrays, only ``info``'s strings through a pipe, and only where not empty.
+
+    With ``workers=0`` the envs step in turn in this process; with ``workers=W`` each of W
+    processes steps its share of them (contiguous rows, as even as it gets). A step that raises
+    in a worker raises here, with the worker's traceback as a note; as with Gymnasium's, the
+    envs before it have stepped and those after it have not: reset the batch.
+
+    Args:
+        num_envs: how many envs.
+        workers: processes to step them in (0: this one).
+        context: the ``multiprocessing`` start method (None: the platform's default).
+        **env_kwargs: the model env's arguments (``DoughFlattenModelEnv``), the same for all;
+            ``render_mode`` is not one (render through ``vectorization_mode="sync"``).
+
+    Raises:
+        ConfigError, InputError: what the model env raises for its arguments; a bad
+            ``num_envs`` or ``workers``.
+
+    Example:
+        >>> import gymnasium
+        >>> envs = gymnasium.make_vec(MODEL_ENV_ID, num_envs=2)
+        >>> obs, info = envs.reset(seed=0)
+        >>> obs["height_map_m"].shape, info["seed"].tolist()
+        ((2, 64, 64), [0, 1])
+        >>> policy = GreedyPolicy(envs.get_attr("mapping")[0])
+        >>> obs, reward, terminated, truncated, info = envs.step(policy(obs, info))
+        >>> reward.round(2).tolist(), info["presses"].tolist()
+        ([-7.9, -7.9], [1, 1])
+        >>> envs.close()
+    """
+
+    def __init__(
+        self, num_envs: int = 1, *, workers: int = 0, context: str | None = None, **env_kwargs: Any
+    ) -> None:
+        self._processes: list[BaseProcess] = []
+        self._pipes: list[Connection] = []
+        for name, value, low in (("num_envs", num_envs, 1), ("workers", workers, 0)):
+            if isinstance(value, bool) or not isinstance(value, int) or value < low:
+                raise InputError(f"{name} must be an integer >= {low}, got {value!r}")
+        if workers > num_envs:
+            raise InputError(f"workers ({workers}) must be at most num_envs ({num_envs})")
+        if env_kwargs.get("render_mode") is not None:
+            raise InputError(
+                "the batch does not render: make it with vectorization_mode='sync' to render"
+            )
+        first = DoughFlattenModelEnv(**env_kwargs)  # bad arguments fail here, in this process
+        super().__init__()
+        self.num_envs = num_envs
+        self.workers = workers
+        self.single_observation_space = first.observation_space
+        self.single_action_space = first.action_space
+        self.observation_space = batch_space(first.observation_space, num_envs)
+        self.action_space = batch_space(first.action_space, num_envs)
+        self.metadata = {**first.metadata, "autoreset_mode": AutoresetMode.NEXT_STEP}
+        self.autoreset_mode = AutoresetMode.NEXT_STEP
+        self.render_mode = None
+        self._obs_keys = sorted(first._obs())  # as a Dict space orders them
+        fields = _batch_fields(first.mapping.n_cells)
+        self._rows: list[tuple[int, int]] = []
+        self._batch: _Batch | None = None
+        if workers == 0:
+            self._arrays = {
+                name: np.zeros((num_envs, *shape), dtype) for name, (dtype, shape) in fields.items()
+            }
+            envs = [first, *(DoughFlattenModelEnv(**env_kwargs) for _ in range(num_envs - 1))]
+            self._batch = _Batch(envs, self._arrays)
+            return
+        ctx: Any = multiprocessing.get_context(context)  # typeshed's BaseContext lacks Process
+        buffers = {
+            name: ctx.RawArray("b", num_envs * math.prod(shape) * np.dtype(dtype).itemsize)
+            for name, (dtype, shape) in fields.items()
+        }
+        self._arrays = {
+            name: _view(buffers[name], dtype, (num_envs, *shape))
+            for name, (dtype, shape) in fields.items()
+        }
+        bounds = np.linspace(0, num_envs, workers + 1).round().astype(int).tolist()
+        try:
+            for rows in itertools.pairwise(bounds):
+                parent, child = ctx.Pipe()
+                process = ctx.Process(
+                    target=_batch_worker,
+                    name=f"pinsa-batch-{len(self._processes)}",
+                    args=(child, parent, env_kwargs, buffers, num_envs, rows),
+                    daemon=True,
+                )
+                process.start()
+                child.close()
+                self._processes.append(process)
+                self._pipes.append(parent)
+                self._rows.append(rows)
+        except BaseException:
+            self._terminate()
+            raise
+
+    def reset(
+        self,
+        *,
+        seed: int | list[int | None] | None = None,
+        options: dict[str, Any] | None = None,
+    ) -> tuple[dict[str, NDArray[Any]], dict[str, Any]]:
+        """Reset every env (or those of ``options["reset_mask"]``), as ``SyncVectorEnv`` does.
+
+        Args:
+            seed: None (each env draws its own), an int s (env i gets s + i), or one per env.
+            options: passed to each env's ``reset``; ``reset_mask`` (a bool array, one per env)
+                resets only those envs: the others keep their observation and are left out of
+                ``info`` (their ``_key`` masks False).
+
+        Raises:
+            InputError: a seed list or a mask of the wrong length.
+        """
+        n = self.num_envs
+        seeds: list[int | None]
+        if isinstance(seed, int):
+            seeds = [seed + i for i in range(n)]
+        else:
+            seeds = [None] * n if seed is None else list(seed)
+        if len(seeds) != n:
+            raise InputError(f"{len(seeds)} seeds for {n} envs")
+        mask: list[bool] | None = None
+        if options is not None and "reset_mask" in options:
+            options = dict(options)  # Gymnasium pops it from the caller's dict; this copies
+            m = np.asarray(options.pop("reset_mask"))
+            if m.dtype != np.bool_ or m.shape != (n,) or not m.any():
+                raise InputError(f"reset_mask must be {n} bools, one True at least; got {m!r}")
+            mask = m.tolist()
+        if self._batch is not None:
+            strings = self._batch.reset(seeds, options, mask)
+        else:
+            strings = self._ask(
+                "reset", lambda i, j: (seeds[i:j], options, None if mask is None else mask[i:j])
+            )
+        return self._observation(), self._info(strings, mask)
+
+    def step(
+        self, actions: ArrayLike
+    ) -> tuple[dict[str, NDArray[Any]], NDArray[Any], NDArray[Any], NDArray[Any], dict[str, Any]]:
+        """Step every env with its row of ``actions`` (an env whose episode ended resets).
+
+        Each row reaches its env as float64, what the env makes of any action
+        (``PressMapping.to_press``).
+
+        Raises:
+            ValueError: not three numbers per env, or what an env's ``step`` raises.
+        """
+        n = self.num_envs
+        a = np.asarray(actions, dtype=np.float64)
+        if a.ndim == 0 or len(a) != n or a.size != 3 * n:
+            raise ValueError(f"{n} actions of three numbers expected, got shape {a.shape}")
+        if self._batch is not None:
+            strings = self._batch.step(a.reshape(n, 3))
+        else:
+            self._arrays["action"][...] = a.reshape(n, 3)
+            strings = self._ask("step", lambda i, j: ())
+        arrays = self._arrays
+        return (
+            self._observation(),
+            arrays["reward"].copy(),
+            arrays["terminated"].copy(),
+            arrays["truncated"].copy(),
+            self._info(strings, None),
+        )
+
+    def get_attr(self, name: str) -> tuple[Any, ...]:
+        """Each env's attribute ``name`` (from its worker, pickled, with ``workers``)."""
+        if self._batch is not None:
+            return tuple(self._batch.get_attr(name))
+        return tuple(self._ask("get_attr", lambda i, j: (name,)))
+
+    def close_extras(self, **kwargs: Any) -> None:
+        """Close the envs and end the workers."""
+        if self._batch is not None:
+            self._batch.close()
+            self._batch = None
+        try:
+            for pipe in self._pipes:
+                pipe.send(("close", ()))
+            for pipe in self._pipes:
+                if pipe.poll(10.0):
+                    pipe.recv()
+        except (OSError, EOFError):
+            pass
+        finally:
+            self._terminate()
+
+    def __del__(self) -> None:
+        if not getattr(self, "closed", True):
+            self._terminate()
+
+    def _terminate(self) -> None:
+        for pipe in self._pipes:
+            pipe.close()
+        for process in self._processes:
+            process.join(timeout=1.0)
+            if process.is_alive():
+                process.terminate()
+        self._pipes, self._processes = [], []
+
+    def _ask(self, command: str, args: Callable[[int, int], tuple[Any, ...]]) -> Any:
+        """Send every worker ``command`` with its rows' ``args``; their answers, joined.
+
+        Raises:
+            The first exception a worker answered with (once every worker answered, so that
+            each pipe is ready for the next request); RuntimeError when a worker is gone.
+        """
+        if self.closed or not self._pipes:
+            raise RuntimeError(f"{command}() on a closed {type(self).__name__}")
+        try:
+            for pipe, (i, j) in zip(self._pipes, self._rows, strict=True):
+                pipe.send((command, args(i, j)))
+            answers = [pipe.recv() for pipe in self._pipes]
+        except (OSError, EOFError) as exc:
+            self._terminate()
+            self.closed = True
+            raise RuntimeError(f"a worker of {type(self).__name__} is gone: {exc!r}") from exc
+        for ok, value in answers:
+            if not ok:
+                raise value
+        if command == "get_attr":
+            return [v for _, values in answers for v in values]
+        return {
+            first + row: s
+            for (first, _), (_, strings) in zip(self._rows, answers, strict=True)
+            for row, s in strings.items()
+        }
+
+    def _observation(self) -> dict[str, NDArray[Any]]:
+        # in the space's order (a Dict space sorts its keys), as Gymnasium's batches come
+        return {key: self._arrays[f"obs:{key}"].copy() for key in self._obs_keys}
+
+    def _info(self, strings: Strings, mask: list[bool] | None) -> dict[str, Any]:
+        """The batched ``info`` as Gymnasium batches it: masked-out envs 0 (None for strings)."""
+        n = self.num_envs
+        have = np.ones(n, np.bool_) if mask is None else np.array(mask)
+        info: dict[str, Any] = {}
+        for key in INFO_KEYS:
+            if key in INFO_FIELDS:
+                value = self._arrays[f"info:{key}"].copy()
+                if mask is not None:
+                    value[~have] = 0
+            else:
+                value = np.full(n, "", dtype=object)
+                value[~have] = None
+                column = 0 if key == "outcome" else 1
+                for row, pair in strings.items():
+                    value[row] = pair[column]
+            info[key], info[f"_{key}"] = value, have.copy()
+        return info
+
+
 def register_envs() -> None:
     """Register both environments with Gymnasium (done on import; a second call changes nothing)."""
     if STATION_ENV_ID not in gymnasium.registry:
         gymnasium.register(STATION_ENV_ID, entry_point="pinsa.gym:DoughFlattenEnv")
     if MODEL_ENV_ID not in gymnasium.registry:
-        gymnasium.register(MODEL_ENV_ID, entry_point="pinsa.gym:DoughFlattenModelEnv")
+        gymnasium.register(
+            MODEL_ENV_ID,
+            entry_point="pinsa.gym:DoughFlattenModelEnv",
+            vector_entry_point="pinsa.gym:DoughFlattenModelVectorEnv",
+        )
 
 
 register_envs()
@@ -670,6 +1104,7 @@ __all__ = [
     "STATION_ENV_ID",
     "DoughFlattenEnv",
     "DoughFlattenModelEnv",
+    "DoughFlattenModelVectorEnv",
     "GreedyPolicy",
     "PressMapping",
     "register_envs",

@@ -3,8 +3,10 @@
 Runs Greedy (``pinsa.gym.GreedyPolicy``: the highest point, fingers along the spine) and a
 uniformly random policy for a few seeds on the dough-model env, then one short Greedy episode
 (a press budget of 3) on the simulated station env, and prints each return (minus the
-simulated seconds the presses and scans took), N_a and the outcome. Writes the last model
-frame (``render()``) to ``--out``/gym_model_frame.png.
+simulated seconds the presses and scans took), N_a and the outcome. Then Greedy on four model
+envs as one vector env (``gymnasium.make_vec``: the model env's batch, in two worker
+processes), which reset themselves as each episode ends. Writes the last model frame
+(``render()``) to ``--out``/gym_model_frame.png.
 
 Needs the ``gym`` extra (``pip install -e ".[gym]"``).
 
@@ -77,6 +79,24 @@ def main() -> int:
         f"  greedy      0 {ret:11.1f} {info['presses']:4d} {info['height_m'] * 1000:7.1f}  "
         f"{info['outcome']} (T = {info['time_s']:.1f} s, calibration and first scan included)"
     )
+
+    # four model envs in two worker processes; an env whose episode ended resets on its next step
+    envs = gymnasium.make_vec(pinsa.gym.MODEL_ENV_ID, num_envs=4, workers=2)
+    policy = pinsa.gym.GreedyPolicy(envs.get_attr("mapping")[0])
+    obs, info = envs.reset(seed=0)
+    returns, ended = np.zeros(4), []
+    for _ in range(60):
+        obs, reward, terminated, truncated, info = envs.step(policy(obs, info))
+        returns += reward
+        for i in np.flatnonzero(terminated | truncated):
+            ended.append(
+                f"env {i}: {returns[i]:.1f} s, {info['presses'][i]} presses, {info['outcome'][i]}"
+            )
+            returns[i] = 0.0
+    envs.close()
+    print(f"{pinsa.gym.MODEL_ENV_ID} x 4 (make_vec, 2 workers), 60 steps, Greedy:")
+    for line in ended:
+        print(f"  {line}")
     print(f"wrote {frame_path}")
     return 0
 

@@ -208,6 +208,8 @@ def test_bad_batch_arguments_fail_loudly():
         pg.DoughFlattenModelVectorEnv(2, render_mode="rgb_array")
     with pytest.raises(InputError, match="no such world"):
         pg.DoughFlattenModelVectorEnv(2, world="mars")
+    with pytest.raises(InputError, match="next step only"):
+        pg.DoughFlattenModelVectorEnv(2, autoreset_mode=gymnasium.vector.AutoresetMode.SAME_STEP)
     envs = pg.DoughFlattenModelVectorEnv(2)
     envs.reset(seed=0)
     with pytest.raises(ValueError, match="2 actions of three numbers expected"):

@@ -845,6 +845,7 @@ class DoughFlattenModelVectorEnv(VectorEnv[dict[str, NDArray[Any]], NDArray[Any]
         num_envs: how many envs.
         workers: processes to step them in (0: this one).
         context: the ``multiprocessing`` start method (None: the platform's default).
+        autoreset_mode: ``NEXT_STEP``, the only one the batch has (Gymnasium's default).
         **env_kwargs: the model env's arguments (``DoughFlattenModelEnv``), the same for all;
             ``render_mode`` is not one (render through ``vectorization_mode="sync"``).
 
@@ -866,10 +867,22 @@ class DoughFlattenModelVectorEnv(VectorEnv[dict[str, NDArray[Any]], NDArray[Any]
     """
 
     def __init__(
-        self, num_envs: int = 1, *, workers: int = 0, context: str | None = None, **env_kwargs: Any
+        self,
+        num_envs: int = 1,
+        *,
+        workers: int = 0,
+        context: str | None = None,
+        autoreset_mode: str | AutoresetMode = AutoresetMode.NEXT_STEP,
+        **env_kwargs: Any,
     ) -> None:
         self._processes: list[BaseProcess] = []
         self._pipes: list[Connection] = []
+        if AutoresetMode(autoreset_mode) != AutoresetMode.NEXT_STEP:
+            raise InputError(
+                f"autoreset_mode {AutoresetMode(autoreset_mode).value!r}: the batch autoresets "
+                "on the next step only; for another mode use vectorization_mode='sync' or "
+                "'async' with vector_kwargs={'autoreset_mode': ...}"
+            )
         for name, value, low in (("num_envs", num_envs, 1), ("workers", workers, 0)):
             if isinstance(value, bool) or not isinstance(value, int) or value < low:
                 raise InputError(f"{name} must be an integer >= {low}, got {value!r}")

@@ -43,12 +43,16 @@ def _make(mode: str, num_envs: int = N, config: StationConfig = CFG):
 
 
 def _actions(t: int, obs: list, infos: list, policy, rng) -> np.ndarray:
-    """Env 0 presses air (it stalls), env 1 follows Greedy (the budget ends it), env 2 at random;
-    every fourth step a float64 row just off the box (clipped) on env 2."""
-    rows = [AIR, policy(obs[1], infos[1]), rng.uniform(-1.0, 1.0, 3).astype(np.float32)]
+    """Env 0 presses air (it stalls), env 1 follows Greedy (the budget ends it), env 2 at random
+    on the dough.
+
+    float32 actions on even steps, float64 on odd ones (a float32 rounding presses elsewhere);
+    every fourth step env 2's is a float64 just off the box (clipped), which float32 cannot hold.
+    """
+    rows = [AIR, policy(obs[1], infos[1]), rng.uniform(-0.15, 0.15, 3)]
     if t % 4 == 3:
-        rows[2] = np.array([1.0 + 1e-9, -0.3, 0.7], np.float64)
-    return np.stack([np.asarray(r, np.float64) for r in rows])
+        rows[2] = np.array([1.0 + 1e-9, -0.3, 0.7])
+    return np.stack(rows).astype(np.float64 if t % 2 else np.float32)
 
 
 def _reference(steps: int):

@@ -27,6 +27,13 @@ Everything outside the window reported in ``PressEffect.window`` is left exactly
 volume ever leaves the grid: a press that would put dough on the grid's outermost cells raises
 ``InputError`` and leaves the dough unchanged.
 
+The press below, in NumPy and SciPy, is the definition (``Dough.press(..., reference=True)``).
+By default the same arithmetic runs compiled (``pinsa.dough.heightfield_kernels``, numba): the
+same field bit for bit and the same ``PressEffect``, ~4x faster (``benchmarks/bench_press.py``);
+inside ``pinsa.dough.grid.reference_kernels()``, or with ``PINSA_REFERENCE_KERNELS=1``, every
+press, relaxation and contact look-up here runs its reference. ``press_batch`` presses many
+candidates on copies of one dough in one call, for planners.
+
 Assumptions, stated: the dough is a single-valued height field (no overhangs, no sticking to the
 hand); the hand is rigid and comes straight down; the flow rules of steps 3-4 are a cheap stand-in
 for squeeze flow of a yield-stress material, not a continuum solve. The bias along the hand
@@ -54,15 +61,18 @@ Example:
 
 from __future__ import annotations
 
+import functools
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass
+from types import ModuleType
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 from scipy import ndimage
 
 from pinsa import geometry
-from pinsa.dough.grid import bin_heights
+from pinsa.dough.grid import bin_heights, reference_kernels_on
 from pinsa.dough.hand import HandParams, HandProfile, hand_profile
 from pinsa.dough.params import DoughParams
 from pinsa.errors import InputError
@@ -100,6 +110,7 @@ def relax(
     iterations: int,
     mobile: NDArray[np.bool_] | None = None,
     tol_m: float = 1e-7,
+    reference: bool = False,
 ) -> int:
     """Slope-limited plastic flow on a height field, in place, with closed borders.
 
@@ -115,10 +126,29 @@ def relax(
         mobile: (ny, nx) cells that may flow; an edge flows only when both its cells are mobile.
             None: all.
         tol_m: stop once no excess exceeds this.
+        reference: run the NumPy sweeps below instead of their compiled twin
+            (``pinsa.dough.heightfield_kernels.relax_in_place``, the same floats).
 
     Returns:
         The sweeps done (fewer than ``iterations`` once no excess above ``tol_m`` is left).
     """
+    if not (reference or reference_kernels_on()):
+        use = mobile is not None
+        # the kernel's loops vectorize on contiguous rows; a view (a dough's bounding box) is
+        # swept in a contiguous copy, three times faster than in place
+        work = h_m if h_m.flags.c_contiguous else np.ascontiguousarray(h_m)
+        done = _kernels().relax_in_place(
+            work,
+            float(max_step_m),
+            float(rate),
+            int(iterations),
+            np.ascontiguousarray(mobile) if use else _NO_MASK,
+            use,
+            float(tol_m),
+        )
+        if work is not h_m:
+            h_m[...] = work
+        return int(done)
     ny, nx = h_m.shape
     if iterations <= 0 or ny < 2 or nx < 2:
         return 0
@@ -147,6 +177,55 @@ def relax(
         if it % 4 == 3 and max(-gx.min(), gx.max(), -gy.min(), gy.max()) <= tol_m * rate:
             return it + 1
     return iterations
+
+
+#: A press a kilometre off the board (yaw 0): it misses every grid.
+_NOWHERE = (1000.0, 1000.0, 1.0, 0.0, 0.0)
+#: ``relax``'s compiled path reads a mask only when given one.
+_NO_MASK = np.ones((1, 1), dtype=np.bool_)
+
+
+def _kernels() -> ModuleType:
+    """The compiled kernels, imported on first use: numba costs ~0.5 s to import."""
+    import pinsa.dough.heightfield_kernels as kernels
+
+    return kernels
+
+
+@functools.lru_cache(maxsize=64)
+def _material_vector(p: DoughParams) -> Array:
+    """The press's material values as ``heightfield_kernels.press_in_place`` takes them.
+
+    Each is computed as the reference press computes it, so the kernel sees the same floats.
+    """
+    cell = p.cell_m
+    ring_cells = p.ring_width_m / cell
+    flow_cells = p.flow_width_m / cell
+    v = np.array(
+        [
+            cell,
+            p.spring_back,
+            ring_cells,
+            flow_cells,
+            math.ceil(flow_cells / ring_cells - 1e-9),
+            math.ceil(flow_cells) + 1,
+            p.source_slope * cell,
+            p.axial_flow,
+            p.bulge_m,
+            p.max_slope * cell,
+            p.relax_rate,
+        ]
+    )
+    v.setflags(write=False)
+    return v
+
+
+@functools.lru_cache(maxsize=16)
+def _hand_vector(prof: HandProfile) -> Array:
+    """The hand profile's grid as ``heightfield_kernels.press_in_place`` takes it."""
+    v = np.array([prof.u0_m, prof.v0_m, 1.0 / prof.res_m, *prof.extent_m])
+    v.setflags(write=False)
+    return v
 
 
 def _cell_range(
@@ -294,6 +373,21 @@ class Dough:
         """An independent copy."""
         return Dough(self.h_m, self.params, self.hand)
 
+    def _adopt(self, h_m: Array) -> Dough:
+        """A plain dough on this one's grid holding ``h_m`` itself (not a copy), unchecked.
+
+        For fields a press made from this dough's (finite, >= 0 by construction); the cell
+        centres and the hand's profile are shared, as neither is ever written.
+        """
+        new = Dough.__new__(Dough)
+        new.params = self.params
+        new.hand = self.hand
+        new.h_m = h_m
+        new.x_m = self.x_m
+        new.y_m = self.y_m
+        new._hand = self._hand
+        return new
+
     def volume_m3(self) -> float:
         """Total dough volume."""
         return float(self.h_m.sum()) * self.cell_m * self.cell_m
@@ -344,6 +438,54 @@ class Dough:
         """
         return self._hand_window(xy_m, yaw_rad, (0, self.h_m.shape[0], 0, self.h_m.shape[1]))
 
+    def contact_patch(
+        self,
+        h_m: Array,
+        xy_m: tuple[float, float],
+        yaw_rad: float,
+        lift_m: float = 0.0,
+        reference: bool = False,
+    ) -> tuple[NDArray[np.bool_], NDArray[np.intp], NDArray[np.intp]]:
+        """The cells of ``h_m`` above the hand's lower surface at the bottom of a press.
+
+        Args:
+            h_m: heights on this dough's grid (the dough before a press, say).
+            xy_m: the TCP's board-frame xy.
+            yaw_rad: the fingers' yaw.
+            lift_m: the hand stops this far above the board.
+            reference: compare with ``hand_surface_m`` over the whole grid in NumPy instead
+                of looking the hand up in its box only, compiled (the same cells).
+
+        Returns:
+            (mask, rows, cols): ``h_m > hand_surface_m(xy_m, yaw_rad) + lift_m``, and its
+            cells in row-major order (``np.nonzero``'s).
+        """
+        if reference or reference_kernels_on():
+            mask = np.asarray(h_m > self.hand_surface_m(xy_m, yaw_rad) + lift_m)
+            rows, cols = np.nonzero(mask)
+            return mask, rows, cols
+        yaw = float(yaw_rad)
+        press = np.array([float(xy_m[0]), float(xy_m[1]), math.cos(yaw), math.sin(yaw), lift_m])
+        mask, rows, cols = _kernels().contact_patch(
+            np.ascontiguousarray(h_m, dtype=np.float64),
+            self.x_m,
+            self.y_m,
+            self._hand.s_m,
+            _hand_vector(self._hand),
+            press,
+            self.cell_m,
+        )
+        return mask, rows, cols
+
+    def initial_height_m(self, xy_m: tuple[float, float], reference: bool = False) -> float:
+        """``sample_height_m`` at one point, as a press reads it (compiled unless ``reference``)."""
+        x, y = float(xy_m[0]), float(xy_m[1])
+        if reference or reference_kernels_on() or not (math.isfinite(x) and math.isfinite(y)):
+            return float(self.sample_height_m(x, y))  # (the kernel indexes by the point)
+        return float(
+            _kernels().sample_height(self.h_m, self.x_m[0], self.y_m[0], self.cell_m, x, y)
+        )
+
     def _hand_window(
         self, xy_m: tuple[float, float], yaw_rad: float, win: tuple[int, int, int, int]
     ) -> Array:
@@ -368,7 +510,11 @@ class Dough:
         return i0, i1, j0, j1
 
     def press(
-        self, xy_m: tuple[float, float] | ArrayLike, yaw_rad: float, lift_m: float = 0.0
+        self,
+        xy_m: tuple[float, float] | ArrayLike,
+        yaw_rad: float,
+        lift_m: float = 0.0,
+        reference: bool = False,
     ) -> PressEffect:
         """Press the hand down until the TCP touches the board at ``xy_m``, then lift it.
 
@@ -377,6 +523,11 @@ class Dough:
             yaw_rad: direction the fingers point, about board z.
             lift_m: the TCP stops this far above the board instead (a force-limited press on
                 a stiff dough; ``pinsa.dough.world``); 0: it touches the board.
+            reference: press with the NumPy reference (the model's definition, ~1 ms) instead
+                of its compiled twin (``pinsa.dough.heightfield_kernels``: the same field bit
+                for bit and the same effect, ~4 times faster: ``benchmarks/bench_press.py``);
+                inside ``pinsa.dough.grid.reference_kernels()`` (or with
+                ``PINSA_REFERENCE_KERNELS=1``) always.
 
         Returns:
             What the press did (see ``PressEffect``).
@@ -387,8 +538,54 @@ class Dough:
         """
         x, y = (float(v) for v in np.asarray(xy_m, dtype=float).reshape(2))
         yaw = float(yaw_rad)
+        lift_m = float(lift_m)
         if not all(math.isfinite(v) for v in (x, y, yaw, lift_m)) or lift_m < 0.0:
             raise InputError(f"Dough.press: non-finite press ({x}, {y}) yaw {yaw} lift {lift_m}")
+        if reference or reference_kernels_on():
+            return self._press_reference(x, y, yaw, lift_m)
+        status, h0, n_contact, displaced, r0, r1, c0, c1 = _kernels().press_in_place(
+            self.h_m,
+            self.x_m,
+            self.y_m,
+            self._hand.s_m,
+            _hand_vector(self._hand),
+            np.array([x, y, math.cos(yaw), math.sin(yaw), lift_m]),
+            _material_vector(self.params),
+            self.params.relax_iterations,
+        )
+        return self._effect(x, y, yaw, status, h0, n_contact, displaced, (r0, r1, c0, c1))
+
+    def _effect(
+        self,
+        x: float,
+        y: float,
+        yaw: float,
+        status: int,
+        h0: float,
+        n_contact: int,
+        displaced: float,
+        window: tuple[int, int, int, int],
+    ) -> PressEffect:
+        """The ``PressEffect`` of a compiled press (raising where the reference raises)."""
+        cell = self.params.cell_m
+        if status == _kernels().OFF_GRID:
+            raise InputError(
+                f"Dough.press at ({x:.3f}, {y:.3f}) m would push dough off the simulation grid "
+                f"{self.params.grid_extent_m}; enlarge [dough] grid_extent_m"
+            )
+        if status == _kernels().MISSED:
+            return PressEffect((x, y), yaw, float(h0), 0.0, 0.0, (0, 0, 0, 0))
+        return PressEffect(
+            xy_m=(x, y),
+            yaw_rad=yaw,
+            initial_height_m=float(h0),
+            contact_area_m2=float(n_contact) * cell * cell,
+            displaced_volume_m3=float(displaced) * cell * cell,
+            window=(int(window[0]), int(window[1]), int(window[2]), int(window[3])),
+        )
+
+    def _press_reference(self, x: float, y: float, yaw: float, lift_m: float) -> PressEffect:
+        """The press in NumPy and SciPy: the definition the compiled press is checked against."""
         p = self.params
         cell = p.cell_m
         h0 = float(self.sample_height_m(x, y))
@@ -458,7 +655,14 @@ class Dough:
             hr[ring] += left * weight / float(weight.sum())
 
         # The yield stress is exceeded only where the hand just worked the dough.
-        relax(hr, p.max_slope * cell, p.relax_rate, p.relax_iterations, mobile=dist <= flow_cells)
+        relax(
+            hr,
+            p.max_slope * cell,
+            p.relax_rate,
+            p.relax_iterations,
+            mobile=dist <= flow_cells,
+            reference=True,
+        )
 
         # Never let dough reach the grid's outermost cells: it would pile against a wall.
         if (
@@ -480,6 +684,127 @@ class Dough:
             displaced_volume_m3=displaced * cell * cell,
             window=(int(r0), int(r1), int(c0), int(c1)),
         )
+
+
+@dataclass(frozen=True, eq=False)
+class Trial:
+    """One candidate press made on a copy of a dough (``press_batch``).
+
+    Attributes:
+        dough: the pressed copy.
+        effect: what the press did.
+        cells_above: cells of the copy taller than the batch's ``level_m``.
+        excess_above_m: ``np.clip(h - level_m, 0, None).sum()`` of the copy (height x cells).
+        height_m: the copy's highest cell.
+    """
+
+    dough: Dough
+    effect: PressEffect
+    cells_above: int
+    excess_above_m: float
+    height_m: float
+
+
+def press_batch(
+    dough: Dough,
+    presses: Sequence[tuple[tuple[float, float], float]],
+    level_m: float = 0.0,
+    reference: bool = False,
+    threads: int = 1,
+) -> list[Trial | None]:
+    """Each press on its own copy of ``dough``, and the scores planners rank them by.
+
+    The same as ``c = dough.copy(); c.press(xy, yaw)`` for each press in turn, bit for bit
+    (``tests/dough/test_heightfield_kernels.py``). A plain ``Dough`` is pressed by one
+    compiled call (``heightfield_kernels.press_batch``, a ``prange`` over the presses); a
+    subclass with a press of its own (``WorldDough``, ``LearnedDough``) is copied and pressed
+    one press at a time.
+
+    Args:
+        dough: the dough every press starts from (left unchanged).
+        presses: (xy, yaw) of each press.
+        level_m: the height ``Trial.cells_above`` and ``excess_above_m`` count from.
+        reference: press with the NumPy reference, one at a time (also inside
+            ``pinsa.dough.grid.reference_kernels()``).
+        threads: threads the compiled call may run presses on. One by default: more pay off
+            only on idle cores (on a 2-core machine shared with other work, 32 presses took
+            24 ms on 2 threads and 11 ms on 1), and a bench already runs one episode per core.
+
+    Returns:
+        A ``Trial`` per press, None where ``Dough.press`` would raise ``InputError`` (a
+        non-finite press, or one the grid cannot hold). The trials' fields of a plain dough
+        are slices of one array.
+
+    Example:
+        >>> d = Dough.random(DoughParams(), np.random.default_rng(0))
+        >>> xy = d.highest_xy_m()
+        >>> trials = press_batch(d, [(xy, 0.0), (xy, 1.5)], level_m=0.025)
+        >>> c = d.copy()
+        >>> _ = c.press(xy, 1.5)
+        >>> bool(np.array_equal(trials[1].dough.h_m, c.h_m)) and trials[1].height_m == c.height_m()
+        True
+    """
+    reference = reference or reference_kernels_on()
+    if reference or type(dough) is not Dough or not presses:
+        return [_trial_one_by_one(dough, xy, yaw, level_m, reference) for xy, yaw in presses]
+    rows = []
+    finite = []
+    for xy, yaw in presses:
+        x, y = (float(v) for v in np.asarray(xy, dtype=float).reshape(2))
+        yaw = float(yaw)
+        finite.append(all(math.isfinite(v) for v in (x, y, yaw)))
+        # a non-finite press raises in Dough.press; here it is pressed nowhere, then dropped
+        rows.append((x, y, math.cos(yaw), math.sin(yaw), 0.0) if finite[-1] else _NOWHERE)
+    kernels = _kernels()
+    before = kernels.numba.get_num_threads()
+    kernels.numba.set_num_threads(max(1, min(threads, kernels.numba.config.NUMBA_NUM_THREADS)))
+    try:
+        fields, results, above, excess, top = kernels.press_batch(
+            dough.h_m,
+            dough.x_m,
+            dough.y_m,
+            dough._hand.s_m,
+            _hand_vector(dough._hand),
+            np.array(rows),
+            _material_vector(dough.params),
+            dough.params.relax_iterations,
+            float(level_m),
+        )
+    finally:
+        kernels.numba.set_num_threads(before)
+    trials: list[Trial | None] = []
+    for k, (x, y, *_) in enumerate(rows):
+        status, h0, n_contact, displaced, r0, r1, c0, c1 = results[k]
+        if int(status) == kernels.OFF_GRID or not finite[k]:
+            trials.append(None)
+            continue
+        window = (int(r0), int(r1), int(c0), int(c1))
+        effect = dough._effect(
+            x, y, float(presses[k][1]), int(status), h0, n_contact, displaced, window
+        )
+        trials.append(
+            Trial(dough._adopt(fields[k]), effect, int(above[k]), float(excess[k]), float(top[k]))
+        )
+    return trials
+
+
+def _trial_one_by_one(
+    dough: Dough, xy: tuple[float, float], yaw: float, level_m: float, reference: bool
+) -> Trial | None:
+    """``press_batch``'s one press on a copy, scored in NumPy as the planners scored it."""
+    trial = dough.copy()
+    try:
+        effect = trial.press(xy, yaw, reference=reference)
+    except InputError:
+        return None
+    h = trial.h_m
+    return Trial(
+        trial,
+        effect,
+        int(np.count_nonzero(h > level_m)),
+        float(np.clip(h - level_m, 0.0, None).sum()),
+        float(h.max()),
+    )
 
 
 def _fill(total: float, weight: Array, room: Array) -> Array:

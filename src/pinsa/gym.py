@@ -10,9 +10,9 @@ extra; ``import pinsa`` never needs it):
   segmentation per scan).
 - ``pinsa/DoughFlattenModel-v0`` (``DoughFlattenModelEnv``): the dough model alone (no camera,
   no arm), as ``press_dough_on_model`` presses it; the observation comes from the true height
-  field. ~500 steps a second on a core (one ``Dough.press``, ~1 ms, is over half a step; the
-  scan's cloud and ``measure()``, the engine and the height map most of the rest:
-  ``benchmarks/bench_gym.py``).
+  field. ~1,000 steps a second on a core: one ``Dough.press`` (compiled, ~0.25 ms) is a third
+  of a step, the scan's cloud and ``measure()`` two fifths, the engine's records and end rules
+  and the height map the rest (``benchmarks/bench_gym.py``).
 
 ``gymnasium.make_vec("pinsa/DoughFlattenModel-v0", num_envs=N)`` gives the model env's batch
 (``DoughFlattenModelVectorEnv``, its ``vector_entry_point``): N envs stepped in this process, or
@@ -840,6 +840,11 @@ class DoughFlattenModelVectorEnv(VectorEnv[dict[str, NDArray[Any]], NDArray[Any]
     processes steps its share of them (contiguous rows, as even as it gets). A step that raises
     in a worker raises here, with the worker's traceback as a note; as with Gymnasium's, the
     envs before it have stepped and those after it have not: reset the batch.
+
+    In one process it is as fast as ``SyncVectorEnv`` (the env's step is most of the time). On
+    two cores, two workers of four envs each step about 1.5 times as many envs a second as one
+    env on one core, and more than ``AsyncVectorEnv``, whose per-env requests, and processes
+    beyond the cores, cost more than they parallelise (``benchmarks/bench_gym.py``).
 
     Args:
         num_envs: how many envs.

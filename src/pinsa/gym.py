@@ -10,9 +10,9 @@ extra; ``import pinsa`` never needs it):
   segmentation per scan).
 - ``pinsa/DoughFlattenModel-v0`` (``DoughFlattenModelEnv``): the dough model alone (no camera,
   no arm), as ``press_dough_on_model`` presses it; the observation comes from the true height
-  field. ~1,000 steps a second on a core: one ``Dough.press`` (compiled, ~0.25 ms) is a third
-  of a step, the scan's cloud and ``measure()`` two fifths, the engine's records and end rules
-  and the height map the rest (``benchmarks/bench_gym.py``).
+  field. ~1,300 steps a second on a core: one ``Dough.press`` (compiled, ~0.25 ms) is a third
+  of a step, the scan's cloud and ``measure()`` another third, the engine's records and end
+  rules and the height map the rest (``benchmarks/bench_gym.py``).
 
 ``gymnasium.make_vec("pinsa/DoughFlattenModel-v0", num_envs=N)`` gives the model env's batch
 (``DoughFlattenModelVectorEnv``, its ``vector_entry_point``): N envs stepped in this process, or

@@ -35,6 +35,8 @@ Example:
 
 from __future__ import annotations
 
+import functools
+
 import numpy as np
 
 from pinsa.config import StationConfig
@@ -165,8 +167,9 @@ class ModelStation(Station):
     truth: Dough
 
 
+@functools.cache
 def model_times_s() -> tuple[float, float]:
-    """The time of a press and of a scan on the model station (``table1_fit``)."""
+    """The time of a press and of a scan on the model station (``table1_fit``, fitted once)."""
     return table1_fit()
 
 

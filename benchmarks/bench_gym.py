@@ -10,7 +10,7 @@ Run: ``python benchmarks/bench_gym.py`` (or ``make bench``; needs the ``gym`` ex
 from __future__ import annotations
 
 # first: one thread a process and headless MuJoCo, before numpy loads (common.py)
-from common import station_with
+from common import one_core, station_with
 
 # isort: split
 import os
@@ -25,23 +25,6 @@ TARGET_SINGLE = 10_000
 TARGET_VECTOR = 50_000
 #: Env-steps per vector measurement (autoresets included).
 VECTOR_STEPS = 480
-
-
-@contextmanager
-def one_core() -> Iterator[str]:
-    """Pin this process to one core meanwhile (where the OS allows it), then put it back."""
-    getter = getattr(os, "sched_getaffinity", None)
-    setter = getattr(os, "sched_setaffinity", None)
-    if getter is None or setter is None:
-        yield "not pinned (no sched_setaffinity)"
-        return
-    before = getter(0)
-    core = min(before)
-    setter(0, {core})
-    try:
-        yield f"pinned to core {core}"
-    finally:
-        setter(0, before)
 
 
 def _episodes(

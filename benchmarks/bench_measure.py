@@ -21,34 +21,29 @@ One BLAS thread. Run: ``python benchmarks/bench_measure.py`` (about a minute).
 
 from __future__ import annotations
 
-import os
+# first: one thread a process and headless MuJoCo, before numpy loads (common.py)
+from common import first_calls as first_calls_of
+from common import one_core
 
-for _var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
-    os.environ[_var] = "1"
-os.environ.setdefault("MUJOCO_GL", "egl")
+# isort: split
+import dataclasses
+import statistics
+import tempfile
+import time
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
 
-import dataclasses  # noqa: E402
-import json  # noqa: E402
-import statistics  # noqa: E402
-import subprocess  # noqa: E402
-import sys  # noqa: E402
-import tempfile  # noqa: E402
-import time  # noqa: E402
-from collections.abc import Callable, Iterator  # noqa: E402
-from contextlib import contextmanager  # noqa: E402
-from pathlib import Path  # noqa: E402
-from typing import Any  # noqa: E402
+import numpy as np
 
-import numpy as np  # noqa: E402
-
-from pinsa.config import PerceptionConfig, StationConfig  # noqa: E402
-from pinsa.dough import Dough  # noqa: E402
-from pinsa.dough.grid import bin_heights, bin_heights_reference, reference_kernels  # noqa: E402
-from pinsa.perception.measure import measure, measure_reference  # noqa: E402
-from pinsa.perception.segment import segment_dough  # noqa: E402
-from pinsa.sim.model import field_cloud  # noqa: E402
-from pinsa.testing.clouds import default_view, dome_heights, render_cloud, view_from  # noqa: E402
-from pinsa.types import DoughCloud  # noqa: E402
+from pinsa.config import PerceptionConfig, StationConfig
+from pinsa.dough import Dough
+from pinsa.dough.grid import bin_heights, bin_heights_reference, reference_kernels
+from pinsa.perception.measure import measure, measure_reference
+from pinsa.perception.segment import segment_dough
+from pinsa.sim.model import field_cloud
+from pinsa.testing.clouds import default_view, dome_heights, render_cloud, view_from
+from pinsa.types import DoughCloud
 
 MODEL_SEEDS = range(8)
 PRESSES = 6  # each model dough is measured fresh and after this many presses
@@ -58,23 +53,6 @@ ENV_SEEDS = range(5)
 ENV_REPEATS = 5
 #: The model env's map: 64 cells over the press workspace (``pinsa.gym.PressMapping``).
 MAP = ((0.0, 0.0), 64, 0.38 / 64)
-
-
-@contextmanager
-def one_core() -> Iterator[str]:
-    """Pin this process to one core meanwhile (where the OS allows it), then put it back."""
-    getter = getattr(os, "sched_getaffinity", None)
-    setter = getattr(os, "sched_setaffinity", None)
-    if getter is None or setter is None:
-        yield "not pinned (no sched_setaffinity)"
-        return
-    before = getter(0)
-    core = min(before)
-    setter(0, {core})
-    try:
-        yield f"pinned to core {core}"
-    finally:
-        setter(0, before)
 
 
 def model_clouds() -> list[DoughCloud]:
@@ -211,29 +189,10 @@ print(json.dumps([t1 - t0, t3 - t2, t4 - t3, t5 - t4, "numba" in sys.modules]))
 
 def first_calls(cloud: DoughCloud) -> list[tuple[str, list[Any]]]:
     """Import and first-call times in fresh processes: cold cache, warm cache, reference."""
-    rows = []
     with tempfile.TemporaryDirectory() as tmp:
         data = Path(tmp) / "cloud.npz"
         np.savez(data, points=cloud.points_m, viewpoint=np.asarray(cloud.viewpoint_m))
-        cache = Path(tmp) / "numba-cache"
-        cache.mkdir()
-        src = str(Path(__file__).resolve().parents[1] / "src")
-        path = os.pathsep.join([src, os.environ.get("PYTHONPATH", "")])
-        for name, extra in (
-            ("cold (empty `NUMBA_CACHE_DIR`)", {"NUMBA_CACHE_DIR": str(cache)}),
-            ("warm (the cache the cold run left)", {"NUMBA_CACHE_DIR": str(cache)}),
-            ("reference (`PINSA_REFERENCE_KERNELS=1`)", {"PINSA_REFERENCE_KERNELS": "1"}),
-        ):
-            env = os.environ | {"PYTHONPATH": path} | extra
-            out = subprocess.run(
-                [sys.executable, "-c", _FIRST_CALL, str(data)],
-                env=env,
-                capture_output=True,
-                text=True,
-                check=True,
-            )
-            rows.append((name, json.loads(out.stdout.strip().splitlines()[-1])))
-    return rows
+        return first_calls_of(_FIRST_CALL, data)
 
 
 def run() -> str:

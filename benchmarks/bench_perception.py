@@ -41,14 +41,10 @@ Run: ``python benchmarks/bench_perception.py`` (a few minutes).
 from __future__ import annotations
 
 # first: one thread a process and headless MuJoCo, before numpy loads (common.py)
-from common import machine
+from common import first_calls, machine
 
 # isort: split
-import json
-import os
 import statistics
-import subprocess
-import sys
 import tempfile
 import time
 from collections.abc import Callable
@@ -291,7 +287,6 @@ print(json.dumps([t1 - t0, t3 - t2, t4 - t3, "numba" in sys.modules]))
 
 def _first_calls(s: Shot) -> list[tuple[str, list[Any]]]:
     """Import and first two scans in fresh processes: cold cache, warm cache, reference."""
-    rows = []
     k = s.frame.intrinsics
     with tempfile.TemporaryDirectory() as tmp:
         data = Path(tmp) / "frame.npz"
@@ -302,25 +297,7 @@ def _first_calls(s: Shot) -> list[tuple[str, list[Any]]]:
             T=s.calibration.T_board_camera,
             k=np.array([k.width, k.height, k.fx, k.fy, k.cx, k.cy, *k.distortion]),
         )
-        cache = Path(tmp) / "numba-cache"
-        cache.mkdir()
-        src = str(Path(__file__).resolve().parents[1] / "src")
-        path = os.pathsep.join([src, os.environ.get("PYTHONPATH", "")])
-        for name, extra in (
-            ("cold (empty `NUMBA_CACHE_DIR`)", {"NUMBA_CACHE_DIR": str(cache)}),
-            ("warm (the cache the cold run left)", {"NUMBA_CACHE_DIR": str(cache)}),
-            ("reference (`PINSA_REFERENCE_KERNELS=1`)", {"PINSA_REFERENCE_KERNELS": "1"}),
-        ):
-            env = os.environ | {"PYTHONPATH": path} | extra
-            out = subprocess.run(
-                [sys.executable, "-c", _FIRST_CALL, str(data)],
-                env=env,
-                capture_output=True,
-                text=True,
-                check=True,
-            )
-            rows.append((name, json.loads(out.stdout.strip().splitlines()[-1])))
-    return rows
+        return first_calls(_FIRST_CALL, data)
 
 
 def _o3d_crops(s: Shot, o3d: Any) -> dict[str, Callable[[], Any]]:

@@ -21,8 +21,13 @@ worker processes, one thread each.
 from __future__ import annotations
 
 import dataclasses
+import json
 import os
 import platform
+import subprocess
+import sys
+from collections.abc import Iterator
+from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
 
@@ -125,3 +130,50 @@ def station_file(
     path = folder / name
     path.write_text(f"# {note}\n{to_toml(config)}", encoding="utf-8")
     return path
+
+
+@contextmanager
+def one_core() -> Iterator[str]:
+    """Pin this process to one core meanwhile (where the OS allows it), then put it back."""
+    getter = getattr(os, "sched_getaffinity", None)
+    setter = getattr(os, "sched_setaffinity", None)
+    if getter is None or setter is None:
+        yield "not pinned (no sched_setaffinity)"
+        return
+    before = getter(0)
+    core = min(before)
+    setter(0, {core})
+    try:
+        yield f"pinned to core {core}"
+    finally:
+        setter(0, before)
+
+
+def first_calls(script: str, data: Path) -> list[tuple[str, list[Any]]]:
+    """``script DATA`` in three fresh interpreters, for the cost of a first compiled call.
+
+    numba's cache empty (``NUMBA_CACHE_DIR``, a new folder beside ``data``), then the cache the
+    first run left, then the NumPy reference (``PINSA_REFERENCE_KERNELS=1``). The script prints
+    one JSON list as its last line; this tree's ``src`` comes first on the path.
+
+    Returns:
+        (what the run was, the script's list) for each run.
+    """
+    cache = data.parent / "numba-cache"
+    cache.mkdir()
+    path = os.pathsep.join([str(ROOT / "src"), os.environ.get("PYTHONPATH", "")])
+    rows = []
+    for name, extra in (
+        ("cold (empty `NUMBA_CACHE_DIR`)", {"NUMBA_CACHE_DIR": str(cache)}),
+        ("warm (the cache the cold run left)", {"NUMBA_CACHE_DIR": str(cache)}),
+        ("reference (`PINSA_REFERENCE_KERNELS=1`)", {"PINSA_REFERENCE_KERNELS": "1"}),
+    ):
+        out = subprocess.run(
+            [sys.executable, "-c", script, str(data)],
+            env=os.environ | {"PYTHONPATH": path} | extra,
+            capture_output=True,
+            text=True,
+            check=True,
+        )
+        rows.append((name, json.loads(out.stdout.strip().splitlines()[-1])))
+    return rows

@@ -34,19 +34,15 @@ ROUNDS = 3
 #: The core each measurement is pinned to (the last one: the first is the busiest).
 CORE = (os.cpu_count() or 1) - 1
 
-_MEASURE = r"""
-import json, os, statistics, sys, tempfile, time
-from pathlib import Path
-os.sched_setaffinity(0, {int(sys.argv[1])})
-import pinsa.gym as pg
-from pinsa.learning.collect import CollectJob, run_collect
-
+#: Greedy on the model env, seeds 0-4 after an untimed first episode (compiled code loads, or
+#: compiles, on its first call): ``steps`` and ``step_s``, the time in ``step``.
+_GREEDY_STEPS = r"""
 env = pg.DoughFlattenModelEnv()
 policy = pg.GreedyPolicy(env.mapping)
-# a first episode, untimed: compiled code loads (or compiles) on its first call
 obs, info = env.reset(seed=99)
 for _ in range(3):
     obs, *_, info = env.step(policy(obs, info))
+spent.clear()
 steps, step_s = 0, 0.0
 for seed in range(5):
     obs, info = env.reset(seed=seed)
@@ -58,6 +54,21 @@ for seed in range(5):
         step_s += time.perf_counter() - t0
         steps += 1
         done = terminated or truncated
+"""
+
+_MEASURE = (
+    r"""
+import json, os, statistics, sys, tempfile, time
+from pathlib import Path
+os.sched_setaffinity(0, {int(sys.argv[1])})
+import collections
+import pinsa.gym as pg
+from pinsa.learning.collect import CollectJob, run_collect
+spent = collections.Counter()  # nothing is timed by part here
+
+"""
+    + _GREEDY_STEPS
+    + r"""
 rates = []
 for seed in (101, 102, 103):
     with tempfile.TemporaryDirectory() as d:
@@ -67,8 +78,10 @@ for seed in (101, 102, 103):
 print("RESULT " + json.dumps({"env": steps / step_s, "steps": steps,
                               "collect": statistics.median(rates)}))
 """
+)
 
-_PARTS = r"""
+_PARTS = (
+    r"""
 import collections, json, os, sys, time
 os.sched_setaffinity(0, {int(sys.argv[1])})
 import pinsa.gym as pg
@@ -92,26 +105,13 @@ timed(pg, "height_map", "the observation (height_map)")
 timed(FieldCamera, "_capture", "the field's cloud (capture)")
 timed(loop, "roi_edge", "the ROI-edge rule")
 timed(loop, "measured_shape", "the final shape (once an episode)")
-env = pg.DoughFlattenModelEnv()
-policy = pg.GreedyPolicy(env.mapping)
-# a first episode, untimed: compiled code loads (or compiles) on its first call
-obs, info = env.reset(seed=99)
-for _ in range(3):
-    obs, *_, info = env.step(policy(obs, info))
-spent.clear()
-steps, total = 0, 0.0
-for seed in range(5):
-    obs, info = env.reset(seed=seed)
-    done = False
-    while not done:
-        action = policy(obs, info)
-        t0 = time.perf_counter()
-        obs, _, terminated, truncated, info = env.step(action)
-        total += time.perf_counter() - t0
-        steps += 1
-        done = terminated or truncated
+"""
+    + _GREEDY_STEPS
+    + r"""
+total = step_s
 print("RESULT " + json.dumps({"total": total / steps, **{k: v / steps for k, v in spent.items()}}))
 """
+)
 
 
 def _result(src: Path, script: str) -> dict[str, float]:

@@ -28,6 +28,11 @@ charged per press, not per second); adhesion's spots are Gaussian bumps with the
 taken in proportion to the patch's heights; the hand's stop-short gap grows linearly with the
 local height (a linear-spring dough under a fixed force limit).
 
+**Physics.** ``physics = "mpm"`` swaps the height field for a physically based 3D dough
+(``pinsa.dough.mpm``: an elasto-viscoplastic continuum simulated with MLS-MPM on Taichi, an
+optional extra), whose material is the ``[world.mpm]`` table (``MpmConfig``); the options
+above belong to the height-field world and must stay off with it.
+
 ``WORLDS`` names the variants that benchmarks run on (``pinsa worlds`` lists them; ``--world
 NAME`` on ``run``, ``bench`` and ``collect`` picks one).
 
@@ -50,7 +55,7 @@ from __future__ import annotations
 import copy
 import dataclasses
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
@@ -58,10 +63,14 @@ from numpy.typing import NDArray
 
 from pinsa.dough.hand import HandParams
 from pinsa.dough.heightfield import Dough, PressEffect, relax
+from pinsa.dough.mpm import MpmConfig
 from pinsa.dough.params import DoughParams
 from pinsa.errors import InputError
 
 Array = NDArray[np.float64]
+
+#: What ``[world] physics`` may be.
+PHYSICS = ("heightfield", "mpm")
 
 #: The material values a world may draw per dough: WorldConfig field -> DoughParams field.
 MATERIAL_RANGES = {
@@ -90,6 +99,10 @@ class WorldConfig:
         stop_short_gain: the hand stops this share of the local dough height above the board;
             0: it always reaches the board.
         stop_short_max_m: the most it stops short.
+        physics: ``"heightfield"`` (the model's physics, with the options above) or ``"mpm"``
+            (the 3D dough of ``pinsa.dough.mpm``).
+        mpm: the 3D dough's material, grid and press (``[world.mpm]``; read when
+            ``physics = "mpm"``).
     """
 
     spring_back_range: tuple[float, ...] = ()
@@ -103,6 +116,8 @@ class WorldConfig:
     adhesion_sigma_m: float = 0.005
     stop_short_gain: float = 0.0
     stop_short_max_m: float = 0.006
+    physics: str = "heightfield"
+    mpm: MpmConfig = field(default_factory=MpmConfig)
 
     def validate(self) -> None:
         """Check ranges and amounts.
@@ -134,6 +149,21 @@ class WorldConfig:
             raise ValueError("stop_short_gain must be in [0, 0.5]")
         if not (0.0 <= self.stop_short_max_m <= 0.02):
             raise ValueError("stop_short_max_m must be in [0, 0.02] m")
+        if self.physics not in PHYSICS:
+            raise ValueError(f"physics {self.physics!r}: must be one of {', '.join(PHYSICS)}")
+        self.mpm.validate()
+        if self.physics == "mpm":
+            base = WorldConfig(physics="mpm", mpm=self.mpm)
+            changed = [
+                f.name
+                for f in dataclasses.fields(self)
+                if getattr(self, f.name) != getattr(base, f.name)
+            ]
+            if changed:
+                raise ValueError(
+                    f"{', '.join(changed)}: options of the height-field world; the mpm world "
+                    "has its own physics ([world.mpm]); leave them out"
+                )
 
     @property
     def is_model(self) -> bool:
@@ -199,6 +229,11 @@ WORLDS: dict[str, WorldVariant] = {
                 adhesion_m=0.004,
                 stop_short_gain=0.12,
             ),
+        ),
+        WorldVariant(
+            "mpm",
+            "a physically based 3D dough (MLS-MPM on Taichi; pip install 'pinsa[mpm]')",
+            WorldConfig(physics="mpm"),
         ),
     )
 }
@@ -380,13 +415,23 @@ def new_dough(
 ) -> Dough:
     """A fresh dough of ``world``: a plain ``Dough`` when the world is the model.
 
+    An ``MpmDough`` (``pinsa.dough.mpm``) when ``world.physics`` is ``"mpm"``: the same ball,
+    its particles' jitter drawn from ``world_rng``.
+
     Args:
         world: the ``[world]`` section.
         params: the ``[dough]`` section (the model's values, which the world varies).
         rng: draws the ball (as ``Dough.random``).
         hand: the ``[hand]`` section.
         world_rng: draws the world's material and adhesion (None: spawned from ``rng``).
+
+    Raises:
+        InputError: the mpm world without taichi installed (the message says what to install).
     """
+    if world.physics == "mpm":
+        from pinsa.dough.mpm import MpmDough
+
+        return MpmDough.random(world.mpm, params, rng, hand, world_rng)
     if world.is_model:
         return Dough.random(params, rng, hand)
     return WorldDough.random(world, params, rng, hand, world_rng)

@@ -312,7 +312,18 @@ class Oracle(MPC):
         self._truth: Dough | None = None
 
     def attach_truth(self, truth: Dough) -> None:
-        """The simulator's dough, which every plan reads (and never presses)."""
+        """The simulator's dough, which every plan reads (and never presses).
+
+        Raises:
+            InputError: the truth is the 3D dough of the mpm world (``MpmDough``): the search
+                presses hundreds of copies a plan, at a second each there, so it is refused.
+        """
+        if getattr(truth, "physics", "heightfield") == "mpm":
+            raise InputError(
+                "oracle on the mpm world: its search presses hundreds of copies of the true "
+                "dough a plan, about a second each on the 3D dough; run it on a height-field "
+                "world"
+            )
         self._truth = truth
 
     def twin(self, state: DoughState) -> Dough:

@@ -131,7 +131,7 @@ def _episode(task: tuple[str, str, str | None, int]) -> tuple[str, str, int, int
 
 def run(workers: int | None = None) -> str:
     from pinsa.bench.executor import make_executor
-    from pinsa.dough.world import WORLDS
+    from pinsa.dough.world import HEIGHTFIELD_WORLDS as WORLDS  # mpm: issue 25's item 3
 
     t0 = time.perf_counter()
     worlds = list(WORLDS)

@@ -171,7 +171,7 @@ def _ms(values: list[float], q: float) -> float:
 def run() -> str:
     """Measure and return the Markdown section."""
     from pinsa.dough.grid import reference_kernels
-    from pinsa.dough.world import WORLDS
+    from pinsa.dough.world import HEIGHTFIELD_WORLDS as WORLDS  # the press's two paths
 
     rows = [equivalence(w) for w in WORLDS]
     with tempfile.TemporaryDirectory() as cache:

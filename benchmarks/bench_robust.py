@@ -320,7 +320,7 @@ def figure(results: dict[str, list[Row]], path: Path) -> None:
 
 
 def run(seeds: int = 20, workers: int | None = 2) -> str:
-    from pinsa.dough.world import WORLDS
+    from pinsa.dough.world import HEIGHTFIELD_WORLDS as WORLDS  # the oracle refuses mpm
 
     t0 = time.perf_counter()
     results: dict[str, list[Row]] = {}

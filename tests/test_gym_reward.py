@@ -12,7 +12,7 @@ gymnasium = pytest.importorskip("gymnasium")
 
 import pinsa.gym as pg  # noqa: E402
 from pinsa.config import StationConfig  # noqa: E402
-from pinsa.dough.world import WORLDS  # noqa: E402
+from pinsa.dough.world import HEIGHTFIELD_WORLDS  # noqa: E402
 from pinsa.errors import InputError  # noqa: E402
 
 BASE = StationConfig()
@@ -68,7 +68,7 @@ def _check_failing_never_pays(env, episodes) -> set[str]:
     return {info["outcome"] for _, _, info in episodes if info["outcome"] != "flat"}
 
 
-@pytest.mark.parametrize("world", list(WORLDS))
+@pytest.mark.parametrize("world", HEIGHTFIELD_WORLDS)
 def test_model_env_flat_episodes_return_more_than_any_other(world):
     # Greedy flattens; random presses and pressing air stall. Before, the stall returned -87 s
     # and Greedy -118 to -577 s.

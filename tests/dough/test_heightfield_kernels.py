@@ -19,7 +19,7 @@ from pinsa.dough.heightfield import (
     press_yaw_rad,
     relax,
 )
-from pinsa.dough.world import WORLDS, WorldDough, new_dough
+from pinsa.dough.world import HEIGHTFIELD_WORLDS, WORLDS, WorldDough, new_dough
 from pinsa.errors import InputError
 
 P = DoughParams()
@@ -55,7 +55,7 @@ def press_sequence(dough: Dough, rng: np.random.Generator, n: int):
         yield xy, press_yaw_rad(dough, xy) + float(rng.normal(0.0, 0.6))
 
 
-@pytest.mark.parametrize("world", list(WORLDS))
+@pytest.mark.parametrize("world", HEIGHTFIELD_WORLDS)
 def test_the_compiled_press_is_the_reference_bit_for_bit_on_every_world(world):
     presses = contacts = 0
     for seed in range(2):

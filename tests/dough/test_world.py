@@ -9,7 +9,14 @@ import pytest
 
 from pinsa.config import ConfigError, load_station, with_options
 from pinsa.dough import Dough, DoughParams, press_yaw_rad
-from pinsa.dough.world import WORLDS, WorldConfig, WorldDough, new_dough, world_variant
+from pinsa.dough.world import (
+    HEIGHTFIELD_WORLDS,
+    WORLDS,
+    WorldConfig,
+    WorldDough,
+    new_dough,
+    world_variant,
+)
 from pinsa.errors import InputError
 
 
@@ -28,7 +35,7 @@ def test_the_default_world_is_the_model_bit_for_bit():
     assert np.array_equal(a.h_m, b.h_m)
 
 
-@pytest.mark.parametrize("name", [n for n in WORLDS if n != "default"])
+@pytest.mark.parametrize("name", [n for n in HEIGHTFIELD_WORLDS if n != "default"])
 def test_every_world_keeps_volume_and_heights(name):
     d = new_dough(WORLDS[name].config, DoughParams(), np.random.default_rng(1), None)
     assert isinstance(d, WorldDough)

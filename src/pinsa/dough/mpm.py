@@ -45,11 +45,13 @@ Model, units SI (metres, seconds, kilograms, pascals), board frame (z up, board 
   filled with particles on a regular sub-grid (``particles_per_cell`` per MPM cell per axis)
   below its height field, jittered by up to a quarter spacing from the world's generator, then
   settled under gravity for ``initial_settle_s``.
-- **Height field**: per 2 mm cell, the highest particle top (centre plus half a spacing) over it;
-  a grey closing fills the cells no particle lands in inside the footprint, and a light 3x3
-  smoothing within the footprint removes the particle lattice's ripple. Particle mass is
-  conserved exactly (particles are never made or removed); the height field's volume is not the
-  particle volume exactly (the surface is a reconstruction): within 5 % (``tests``).
+- **Height field** (``MpmDough.surface_m``): per 2 mm cell, the highest particle centre over it;
+  a grey closing fills the cells no particle lands in inside the footprint, a light 3x3
+  smoothing within the footprint removes the particle lattice's ripple, and the footprint is
+  raised by the offset (about half a particle's height) that gives it the particles' volume.
+  Particle mass is conserved exactly (particles are never made or removed); the particles'
+  volume ``sum V0 det F_e`` is not exactly the ball's (elastic compression under its own
+  weight, ~1 %), and so neither is the height field's: within 5 % (``tests``).
 
 Assumptions, stated: the hand is rigid and everything above its underside is hand (no dough
 squeezes up between the fingers); the dough does not stick to the hand or lift off the board;
@@ -112,6 +114,8 @@ class MpmConfig:
             springs back far less).
         hold_s: time the hand rests at the bottom.
         settle_s: time the dough settles after the hand is clear.
+        settle_damping_per_s: the rate velocities are damped at while the hand holds and lifts
+            and the dough settles (dynamic relaxation: module docstring); 0: none.
         initial_settle_s: time a fresh ball settles under gravity before the first scan.
     """
 
@@ -131,6 +135,7 @@ class MpmConfig:
     lift_clear_m: float = 0.005
     hold_s: float = 0.005
     settle_s: float = 0.03
+    settle_damping_per_s: float = 60.0
     initial_settle_s: float = 0.15
 
     @property
@@ -175,6 +180,8 @@ class MpmConfig:
         for name in ("press_speed_m_s", "lift_speed_m_s"):
             if not (0.01 <= getattr(self, name) <= 5.0):
                 raise ValueError(f"{name} must be in [0.01, 5] m/s")
+        if not (0.0 <= self.settle_damping_per_s <= 1000.0):
+            raise ValueError("settle_damping_per_s must be in [0, 1000] 1/s")
         if not (0.0 < self.lift_clear_m <= 0.05):
             raise ValueError("lift_clear_m must be in (0, 0.05] m")
         for name in ("hold_s", "settle_s", "initial_settle_s"):
@@ -366,6 +373,8 @@ class MpmDough(Dough):
         self._particles = particles
         self.particle_volume_m3 = particle_volume_m3
         self._grid = _grid_of(params, mpm)
+        #: the last ``surface_m``'s offset of the top particles' centres (NaN before one)
+        self.surface_offset_m = math.nan
 
     # -- construction -------------------------------------------------------------------------
 
@@ -440,11 +449,14 @@ class MpmDough(Dough):
     def surface_m(self) -> Array:
         """The top surface on the 2 mm grid, rebuilt from the particles (module docstring).
 
-        Per cell, the highest particle top (its centre plus half the fresh lattice's spacing)
-        over it; a 3x3 closing fills the cells inside the footprint that no particle landed in,
-        and a 3x3 binomial smoothing within the footprint takes the lattice's ripple out. The
-        field's volume is not the particles' exactly: it counts any hollow under an overhang as
-        dough, as a camera would, and the top layer's thickness changes as the dough is worked.
+        Per cell, the highest particle centre over it; a 3x3 closing fills the cells inside the
+        footprint that no particle landed in, and a 3x3 binomial smoothing within the footprint
+        takes the lattice's ripple out. The top particles' centres lie below the surface by
+        about half a particle's height, which shrinks as the dough is flattened and its
+        particles squashed: the footprint is raised by the one offset that gives the field the
+        particles' present volume (``surface_offset_m``; half the fresh spacing, 1.25 mm, in a
+        fresh ball, less once worked). So ``volume_m3`` is the particles' volume ``sum V0 det
+        F_e`` to rounding, and the shape is the particles' top.
         """
         g = self._grid
         x = self._particles.x.astype(np.float64)
@@ -454,9 +466,8 @@ class MpmDough(Dough):
         r = np.floor((x[:, 1] - g.fine_lo_m[1]) / c).astype(np.intp)
         ok = (q >= 0) & (q < nx) & (r >= 0) & (r < ny)
         flat = r[ok] * nx + q[ok]
-        half = 0.5 * self.mpm.cell_m / self.mpm.particles_per_cell
         top = np.zeros(ny * nx)
-        np.maximum.at(top, flat, x[ok, 2] + half)
+        np.maximum.at(top, flat, x[ok, 2])
         hit = np.bincount(flat, minlength=ny * nx).reshape(ny, nx) > 0
         square = np.ones((3, 3), dtype=bool)
         occupied = hit | ndimage.binary_closing(hit, structure=square)
@@ -464,7 +475,13 @@ class MpmDough(Dough):
         kernel = np.array([[1.0, 2.0, 1.0], [2.0, 4.0, 2.0], [1.0, 2.0, 1.0]])
         num = ndimage.convolve(np.where(occupied, h, 0.0), kernel, mode="constant")
         den = ndimage.convolve(occupied.astype(np.float64), kernel, mode="constant")
-        return np.asarray(np.where(occupied, num / np.maximum(den, 1e-12), 0.0), dtype=np.float64)
+        h = np.where(occupied, num / np.maximum(den, 1e-12), 0.0)
+        cells = int(occupied.sum())
+        offset = 0.0
+        if cells:
+            offset = (self.particle_volume_now_m3() / (c * c) - float(h.sum())) / cells
+        self.surface_offset_m = offset
+        return np.asarray(np.where(occupied, np.maximum(h + offset, 0.0), 0.0), dtype=np.float64)
 
     # -- the press ----------------------------------------------------------------------------
 
@@ -587,6 +604,7 @@ class MpmDough(Dough):
             else:
                 count, vz = math.ceil(amount / dt - 1e-9), 0.0
             on = hand is not None and kind != "settle"
+            keep = 1.0 if kind == "down" else math.exp(-cfg.settle_damping_per_s * dt)
             for _ in range(count):
                 if steps % 20 == 0:
                     box = self._box(sol, n)
@@ -610,6 +628,7 @@ class MpmDough(Dough):
                     vz if kind != "hold" else 0.0,
                     cfg.hand_friction,
                     half,
+                    keep,
                 )
                 steps += 1
         self._store(sol)

@@ -11,17 +11,18 @@ One substep (Hu et al. 2018, MLS-MPM with APIC transfer, quadratic B-splines):
           scaled back to yield; b <- exp(2 eps); Kirchhoff stress 2 mu eps + lam tr(eps) I
           (Hencky elasticity, the law the return mapping is exact for) plus the viscous
           eta J (C + C^T); scatter mass and momentum (with the stress's impulse)
-    grid  v = p / m; gravity; the hand (a moving height-field collider), the board (Coulomb
-          friction), the walls (slip)
+    grid  v = p / m, damped by ``keep`` while the dough settles; gravity; the hand (a moving
+          height-field collider), the board (Coulomb friction), the walls (slip)
     G2P   gather v and C, advect, mark the 2 mm cells where a particle's top met the hand
 
-Why b and matrix series instead of an SVD of F: the elastic strain of a dough stays small (the
-yield strain ``yield / 2 mu`` is ~2 %, the volumetric strain under its own weight ~1 %), so
-``log(b)`` and ``exp(2 eps)`` are their power series to 5th order (error < 1e-7 where
-``|b - I| < 0.1``), ten times faster than Taichi's 3x3 SVD on a CPU. The return mapping on the
-eigenvalues of ``eps`` (the log singular values of F_e) and on the matrix ``eps`` are the same
-map, as both functions are isotropic. Where ``|b - I|_F > 0.25`` (a hard knock) the exact path
-runs instead: the SVD of b (symmetric positive definite, so its eigen decomposition).
+Why b and matrix series instead of an SVD of F: ``log(b)`` is ``2 artanh(Y)`` with
+``Y = (b - I)(b + I)^-1``, its odd powers to ``Y^9`` (error < 2e-5 where ``|b - I|_F <= 0.6``,
+i.e. elastic stretches within 0.4 to 1.6), and ``exp(2 eps)`` is ``exp(eps / 2)^4`` with a 5th
+order Taylor series: a few 3x3 products, ten times faster than Taichi's 3x3 SVD on a CPU. The
+return mapping on the eigenvalues of ``eps`` (the log singular values of F_e, PlasticineLab's)
+and on the matrix ``eps`` are the same map, as both functions are isotropic. Where
+``|b - I|_F > 0.6`` (a hard knock) the exact path runs instead: the SVD of b (symmetric positive
+definite, so its eigen decomposition).
 
 On one CPU thread every loop is serialized (``serial``): Taichi then demotes the scatter's
 atomic adds to plain ones, 18 times faster than a single thread's atomics.
@@ -33,7 +34,7 @@ GRAVITY_M_S2 = 9.81
 #: Grid nodes beyond the board and the walls (``pinsa.dough.mpm._PAD``).
 PAD = 3
 #: Beyond this Frobenius norm of b - I the series give way to the exact eigen path.
-SERIES_LIMIT = 0.25
+SERIES_LIMIT = 0.6
 
 
 def build_solver(ti: Any, grid: Any, cap: int, serial: bool) -> Any:
@@ -55,19 +56,24 @@ def build_solver(ti: Any, grid: Any, cap: int, serial: bool) -> Any:
     flo = grid.fine_lo_m
 
     @ti.func
-    def log_eye_plus(X):  # log(I + X), 5 terms
-        X2 = X @ X
-        X3 = X2 @ X
-        return X - 0.5 * X2 + (1.0 / 3.0) * X3 - 0.25 * X2 @ X2 + 0.2 * X3 @ X2
+    def log_spd(b):  # log(b) = 2 artanh(Y), Y = (b - I)(b + I)^-1: odd powers to Y^9
+        I3 = ti.Matrix.identity(ti.f32, 3)
+        Y = (b - I3) @ (b + I3).inverse()
+        Y2 = Y @ Y
+        Y3 = Y2 @ Y
+        Y5 = Y3 @ Y2
+        Y7 = Y5 @ Y2
+        return 2.0 * (Y + Y3 / 3.0 + Y5 / 5.0 + Y7 / 7.0 + Y7 @ Y2 / 9.0)
 
     @ti.func
-    def exp_series(X):  # exp(X), 5 terms
-        X2 = X @ X
-        X3 = X2 @ X
+    def exp_sym(X):  # exp(X) = exp(X / 4)^4, the quarter by Taylor to 5th order
         I3 = ti.Matrix.identity(ti.f32, 3)
-        return (
-            I3 + X + 0.5 * X2 + (1.0 / 6.0) * X3 + (1.0 / 24.0) * X2 @ X2 + (1.0 / 120.0) * X3 @ X2
-        )
+        Q = 0.25 * X
+        Q2 = Q @ Q
+        Q3 = Q2 @ Q
+        E = I3 + Q + Q2 / 2.0 + Q3 / 6.0 + Q2 @ Q2 / 24.0 + Q3 @ Q2 / 120.0
+        E2 = E @ E
+        return E2 @ E2
 
     @ti.data_oriented
     class Solver:
@@ -121,6 +127,7 @@ def build_solver(ti: Any, grid: Any, cap: int, serial: bool) -> Any:
             hand_vz: ti.f32,
             hand_mu: ti.f32,
             top_m: ti.f32,
+            keep: ti.f32,
         ):
             I3 = ti.Matrix.identity(ti.f32, 3)
             ti.loop_config(serialize=serial)
@@ -155,7 +162,7 @@ def build_solver(ti: Any, grid: Any, cap: int, serial: bool) -> Any:
                         @ Q.transpose()
                     )
                 else:
-                    eps = 0.5 * log_eye_plus(D)
+                    eps = 0.5 * log_spd(b)
                 tr = eps.trace()
                 dev = eps - (tr / 3.0) * I3
                 dev_norm = dev.norm() + 1e-12
@@ -176,7 +183,7 @@ def build_solver(ti: Any, grid: Any, cap: int, serial: bool) -> Any:
                             @ Q.transpose()
                         )
                     else:
-                        b = exp_series(2.0 * eps)
+                        b = exp_sym(2.0 * eps)
                 self.b[p] = b
                 J = ti.exp(eps.trace())
                 tau = 2.0 * mu * eps + lam * eps.trace() * I3 + eta * J * (Cp + Cp.transpose())
@@ -194,7 +201,7 @@ def build_solver(ti: Any, grid: Any, cap: int, serial: bool) -> Any:
             for i, j, k in ti.ndrange((i0, i1), (j0, j1), (0, k1)):
                 m = self.grid_m[i, j, k]
                 if m > 0.0:
-                    v = self.grid_v[i, j, k] / m
+                    v = self.grid_v[i, j, k] / m * keep  # keep < 1: the settle's damping
                     v[2] -= dt * GRAVITY_M_S2
                     if hand_on != 0:
                         s = self.hand_s[i, j] + hand_z

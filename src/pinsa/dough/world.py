@@ -239,6 +239,11 @@ WORLDS: dict[str, WorldVariant] = {
 }
 
 
+#: The worlds whose physics is the height field (cheap, compiled, and with a NumPy reference);
+#: the mpm world is slow and needs taichi, so checks that sweep every world sweep these.
+HEIGHTFIELD_WORLDS = tuple(n for n, v in WORLDS.items() if v.config.physics == "heightfield")
+
+
 def world_variant(name: str) -> WorldVariant:
     """The variant called ``name``.
 

@@ -11,7 +11,8 @@ so that the import sorter keeps it first::
     # isort: split
     import numpy as np
 
-Importing it sets ``OMP_NUM_THREADS``, ``OPENBLAS_NUM_THREADS`` and ``MKL_NUM_THREADS`` to 1 and
+Importing it sets ``OMP_NUM_THREADS``, ``OPENBLAS_NUM_THREADS``, ``MKL_NUM_THREADS`` and
+``PINSA_MPM_THREADS`` (the mpm world's Taichi) to 1 and
 ``MUJOCO_GL`` to ``egl`` where the environment does not set them already. A BLAS library reads
 its thread count once, when numpy loads it, so this must come first; the spawned workers of
 ``pinsa.bench.executor`` inherit the environment. The figures are per core: parallel runs use
@@ -35,6 +36,7 @@ os.environ.setdefault("OMP_NUM_THREADS", "1")
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 os.environ.setdefault("MKL_NUM_THREADS", "1")
 os.environ.setdefault("MUJOCO_GL", "egl")
+os.environ.setdefault("PINSA_MPM_THREADS", "1")  # the mpm world's Taichi, read at its ti.init
 
 import numpy
 

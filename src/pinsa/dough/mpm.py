@@ -18,13 +18,19 @@ second process loads the compiled kernels instead of compiling them again.
 
 Model, units SI (metres, seconds, kilograms, pascals), board frame (z up, board at z = 0):
 
-- **Material** (``MpmConfig``): fixed-corotated elasticity (Young's modulus ``youngs_pa``,
-  Poisson ratio ``poisson``) with von Mises (J2) plasticity by return mapping on the log of
-  F's singular values: PlasticineLab's plasticine. The deviatoric Hencky strain is projected back
-  to ``|dev eps| <= yield_pa / (2 mu)``, i.e. the Frobenius norm of the deviatoric Kirchhoff
-  stress is at most ``yield_pa`` (von Mises stress ``sqrt(3/2) * yield_pa``); plastic flow keeps
-  volume. A Newtonian viscous stress ``2 eta sym(grad v)`` (``viscosity_pa_s``) damps the
-  elastic ringing after the hand lifts. Density ``density_kg_m3``; gravity 9.81 m/s^2.
+- **Material** (``MpmConfig``): Hencky (StVK on the log strain) elasticity, Young's modulus
+  ``youngs_pa`` 7.5 kPa and Poisson ratio ``poisson`` 0.4, with von Mises (J2) plasticity by
+  return mapping on the log of F_e's singular values, as PlasticineLab's plasticine (which
+  pairs the same return mapping with fixed-corotated elasticity; Hencky is the law the mapping
+  is exact for, and needs no SVD: ``pinsa.dough.mpm_kernels``). The deviatoric Hencky strain is
+  projected back to ``|dev eps| <= yield_pa / (2 mu)``: the Frobenius norm of the deviatoric
+  Kirchhoff stress is at most ``yield_pa`` 1150 Pa (von Mises stress ``sqrt(3/2) * yield_pa``),
+  a yield strain of 20 %, so a pressed dough springs back; plastic flow keeps volume. A small
+  Newtonian viscous stress ``2 eta sym(grad v)`` (``viscosity_pa_s``), and while the hand holds
+  and lifts and the dough settles, a velocity damping (``settle_damping_per_s``: dynamic
+  relaxation, so the compressed press ends at rest, as a slow real lift would, instead of the
+  dough bouncing off the board). Density ``density_kg_m3`` 1100; gravity 9.81 m/s^2; the ball
+  holds its dome (yield stress over ``rho g h`` ~ 500 Pa), sagging ~1 % elastically.
 - **Board and walls**: the board is the grid plane z = 0, a Coulomb-frictional floor
   (``floor_friction``; a floured board); the grid's sides (the ``[dough]`` grid's extent) are
   closed slip walls, far from the dough.
@@ -36,11 +42,13 @@ Model, units SI (metres, seconds, kilograms, pascals), board frame (z up, board 
   down at ``press_speed_m_s`` until the fingertip is ``lift_m`` above the board, holds for
   ``hold_s``, lifts at ``lift_speed_m_s`` until clear, then the dough settles for ``settle_s``.
 - **Time**: a press is compressed in time (tenths of a second instead of the robot's seconds):
-  the hand's 0.3 m/s is under a tenth of the material's wave speed (``wave_speed_m_s``, ~4.7 m/s
-  at the defaults), so the press is quasi-static and the yield law, which has no rate, gives the
-  shape a slow press would. Explicit MPM is stable for ``dt <= cfl * dx / c``:
-  ``MpmConfig.validate`` checks ``dt_s`` against 0.5 dx / c and against the viscous limit
-  ``rho dx^2 / (6 eta)``; the defaults (dx 5 mm, c 4.7 m/s) give 5.3e-4 s and use 4e-4 s.
+  the hand's 0.4 m/s is about a tenth of the material's fastest (P) wave speed
+  (``wave_speed_m_s``, 3.8 m/s at the defaults), so the press is quasi-static and the yield law,
+  which has no rate, gives the shape a slow press would. Explicit MPM is stable for
+  ``dt <= cfl * dx / c``: ``MpmConfig.validate`` checks ``dt_s`` against 0.5 dx / c and against
+  the viscous limit ``rho dx^2 / (6 eta)``; the defaults (dx 5 mm, c 3.8 m/s) allow 6.5e-4 s and
+  use 6e-4 s. A soft modulus is what allows so long a step (c grows with sqrt(E)). A press is
+  then ~300 steps (~1 s on one core of an AMD EPYC with ~21k particles).
 - **The ball** is the one ``Dough.random`` draws for the seed (the same as in every other world),
   filled with particles on a regular sub-grid (``particles_per_cell`` per MPM cell per axis)
   below its height field, jittered by up to a quarter spacing from the world's generator, then
@@ -123,13 +131,13 @@ class MpmConfig:
     height_m: float = 0.08
     particles_per_cell: int = 2
     density_kg_m3: float = 1100.0
-    youngs_pa: float = 1.5e4
-    poisson: float = 0.3
-    yield_pa: float = 300.0
+    youngs_pa: float = 7.5e3
+    poisson: float = 0.4
+    yield_pa: float = 1150.0
     viscosity_pa_s: float = 1.0
     floor_friction: float = 0.5
     hand_friction: float = 0.3
-    dt_s: float = 5.0e-4
+    dt_s: float = 6.0e-4
     press_speed_m_s: float = 0.4
     lift_speed_m_s: float = 0.5
     lift_clear_m: float = 0.005

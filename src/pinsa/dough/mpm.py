@@ -31,6 +31,14 @@ Model, units SI (metres, seconds, kilograms, pascals), board frame (z up, board 
   relaxation, so the compressed press ends at rest, as a slow real lift would, instead of the
   dough bouncing off the board). Density ``density_kg_m3`` 1100; gravity 9.81 m/s^2; the ball
   holds its dome (yield stress over ``rho g h`` ~ 500 Pa), sagging ~1 % elastically.
+  Viscoplastic: strain beyond yield returns to it with a relaxation time ``relaxation_s``
+  0.2 s (a Perzyna-like overstress), so under the quick press the dough is partly elastic and
+  springs back as the hand lifts, then keeps relaxing. This is the one value calibrated to the
+  paper (below); rate-independent plasticity (0) flattens in about half of Greedy's presses.
+- **Calibration** (``benchmarks/bench_mpm.py``): ground-truth Greedy needs 10 presses with
+  ``relaxation_s = 0`` on seed 0 whatever the yield stress (300 to 3000 Pa), modulus (5 to
+  30 kPa) or friction (0 to 5): a press driven to the board moves a plastic dough the same way
+  whatever its yield stress; 14 with 0.05 s, 17 with 0.12 s, 26 with 0.2 s (paper: ~30).
 - **Board and walls**: the board is the grid plane z = 0, a Coulomb-frictional floor
   (``floor_friction``; a floured board); the grid's sides (the ``[dough]`` grid's extent) are
   closed slip walls, far from the dough.
@@ -113,6 +121,8 @@ class MpmConfig:
         poisson: Poisson's ratio.
         yield_pa: yield stress: the most the deviatoric Kirchhoff stress's norm may be.
         viscosity_pa_s: Newtonian viscosity (damps the ringing; 0: none).
+        relaxation_s: viscoplastic relaxation time: strain beyond yield returns to it at
+            ``1 - exp(-dt / relaxation_s)`` a step (Perzyna-like overstress); 0: at once.
         floor_friction: Coulomb friction coefficient of the board.
         hand_friction: Coulomb friction coefficient of the hand.
         dt_s: time step.
@@ -135,6 +145,7 @@ class MpmConfig:
     poisson: float = 0.4
     yield_pa: float = 1150.0
     viscosity_pa_s: float = 1.0
+    relaxation_s: float = 0.2
     floor_friction: float = 0.5
     hand_friction: float = 0.3
     dt_s: float = 6.0e-4
@@ -180,6 +191,8 @@ class MpmConfig:
             raise ValueError("poisson must be in [0, 0.49)")
         if not (0.0 < self.yield_pa <= 1.0e6):
             raise ValueError("yield_pa must be in (0, 1e6] Pa")
+        if not (0.0 <= self.relaxation_s <= 10.0):
+            raise ValueError("relaxation_s must be in [0, 10] s")
         if not (0.0 <= self.viscosity_pa_s <= 1.0e4):
             raise ValueError("viscosity_pa_s must be in [0, 1e4] Pa s")
         for name in ("floor_friction", "hand_friction"):
@@ -596,6 +609,7 @@ class MpmDough(Dough):
         vol = self.particle_volume_m3
         mass = cfg.density_kg_m3 * vol
         half = 0.5 * cfg.cell_m / cfg.particles_per_cell
+        ret = 1.0 if cfg.relaxation_s == 0.0 else -math.expm1(-dt / cfg.relaxation_s)
         nx, ny, nz = g.shape
         z_hand = 0.0
         box = (0, nx, 0, ny, nz)
@@ -637,6 +651,7 @@ class MpmDough(Dough):
                     cfg.hand_friction,
                     half,
                     keep,
+                    ret,
                 )
                 steps += 1
         self._store(sol)

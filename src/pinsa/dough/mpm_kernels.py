@@ -128,6 +128,7 @@ def build_solver(ti: Any, grid: Any, cap: int, serial: bool) -> Any:
             hand_mu: ti.f32,
             top_m: ti.f32,
             keep: ti.f32,
+            ret: ti.f32,
         ):
             I3 = ti.Matrix.identity(ti.f32, 3)
             ti.loop_config(serialize=serial)
@@ -168,7 +169,8 @@ def build_solver(ti: Any, grid: Any, cap: int, serial: bool) -> Any:
                 dev_norm = dev.norm() + 1e-12
                 dgamma = dev_norm - yield_pa / (2.0 * mu)
                 if dgamma > 0.0:
-                    eps -= (dgamma / dev_norm) * dev
+                    # ret < 1: the overstress relaxes at a finite rate (viscoplastic)
+                    eps -= (ret * dgamma / dev_norm) * dev
                     if exact:
                         lv2 = Q.transpose() @ eps @ Q  # diagonal in the eigenbasis
                         b = (

@@ -1,10 +1,11 @@
 """The 3D MLS-MPM dough world: seconds per press, Taichi's first compile, and Greedy on it.
 
 Per press: the median wall time of ground-truth Greedy's presses (the highest cell, yaw along
-the principal axis) on one CPU thread. Cold and warm: a new process making a dough and pressing
-it once, with an empty Taichi offline cache (it compiles the kernels) and again with the cache
-that run left (it loads them). Greedy: ``pinsa run --world mpm --strategy greedy`` on each seed
-(the simulated station, timing ``paper``): presses, the true final height, wall time.
+the principal axis) on one CPU thread, and over them the paper's Fig. 3 correlations. Cold and
+warm: a new process making a dough and pressing it once, with an empty Taichi offline cache (it
+compiles the kernels) and again with the cache that run left (it loads them). Greedy:
+``pinsa run --world mpm --strategy greedy`` on each seed (the simulated station, timing
+``paper``): presses, the true final height, wall time.
 
 Run: ``python benchmarks/bench_mpm.py [SEEDS]`` (needs ``pip install 'pinsa[mpm]'``).
 """
@@ -42,23 +43,36 @@ def first_press_s(cache: str) -> float:
     return float(out.stdout.strip().splitlines()[-1])
 
 
-def press_times_s(presses: int = 24, seed: int = 0) -> list[float]:
-    """Wall time of each of ground-truth Greedy's first ``presses`` presses on one dough."""
+def greedy_presses(presses: int = 24, seed: int = 0) -> tuple[list[float], float, float]:
+    """Ground-truth Greedy's first ``presses`` presses on one dough (flat or not).
+
+    Returns:
+        (wall time of each press, and the correlations of the paper's Fig. 3 over them: the
+        affected area and the mean drop, each against the height at the press point).
+    """
     import numpy as np
 
+    from pinsa.dough.calibration import press_effect_metrics
     from pinsa.dough.heightfield import press_yaw_rad
     from pinsa.dough.mpm import MpmConfig, MpmDough
     from pinsa.dough.params import DoughParams
 
     d = MpmDough.random(MpmConfig(), DoughParams(), np.random.default_rng(seed))
-    times = []
+    times, z0, area, drop = [], [], [], []
     for _ in range(presses):
         xy = d.highest_xy_m()
         yaw = press_yaw_rad(d, xy)
+        before = d.h_m.copy()
         t = time.perf_counter()
-        d.press(xy, yaw)
+        effect = d.press(xy, yaw)
         times.append(time.perf_counter() - t)
-    return times
+        a, dz = press_effect_metrics(before, d.h_m, d.cell_m)
+        z0.append(effect.initial_height_m)
+        area.append(a)
+        drop.append(dz)
+    r_area = float(np.corrcoef(z0, area)[0, 1])
+    r_drop = float(np.corrcoef(z0, drop)[0, 1])
+    return times, r_area, r_drop
 
 
 def greedy(seed: int) -> tuple[int, float, bool, float]:
@@ -76,14 +90,17 @@ def run(seeds: int = 1, presses: int = 24) -> str:
     with tempfile.TemporaryDirectory() as cache:
         cold = first_press_s(cache)
         warm = first_press_s(cache)
-    times = press_times_s(presses)
+    times, r_area, r_drop = greedy_presses(presses)
     lines = [
         "## The 3D MPM dough world (`bench_mpm`)",
         "",
         f"{machine()}; one Taichi thread. A press (MpmConfig defaults, "
         f"{len(times)} Greedy presses): median {statistics.median(times):.2f} s, "
         f"min {min(times):.2f} s, max {max(times):.2f} s. A new process's first dough and "
-        f"press: {cold:.1f} s with an empty Taichi cache (compiling), {warm:.1f} s with it.",
+        f"press: {cold:.1f} s with an empty Taichi cache (compiling), {warm:.1f} s with it. "
+        f"Over those presses (seed 0), the affected area and the mean drop correlate with the "
+        f"height at the press point with r = {r_area:.2f} and {r_drop:.2f} (paper Fig. 3: 0.73 "
+        "and 0.58; Greedy's presses only, a narrow range of heights).",
         "",
         "| seed | Greedy presses | true final H [mm] | truly flat | wall [s] | s / press |",
         "|---|---|---|---|---|---|",

@@ -32,13 +32,15 @@ Model, units SI (metres, seconds, kilograms, pascals), board frame (z up, board 
   dough bouncing off the board). Density ``density_kg_m3`` 1100; gravity 9.81 m/s^2; the ball
   holds its dome (yield stress over ``rho g h`` ~ 500 Pa), sagging ~1 % elastically.
   Viscoplastic: strain beyond yield returns to it with a relaxation time ``relaxation_s``
-  0.2 s (a Perzyna-like overstress), so under the quick press the dough is partly elastic and
+  0.14 s (a Perzyna-like overstress), so under the quick press the dough is partly elastic and
   springs back as the hand lifts, then keeps relaxing. This is the one value calibrated to the
-  paper (below); rate-independent plasticity (0) flattens in about half of Greedy's presses.
-- **Calibration** (``benchmarks/bench_mpm.py``): ground-truth Greedy needs 10 presses with
-  ``relaxation_s = 0`` on seed 0 whatever the yield stress (300 to 3000 Pa), modulus (5 to
-  30 kPa) or friction (0 to 5): a press driven to the board moves a plastic dough the same way
-  whatever its yield stress; 14 with 0.05 s, 17 with 0.12 s, 26 with 0.2 s (paper: ~30).
+  paper (below); rate-independent plasticity (0) flattens in about a third of Greedy's presses.
+- **Calibration** (``benchmarks/bench_mpm.py``): with ``relaxation_s = 0`` ground-truth Greedy
+  needs 10 presses on seed 0 whatever the yield stress (300 to 3000 Pa), modulus (5 to 30 kPa)
+  or friction (0 to 5): a press driven to the board moves a plastic dough the same way whatever
+  its yield stress. ``pinsa run --world mpm --strategy greedy`` (camera, perception, the flat
+  rule's margin) on seeds 0-2 needs 27, 33, 33 presses with 0.14 s (37, 43, 43 with 0.2 s; 13,
+  16, 15 with 0): paper Table 1, 30.
 - **Board and walls**: the board is the grid plane z = 0, a Coulomb-frictional floor
   (``floor_friction``; a floured board); the grid's sides (the ``[dough]`` grid's extent) are
   closed slip walls, far from the dough.
@@ -145,7 +147,7 @@ class MpmConfig:
     poisson: float = 0.4
     yield_pa: float = 1150.0
     viscosity_pa_s: float = 1.0
-    relaxation_s: float = 0.2
+    relaxation_s: float = 0.14
     floor_friction: float = 0.5
     hand_friction: float = 0.3
     dt_s: float = 6.0e-4

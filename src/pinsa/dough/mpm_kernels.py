@@ -8,7 +8,9 @@ One substep (Hu et al. 2018, MLS-MPM with APIC transfer, quadratic B-splines):
 
     P2G   b <- A b A^T with A = I + dt C (b: the elastic left Cauchy-Green tensor F_e F_e^T);
           eps = log(b) / 2 (Hencky strain); von Mises return mapping: the deviator of eps
-          scaled back to yield; b <- exp(2 eps); Kirchhoff stress 2 mu eps + lam tr(eps) I
+          scaled back towards yield, the share ``ret`` of the way a step (1: at once,
+          rate-independent; less: viscoplastic relaxation); b <- exp(2 eps); Kirchhoff stress
+          2 mu eps + lam tr(eps) I
           (Hencky elasticity, the law the return mapping is exact for) plus the viscous
           eta J (C + C^T); scatter mass and momentum (with the stress's impulse)
     grid  v = p / m, damped by ``keep`` while the dough settles; gravity; the hand (a moving

@@ -84,6 +84,8 @@ Example (not run as a doctest: it needs taichi and a second of compile):
 
 from __future__ import annotations
 
+import contextlib
+import io
 import math
 import os
 from dataclasses import dataclass
@@ -242,6 +244,8 @@ def taichi() -> Any:
     global _TI, _THREADS, _ARCH
     if _TI is not None:
         return _TI
+    # Taichi prints a banner on import and a line at init to stdout, which is the CLI's
+    os.environ.setdefault("ENABLE_TAICHI_HEADER_PRINT", "False")
     try:
         import taichi as ti
     except ImportError:
@@ -261,13 +265,14 @@ def taichi() -> Any:
             raise InputError(f"{THREADS_ENV}={threads_text!r}: must be a whole number >= 1")
         kwargs["cpu_max_num_threads"] = threads
         _THREADS = threads
-    ti.init(
-        arch=ti.cpu if arch_name == "cpu" else ti.gpu,
-        default_fp=ti.f32,
-        offline_cache=True,
-        log_level=ti.WARN,
-        **kwargs,
-    )
+    with contextlib.redirect_stdout(io.StringIO()):
+        ti.init(
+            arch=ti.cpu if arch_name == "cpu" else ti.gpu,
+            default_fp=ti.f32,
+            offline_cache=True,
+            log_level=ti.WARN,
+            **kwargs,
+        )
     _TI = ti
     return ti
 

@@ -22,6 +22,7 @@ from pinsa.atomic import check_output_path, json_bytes, write_files_atomic
 from pinsa.backends.factory import open_station, simulated
 from pinsa.config import StationConfig, load_station, station_inputs, with_options
 from pinsa.dough import DoughParams
+from pinsa.dough.promise import PressesTruth, PressPromise, PromiseAudit
 from pinsa.errors import ConfigError, InputError, PinsaError
 from pinsa.loop import Confirm, Episode, EpisodeInterrupted, ScanRecord, run_episode
 from pinsa.outputs import EPISODE, PNG, RERUN
@@ -152,6 +153,12 @@ class RunResult:
                 f"  volume check   {sim.volume_start_m3 * 1e6:.1f} cm^3, "
                 f"relative change {self.volume_rel_error:.1e}",
             ]
+            if sim.promises:
+                lines.append(
+                    f"  promise        {sim.promise_ratio:.2f}x: the model promised "
+                    f"{sim.promised_m2 * 1e4:.1f} cm^2 above H_th flattened, the world "
+                    f"delivered {sim.delivered_m2 * 1e4:.1f} cm^2 ({len(sim.promises)} presses)"
+                )
         else:
             lines.append(height)
         if ep.shape is not None:
@@ -182,6 +189,31 @@ class SimEpisode(StationEpisode):
     true_flat: bool = False
     #: the true final footprint (``pinsa.shape`` of the simulator's height field)
     true_shape: Shape | None = None
+    #: per press on the truth, what the planner's model promised and the world delivered
+    #: (``pinsa.dough.promise``); () where the robot does not press the truth (a dry run)
+    promises: tuple[PressPromise, ...] = ()
+
+    @property
+    def promised_m2(self) -> float:
+        """Area above H_th the model promised the presses would flatten (NaN: no presses)."""
+        return _sum_finite([p.promised_m2 for p in self.promises], self.promises)
+
+    @property
+    def delivered_m2(self) -> float:
+        """Area above H_th the world flattened, over the presses with a promise."""
+        return _sum_finite([p.delivered_m2 for p in self.promises], self.promises)
+
+    @property
+    def promise_ratio(self) -> float:
+        """Promised over delivered (ratio of sums; NaN when nothing was delivered)."""
+        delivered = self.delivered_m2
+        return self.promised_m2 / delivered if delivered > 0.0 else math.nan
+
+
+def _sum_finite(values: list[float], promises: tuple[PressPromise, ...]) -> float:
+    """The sum over the presses whose promise is known; NaN without any."""
+    known = [v for v, p in zip(values, promises, strict=True) if math.isfinite(p.promised_m2)]
+    return float(sum(known)) if known else math.nan
 
 
 def simulate_episode(
@@ -305,6 +337,11 @@ def run_on_station(
     dough = station.truth
     if dough is not None and strategy_name in simulation_only():
         strategy.attach_truth(dough)  # a bound (oracle): it plans on the simulator's dough
+    audit = None
+    if dough is not None and isinstance(station.robot, PressesTruth):
+        # the simulator's robot presses the truth: what the planner's model promised for each
+        audit = PromiseAudit(context.planner_model(), config.task.height_threshold_m)
+        station.robot.audit = audit
     volume_start = float(dough.volume_m3()) if dough is not None else math.nan
     perception = None
     if recorder is not None:
@@ -331,6 +368,7 @@ def run_on_station(
         true_final_height_m=float(dough.height_m()),
         true_flat=float(dough.height_m()) <= config.task.height_threshold_m,
         true_shape=shape_of(dough.h_m, dough.cell_m, config.task.target_ellipse_m),
+        promises=tuple(audit.presses) if audit is not None else (),
     )
 
 
@@ -517,9 +555,11 @@ def _finite(x: float) -> float | None:
 def episode_to_dict(sim: SimEpisode | StationEpisode) -> dict[str, Any]:
     """The episode log (``episode.json``), versioned; ``truth`` only from the simulator.
 
-    Format 1 gained the final ``shape`` (measured; ``truth.shape`` true), ``truth.flat`` and,
-    per scan, ``height_se_m``, ``frames``, ``confirm_frames`` and ``first_height_m`` (the flat
-    confirmation): keys were only added, none changed meaning, so format 1 readers still read it.
+    Format 1 gained the final ``shape`` (measured; ``truth.shape`` true), ``truth.flat``,
+    ``truth.promise`` (what the planner's model promised for each press against what the world
+    delivered, ``pinsa.dough.promise``) and, per scan, ``height_se_m``, ``frames``,
+    ``confirm_frames`` and ``first_height_m`` (the flat confirmation): keys were only added,
+    none changed meaning, so format 1 readers still read it.
     """
     episode = sim.episode
     cal = episode.calibration
@@ -589,6 +629,15 @@ def episode_to_dict(sim: SimEpisode | StationEpisode) -> dict[str, Any]:
             "final_height_m": sim.true_final_height_m,
             "flat": sim.true_flat,
             "shape": None if sim.true_shape is None else sim.true_shape.to_dict(),
+            "promise": {
+                "promised_m2": _finite(sim.promised_m2),
+                "delivered_m2": _finite(sim.delivered_m2),
+                "ratio": _finite(sim.promise_ratio),
+                "per_press": [
+                    {"promised_m2": _finite(p.promised_m2), "delivered_m2": p.delivered_m2}
+                    for p in sim.promises
+                ],
+            },
         }
     else:
         doc["station"] = sim.station

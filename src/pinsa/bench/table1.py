@@ -73,6 +73,9 @@ METRICS = (
     "true_aspect_ratio",
     "true_thickness_std_m",
     "true_iou",
+    "promised_m2",
+    "delivered_m2",
+    "promise_ratio",
     "wall_s",
 )
 
@@ -152,9 +155,11 @@ class EpisodeSpec:
 class EpisodeRow:
     """One episode's figures.
 
-    The fields after ``wall_s`` came later (the flat confirmation and the final shape,
-    ``pinsa.shape``); their defaults (NaN, 0) let a journal written before them load (a
-    resumed row from such a journal has no shape: ``n/a`` in the table). ``footprint_area_m2``
+    The fields after ``wall_s`` came later (the flat confirmation, the final shape,
+    ``pinsa.shape``, and what the planner's model promised for the episode's presses against
+    what the world delivered, ``pinsa.dough.promise``: area above H_th flattened); their
+    defaults (NaN, 0) let a journal written before them load (a resumed row from such a
+    journal has no shape: ``n/a`` in the table). ``footprint_area_m2``
     and the next three are the shape measured from the last scan; the ``true_`` ones the
     simulator's; ``iou`` is None without ``[task] target_ellipse_m`` (not NaN: rows that came
     back from a worker compare equal).
@@ -181,6 +186,29 @@ class EpisodeRow:
     true_aspect_ratio: float = math.nan
     true_thickness_std_m: float = math.nan
     true_iou: float | None = None
+    promised_m2: float = math.nan
+    delivered_m2: float = math.nan
+
+    @property
+    def promise_ratio(self) -> float:
+        """What the planner's model promised over what the world delivered (this episode)."""
+        if not self.delivered_m2 > 0.0:
+            return math.nan
+        return self.promised_m2 / self.delivered_m2
+
+
+def promise_ratio(rows: list[EpisodeRow] | tuple[EpisodeRow, ...]) -> float:
+    """Promised over delivered, summed over ``rows``' presses (NaN where nothing is known).
+
+    Example:
+        >>> rows = [EpisodeRow("mpc", k, "flat", 1, 1, 1.0, 1.0, 1.0, 1.0, 0.02, 0.02, 1.0,
+        ...                    promised_m2=p, delivered_m2=0.01) for k, p in ((0, 0.02), (1, 0.01))]
+        >>> promise_ratio(rows)
+        1.5
+    """
+    known = [r for r in rows if math.isfinite(r.promised_m2) and math.isfinite(r.delivered_m2)]
+    delivered = sum(r.delivered_m2 for r in known)
+    return sum(r.promised_m2 for r in known) / delivered if delivered > 0.0 else math.nan
 
 
 def _shape_values(shape: Shape | None) -> tuple[float, float, float, float | None]:
@@ -242,6 +270,8 @@ def run_spec(spec: EpisodeSpec) -> EpisodeRow:
         true_aspect_ratio=true_aspect,
         true_thickness_std_m=true_spread,
         true_iou=true_iou,
+        promised_m2=sim.promised_m2,
+        delivered_m2=sim.delivered_m2,
     )
 
 
@@ -770,6 +800,7 @@ def results_dict(result: BenchResult, config: StationConfig) -> dict[str, Any]:
         per[s] = {
             "seeds": [r.seed for r in mine],
             "outcomes": outcomes,
+            "promise_ratio_of_sums": _finite_or_none(promise_ratio(mine)),
             "truly_flat": {
                 "flat": sum(r.true_final_height_m <= th_m for r in known),
                 "of": len(known),
@@ -799,6 +830,10 @@ def results_dict(result: BenchResult, config: StationConfig) -> dict[str, Any]:
     }
 
 
+def _finite_or_none(x: float) -> float | None:
+    return x if math.isfinite(x) else None
+
+
 def _pm(v: np.ndarray, fmt: str) -> str:
     v = v[np.isfinite(v)]
     if v.size == 0:
@@ -815,16 +850,22 @@ def table1_markdown(
     """The paper's Table 1 layout, ours (mean ± std) beside the paper's single runs.
 
     Beyond the paper: the true final height and how many episodes are truly flat (true H at
-    most ``height_threshold_m``, of those whose truth is known), and the true final shape
+    most ``height_threshold_m``, of those whose truth is known), the true final shape
     (``pinsa.shape``: footprint area, aspect ratio, thickness spread; the IoU with ``[task]
-    target_ellipse_m`` when some episode has one).
+    target_ellipse_m`` when some episode has one), and what the planner's model promised for
+    its presses over what the world delivered (``promise_ratio``, when some row knows it).
     """
     with_iou = any(r.true_iou is not None for r in rows)
+    with_promise = any(math.isfinite(r.promised_m2) for r in rows)
     lines = [
         "| Algorithm | N_a (ours) | N_a (paper) | T [s] (ours) | T [s] (paper) "
         "| N_a/s [Hz] (ours) | N_a/s [Hz] (paper) | scans | flat | true H [mm] | truly flat "
-        "| area [cm^2] | aspect | thickness sd [mm] |" + (" IoU |" if with_iou else ""),
-        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|" + ("---|" if with_iou else ""),
+        "| area [cm^2] | aspect | thickness sd [mm] |"
+        + (" IoU |" if with_iou else "")
+        + (" promised/delivered |" if with_promise else ""),
+        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"
+        + ("---|" if with_iou else "")
+        + ("---|" if with_promise else ""),
     ]
     for s in strategies:
         paper = PAPER_TABLE1.get(s)
@@ -837,6 +878,8 @@ def table1_markdown(
         known = true_h[np.isfinite(true_h)]
         truly = f"{int((known <= height_threshold_m).sum())}/{known.size}" if known.size else "n/a"
         iou = f" {_pm(_values(rows, s, 'true_iou'), '.2f')} |" if with_iou else ""
+        if with_promise:
+            iou += f" {promise_ratio([r for r in rows if r.strategy == s]):.2f} |"
         lines.append(
             f"| {s} | {_pm(_values(rows, s, 'presses'), '.1f')} | {p_na} "
             f"| {_pm(_values(rows, s, 'duration_s'), '.0f')} | {p_t} "

@@ -41,6 +41,7 @@ import numpy as np
 
 from pinsa.config import StationConfig
 from pinsa.dough import Dough
+from pinsa.dough.promise import PromiseAudit, audited_press
 from pinsa.dough.world import new_dough
 from pinsa.errors import ConfigError, InputError
 from pinsa.sim.robot import table1_fit, timing_profile
@@ -120,6 +121,8 @@ class ModelRobot(Robot):
         super().__init__(envelope)
         self.dough, self.clock, self.press_s = dough, clock, press_s
         self._at_home = True
+        #: what the planner's model promised for each press (``pinsa.dough.promise``); None: off
+        self.audit: PromiseAudit | None = None
 
     def describe(self) -> dict[str, str]:
         """What the robot is (``pinsa station --check``)."""
@@ -146,7 +149,7 @@ class ModelRobot(Robot):
         self._at_home = False
         self.clock.advance(self.press_s)
         try:
-            self.dough.press(point.xy_m, point.yaw_rad)
+            audited_press(self.dough, point.xy_m, point.yaw_rad, self.audit)
         except InputError as exc:  # the model's grid cannot hold it: as the simulated arm says
             return PressResult(
                 point=point, ok=False, duration_s=self.press_s, message=f"sim: {exc}"

@@ -43,6 +43,7 @@ from ruckig import InputParameter, Result, Ruckig, Trajectory
 
 from pinsa.config import RobotConfig
 from pinsa.dough import Dough
+from pinsa.dough.promise import PromiseAudit, audited_press
 from pinsa.errors import ConfigError, InputError, SafetyError
 from pinsa.geometry import apply, invert
 from pinsa.names import TIMING_PROFILES
@@ -235,6 +236,8 @@ class SimRobot(Robot):
         self.last_contact_xy_m: tuple[float, float] | None = None
         self.last_contact_yaw_rad: float | None = None
         self.presses_done = 0
+        #: what the planner's model promised for each press (``pinsa.dough.promise``); None: off
+        self.audit: PromiseAudit | None = None
         scene.set_joints(self.q_home)
 
     # -- lifecycle ------------------------------------------------------------------------------
@@ -397,7 +400,7 @@ class SimRobot(Robot):
             if stop is not None and not stop.pressed:
                 return self._stop(point, segments, stop)
         try:
-            self.dough.press((float(xy[0]), float(xy[1])), yaw_board)
+            audited_press(self.dough, (float(xy[0]), float(xy[1])), yaw_board, self.audit)
         except InputError as exc:
             # The simulated grid cannot hold where this press would push the dough: a limit of
             # the simulation, reported as a failed press with nothing moved.

@@ -108,6 +108,14 @@ class StrategyContext:
             target_ellipse_m=tuple(config.task.target_ellipse_m),
         )
 
+    def planner_model(self) -> DoughModel:
+        """The model the twin planners press: ``dough_model``, else the physics of ``dough``."""
+        if self.dough_model is not None:
+            return self.dough_model
+        from pinsa.dough.model import PhysicalModel
+
+        return PhysicalModel(self.dough, self.hand)
+
 
 class Strategy(abc.ABC):
     """Chooses the presses to make before the next scan."""

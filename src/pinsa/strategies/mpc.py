@@ -48,7 +48,7 @@ import numpy as np
 from pinsa.config import PlannerConfig
 from pinsa.dough import Dough
 from pinsa.dough.heightfield import Trial, press_batch, principal_axis
-from pinsa.dough.model import DoughModel, PhysicalModel
+from pinsa.dough.model import DoughModel
 from pinsa.errors import InputError
 from pinsa.shape import shape_of
 from pinsa.strategies.base import Strategy, StrategyContext
@@ -251,7 +251,7 @@ class MPC(Strategy):
         planner = context.planner
         self.search = SearchSettings.of(planner, context.target_ellipse_m)
         self.max_per_scan = planner.max_per_scan
-        self.model: DoughModel = context.dough_model or PhysicalModel(context.dough, context.hand)
+        self.model: DoughModel = context.planner_model()
 
     def twin(self, state: DoughState) -> Dough:
         """The dough to plan on: the model's twin of the scan."""

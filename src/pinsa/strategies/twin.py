@@ -50,7 +50,7 @@ class TwinGreedy(Strategy):
 
     def __init__(self, context: StrategyContext) -> None:
         super().__init__(context)
-        self.model: DoughModel = context.dough_model or PhysicalModel(context.dough, context.hand)
+        self.model: DoughModel = context.planner_model()
 
     def twin(self, state: DoughState) -> Dough:
         """A dough model built from the scan's height map on the model's own grid."""

@@ -68,6 +68,8 @@ STRATEGIES: tuple[StrategySpec, ...] = (
     ),
     # beyond the paper: press place and yaw searched several presses ahead (and its bound)
     StrategySpec("mpc", "pinsa.strategies.mpc:MPC", takes_dough_model=True),
+    # beyond the paper: mpc's search over several models, committing by its measured error
+    StrategySpec("mpc-robust", "pinsa.strategies.robust:RobustMPC", takes_dough_model=True),
     StrategySpec("oracle", "pinsa.strategies.mpc:Oracle", simulation_only=True),
 )
 

@@ -693,14 +693,15 @@ class Trial:
     Attributes:
         dough: the pressed copy.
         effect: what the press did.
-        cells_above: cells of the copy taller than the batch's ``level_m``.
+        cells_above: cells of the copy taller than the batch's ``level_m`` (a planner over
+            several models scores a weighted figure of its members' counts: not whole).
         excess_above_m: ``np.clip(h - level_m, 0, None).sum()`` of the copy (height x cells).
         height_m: the copy's highest cell.
     """
 
     dough: Dough
     effect: PressEffect
-    cells_above: int
+    cells_above: float
     excess_above_m: float
     height_m: float
 

@@ -41,6 +41,7 @@ for a station: on one without the simulator's truth it refuses to start.
 from __future__ import annotations
 
 import math
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -189,11 +190,18 @@ def _trial_node(
     return _Node(presses, trial.dough, trial.height_m <= target_m, left)
 
 
-def beam_search(root: Dough, target_m: float, settings: SearchSettings) -> list[Press]:
+#: Presses every candidate on its own copy of a node's dough and scores it (``press_batch``).
+Batch = Callable[[Dough, list[Press], float], Sequence[Trial | None]]
+
+
+def beam_search(
+    root: Dough, target_m: float, settings: SearchSettings, batch: Batch = press_batch
+) -> list[Press]:
     """The best press sequence of at most ``settings.depth`` presses from ``root``.
 
     Every node keeps its own copy of the dough (a model's ``copy`` must be independent);
-    a node's candidates are pressed in one ``press_batch``. A press the model's grid cannot
+    a node's candidates are pressed in one ``batch`` (``press_batch``; a planner over several
+    models passes its own, ``pinsa.strategies.robust``). A press the model's grid cannot
     hold, or one that touches no dough, is skipped. Returns [] when no candidate press
     changes anything or ``root`` is already at the target.
     """
@@ -207,9 +215,7 @@ def beam_search(root: Dough, target_m: float, settings: SearchSettings) -> list[
                 children.append(node)  # already flat: it competes as it is
                 continue
             presses = candidate_presses(node.dough, target_m, settings)
-            for (xy, yaw), trial in zip(
-                presses, press_batch(node.dough, presses, target_m), strict=True
-            ):
+            for (xy, yaw), trial in zip(presses, batch(node.dough, presses, target_m), strict=True):
                 # None: the model's grid cannot hold the press
                 if trial is not None and trial.effect.contact_area_m2 > 0.0:
                     children.append(
@@ -257,6 +263,10 @@ class MPC(Strategy):
         """The dough to plan on: the model's twin of the scan."""
         return self.model.from_cloud(state.cloud.points_m)
 
+    def batch(self, dough: Dough, presses: list[Press], target_m: float) -> list[Trial | None]:
+        """The search's candidates pressed and scored on ``dough`` (``press_batch``)."""
+        return press_batch(dough, presses, target_m)
+
     def trusted(self, twin: Dough, planned: int, target_m: float) -> bool:
         """Whether to plan another press after ``planned`` ones on the twin without a scan."""
         if planned >= self.max_per_scan:
@@ -271,13 +281,16 @@ class MPC(Strategy):
         the dough is not flat, the target goes down 0.5 mm at a time (to at most 1 cm below
         H_th) until the search finds the presses that are left; then Greedy's press.
         """
-        twin = self.twin(state)
+        return self.plan_on(self.twin(state), state)
+
+    def plan_on(self, twin: Dough, state: DoughState) -> list[PressPoint]:
+        """``plan`` on this twin of ``state``, which is left pressed with the plan's presses."""
         target = self.context.height_threshold_m - self.margin_m
         while twin.height_m() <= target and target > self.context.height_threshold_m - 0.01:
             target -= 0.0005
         plan: list[PressPoint] = []
         while not plan or self.trusted(twin, len(plan), target):
-            sequence = beam_search(twin, target, self.search)
+            sequence = beam_search(twin, target, self.search, self.batch)
             if not sequence:
                 break
             for xy, yaw in sequence[: self.search.commit]:

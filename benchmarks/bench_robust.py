@@ -6,14 +6,19 @@ bench`` on seeds 0..N-1, timing ``paper``, with the fast renderer (its frames ar
 within 4 um, bench_fastcam) and ``[task] target_ellipse_m = [0.24, 0.16]`` (a 24 x 16 cm
 oblong pinsa, about the area a 25 mm thick dough of these balls covers):
 
-- the paper's four strategies, twin-search, ``mpc`` and the ``oracle``. The strategies that
-  take a model are given the shipped one, built for the default world: nn-greedy's predictor
-  was trained there, mpc and twin-search press the shipped physics;
+- the paper's four strategies, twin-search, ``mpc``, ``mpc-robust`` and the ``oracle``. The
+  strategies that take a model are given the shipped one, built for the default world:
+  nn-greedy's predictor was trained there, mpc, mpc-robust and twin-search press the shipped
+  physics (mpc-robust variants of it too, ``pinsa.strategies.robust``);
 - ``mpc (fitted)``: mpc on the physics fitted to presses made in that world
   (``bench_dynamics``'s ``WORLD_fitted.toml`` when it is there, else 100 presses collected
   here and fitted); ``mpc (learned)``: on bench_dynamics' learned model, when it is there;
 - ``mpc (shape W)``: mpc with ``[planner] shape_weight = W``: flat and oblong (W = 1; on the
   default world, where the IoU target is, W = 3 too).
+
+Every table has the ratio of what the shipped model promised for each planner's presses to
+what the world delivered (the loss of area above H_th, summed over the presses,
+``pinsa.dough.promise``): a planner that wins only where it is far from 1 wins on its model.
 
 Every row is journaled (``out/bench_robust/WORLD*/episodes.jsonl``): a second run resumes.
 The comparisons are paired by seed: the same dough, camera noise and faults for every
@@ -35,7 +40,16 @@ from typing import Any
 
 OUT = out_dir("bench_robust")
 DYNAMICS = out_dir("bench_dynamics")
-STRATEGIES = ("greedy", "nn-greedy", "human-like", "greedy-random", "twin-search", "mpc", "oracle")
+STRATEGIES = (
+    "greedy",
+    "nn-greedy",
+    "human-like",
+    "greedy-random",
+    "twin-search",
+    "mpc",
+    "mpc-robust",
+    "oracle",
+)
 TARGET_M = (0.24, 0.16)
 #: presses collected in a world to fit its model when bench_dynamics has not (its learning curve:
 #: 100 presses give the held-out error of 480 within 2 %)
@@ -63,6 +77,8 @@ class Row:
     aspect: float
     thickness_m: float
     wall_s: float
+    promised_m2: float = math.nan
+    delivered_m2: float = math.nan
 
 
 def _station(folder: Path, planner: dict[str, float] | None = None) -> Path:
@@ -124,6 +140,8 @@ def _rows(result: Any, label_of: dict[str, str], th: float) -> list[Row]:
                 aspect=r.true_aspect_ratio,
                 thickness_m=r.true_thickness_std_m,
                 wall_s=r.wall_s,
+                promised_m2=r.promised_m2,
+                delivered_m2=r.delivered_m2,
             )
         )
     return rows
@@ -206,6 +224,17 @@ def _paired(rows: list[Row], a: str, b: str, metric: str) -> tuple[float, float,
     return mean, float(np.median(ratios)), wins, len(seeds)
 
 
+def promise(rows: list[Row], label: str) -> float:
+    """What the shipped model promised for ``label``'s presses over what the world delivered.
+
+    The loss of area above H_th, summed over every press of the label's episodes
+    (``pinsa.dough.promise``); > 1: the model over-rated the presses the planner chose.
+    """
+    rs = [r for r in rows if r.label == label and math.isfinite(r.promised_m2)]
+    delivered = sum(r.delivered_m2 for r in rs)
+    return sum(r.promised_m2 for r in rs) / delivered if delivered > 0 else math.nan
+
+
 def _table(world: str, rows: list[Row]) -> list[str]:
     import numpy as np
 
@@ -215,8 +244,8 @@ def _table(world: str, rows: list[Row]) -> list[str]:
         "",
         "| strategy | N_a | T [s] | scans | truly flat | true H [mm] | IoU | area [cm²] | aspect "
         "| thickness sd [mm] | N_a / greedy (median, wins) | T / greedy (median, wins) "
-        "| N_a / oracle |",
-        "|---|---|---|---|---|---|---|---|---|---|---|---|---|",
+        "| N_a / oracle | promised / delivered |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for label in labels:
         rs = [r for r in rows if r.label == label]
@@ -239,7 +268,7 @@ def _table(world: str, rows: list[Row]) -> list[str]:
             f"| {np.nanmean([r.thickness_m for r in rs]) * 1000:.1f} "
             f"| {n_ratio[0]:.2f} ({n_ratio[1]:.2f}, {n_ratio[2]}/{n_ratio[3]}) "
             f"| {t_ratio[0]:.2f} ({t_ratio[1]:.2f}, {t_ratio[2]}/{t_ratio[3]}) "
-            f"| {o_ratio[0]:.2f} |"
+            f"| {o_ratio[0]:.2f} | {promise(rows, label):.2f} |"
         )
     return out
 
@@ -275,7 +304,7 @@ def targets(world: str, rows: list[Row]) -> list[str]:
         line = (
             f"`{world}`, {label}: N_a {n:.2f}x Greedy {say(checks[0])}, T {t:.2f}x "
             f"{say(checks[1])}, N_a {o:.2f}x the oracle's {say(checks[2])}, truly flat "
-            f"{flat:.0%} {say(checks[3])}"
+            f"{flat:.0%} {say(checks[3])} (promised/delivered {promise(rows, label):.2f})"
         )
         if world == "default":
             iou, g = mean(label, "iou"), mean("greedy", "iou")

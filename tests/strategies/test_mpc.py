@@ -8,15 +8,14 @@ from dataclasses import replace
 
 import numpy as np
 import pytest
+from planning import TH, context, seeded_dough, state_of
 
 from pinsa.config import ConfigError, PlannerConfig, StationConfig, load_station
 from pinsa.dough import Dough, DoughParams
 from pinsa.dough.world import new_dough, world_variant
 from pinsa.errors import InputError
-from pinsa.perception.measure import measure
 from pinsa.run import run_on_station
-from pinsa.sim.model import field_cloud
-from pinsa.strategies import StrategyContext, make_strategy
+from pinsa.strategies import make_strategy
 from pinsa.strategies.mpc import (
     SearchSettings,
     beam_search,
@@ -24,26 +23,10 @@ from pinsa.strategies.mpc import (
     left_to_flatten,
     spine_yaw_rad,
 )
-from pinsa.types import DoughState
-
-TH = 0.025
-WORKSPACE = (-0.17, 0.17, -0.17, 0.17)
-
-
-def _dough(seed: int) -> Dough:
-    return Dough.random(DoughParams(), np.random.default_rng(seed))
-
-
-def _state(dough: Dough) -> DoughState:
-    return measure(field_cloud(dough, 0.003))
-
-
-def _context(**kw) -> StrategyContext:
-    return StrategyContext(workspace_m=WORKSPACE, height_threshold_m=TH, **kw)
 
 
 def test_candidates_are_the_peaks_with_every_yaw_the_fingertip_beyond_them():
-    dough = _dough(0)
+    dough = seeded_dough(0)
     s = SearchSettings()
     presses = candidate_presses(dough, TH, s)
     assert len(presses) == s.peaks * len(s.yaw_offsets_rad)
@@ -68,7 +51,7 @@ def test_candidates_are_the_peaks_with_every_yaw_the_fingertip_beyond_them():
 
 @pytest.mark.parametrize("seed", [0, 1, 2])
 def test_three_searched_presses_leave_less_to_flatten_than_three_greedy_ones(seed):
-    dough = _dough(seed)
+    dough = seeded_dough(seed)
     settings = SearchSettings(commit=3)
     searched = dough.copy()
     for xy, yaw in beam_search(dough, TH, settings):
@@ -77,11 +60,11 @@ def test_three_searched_presses_leave_less_to_flatten_than_three_greedy_ones(see
     for _ in range(3):
         greedy.press(greedy.highest_xy_m(), spine_yaw_rad(greedy))
     assert left_to_flatten(searched, TH) < left_to_flatten(greedy, TH)
-    assert float(dough.h_m.max()) == _dough(seed).height_m()  # the root is never pressed
+    assert float(dough.h_m.max()) == seeded_dough(seed).height_m()  # the root is never pressed
 
 
 def test_a_sequence_that_reaches_the_target_is_the_shortest_the_beam_saw():
-    dough = _dough(3)
+    dough = seeded_dough(3)
     dough.h_m *= 0.027 / dough.height_m()  # its top a little above: one or two presses do
     sequence = beam_search(dough, TH, SearchSettings())
     assert 1 <= len(sequence) <= 2
@@ -104,9 +87,9 @@ def test_the_shape_goal_prices_the_dough_outside_the_target():
 
 
 def test_mpc_scans_once_its_twin_is_within_the_model_error_of_flat():
-    strategy = make_strategy("mpc", _context(planner=PlannerConfig(max_per_scan=50)))
-    dough = _dough(1)
-    state = _state(dough)
+    strategy = make_strategy("mpc", context(planner=PlannerConfig(max_per_scan=50)))
+    dough = seeded_dough(1)
+    state = state_of(dough)
     plan = strategy.plan(state, np.random.default_rng(0))
     assert plan and all(p.source == "mpc" for p in plan)
     twin = strategy.twin(state)
@@ -120,16 +103,16 @@ def test_mpc_scans_once_its_twin_is_within_the_model_error_of_flat():
 
 
 def test_mpc_presses_on_when_the_scan_says_not_flat_but_its_twin_does():
-    strategy = make_strategy("mpc", _context())
-    dough = _dough(2)
+    strategy = make_strategy("mpc", context())
+    dough = seeded_dough(2)
     dough.h_m *= (TH - strategy.margin_m - 0.0003) / dough.height_m()  # under mpc's target
-    plan = strategy.plan(_state(dough), np.random.default_rng(0))
+    plan = strategy.plan(state_of(dough), np.random.default_rng(0))
     assert plan and plan[0].source == "mpc"  # the search, on a lower target; not Greedy's press
 
 
 def test_mpc_keeps_to_the_press_budget_per_scan():
-    strategy = make_strategy("mpc", _context(planner=PlannerConfig(max_per_scan=2)))
-    assert 1 <= len(strategy.plan(_state(_dough(4)), np.random.default_rng(0))) <= 2
+    strategy = make_strategy("mpc", context(planner=PlannerConfig(max_per_scan=2)))
+    assert 1 <= len(strategy.plan(state_of(seeded_dough(4)), np.random.default_rng(0))) <= 2
 
 
 def test_planner_section_is_checked_with_a_one_line_error(tmp_path):
@@ -143,10 +126,10 @@ def test_oracle_plans_on_a_copy_of_the_truth_and_its_plan_flattens_the_truth():
     cfg = StationConfig().replace(world=world_variant("sticky-stiff").config)
     rng = np.random.default_rng(5)
     truth = new_dough(cfg.world, cfg.dough, rng, cfg.hand, rng.spawn(1)[0])
-    oracle = make_strategy("oracle", _context())
+    oracle = make_strategy("oracle", context())
     oracle.attach_truth(truth)
     h_before, rng_before = truth.h_m.copy(), copy.deepcopy(truth.rng.bit_generator.state)
-    plan = oracle.plan(_state(truth), np.random.default_rng(0))
+    plan = oracle.plan(state_of(truth), np.random.default_rng(0))
     assert np.array_equal(truth.h_m, h_before)
     assert truth.rng.bit_generator.state == rng_before  # adhesion's draws were not spent
     for p in plan:  # pressed as planned, the world's adhesion and stop-short included
@@ -156,11 +139,11 @@ def test_oracle_plans_on_a_copy_of_the_truth_and_its_plan_flattens_the_truth():
 
 
 def test_oracle_refuses_without_the_simulators_truth():
-    oracle = make_strategy("oracle", _context())
+    oracle = make_strategy("oracle", context())
     with pytest.raises(InputError, match="simulator's true dough"):
-        oracle.plan(_state(_dough(0)), np.random.default_rng(0))
+        oracle.plan(state_of(seeded_dough(0)), np.random.default_rng(0))
     with pytest.raises(TypeError, match="pinsa bug"):
-        make_strategy("greedy", _context()).attach_truth(_dough(0))
+        make_strategy("greedy", context()).attach_truth(seeded_dough(0))
 
 
 def test_oracle_is_refused_on_a_hardware_station_before_anything_opens():

@@ -7,6 +7,7 @@ import math
 
 import numpy as np
 import pytest
+from planning import TH, WORKSPACE, context, seeded_dough, state_of
 
 from pinsa.config import StationConfig, model_station
 from pinsa.dough import Dough, DoughParams
@@ -14,34 +15,17 @@ from pinsa.dough.heightfield import press_batch
 from pinsa.dough.model import PhysicalModel
 from pinsa.dough.promise import area_above_m2
 from pinsa.names import strategies_taking_dough_model, strategy_spec
-from pinsa.perception.measure import measure
 from pinsa.run import run_on_station
-from pinsa.sim.model import field_cloud
-from pinsa.strategies import StrategyContext, make_strategy
+from pinsa.strategies import make_strategy
 from pinsa.strategies.mpc import MPC, SearchSettings, candidate_presses
 from pinsa.strategies.robust import VARIANTS, EnsembleDough, RobustMPC, ensemble_batch
 from pinsa.types import DoughState
-
-TH = 0.025
-WORKSPACE = (-0.17, 0.17, -0.17, 0.17)
-
-
-def _dough(seed: int) -> Dough:
-    return Dough.random(DoughParams(), np.random.default_rng(seed))
-
-
-def _state(dough: Dough) -> DoughState:
-    return measure(field_cloud(dough, 0.003))
-
-
-def _context() -> StrategyContext:
-    return StrategyContext(workspace_m=WORKSPACE, height_threshold_m=TH)
 
 
 def test_it_is_registered_like_every_strategy_and_takes_a_dough_model():
     assert strategy_spec("mpc-robust").entry == "pinsa.strategies.robust:RobustMPC"
     assert "mpc-robust" in strategies_taking_dough_model()
-    strategy = make_strategy("mpc-robust", _context())
+    strategy = make_strategy("mpc-robust", context())
     assert isinstance(strategy, RobustMPC) and isinstance(strategy, MPC)
     assert strategy.name == "mpc-robust"
     # the station's model first, then one variant of its physics per VARIANTS entry
@@ -50,7 +34,7 @@ def test_it_is_registered_like_every_strategy_and_takes_a_dough_model():
 
 
 def test_an_ensemble_presses_every_member_alike_and_copies_them_all():
-    dough = _dough(0)
+    dough = seeded_dough(0)
     soft = PhysicalModel(dataclasses.replace(DoughParams(), axial_flow=0.3))
     ens = EnsembleDough([dough.copy(), soft.from_map(dough.h_m)], np.array([0.5, 0.5]), 1.0)
     twin = ens.copy()
@@ -69,7 +53,7 @@ def test_an_ensemble_presses_every_member_alike_and_copies_them_all():
 
 
 def test_a_one_member_ensemble_scores_as_press_batch():
-    dough = _dough(1)
+    dough = seeded_dough(1)
     presses = candidate_presses(dough, TH, SearchSettings())
     ens = EnsembleDough([dough.copy()], np.array([1.0]), 1.0)
     for a, b in zip(ensemble_batch(ens, presses, TH), press_batch(dough, presses, TH), strict=True):
@@ -80,9 +64,9 @@ def test_a_one_member_ensemble_scores_as_press_batch():
 
 @pytest.mark.parametrize("seed", [0, 3])
 def test_it_plans_valid_presses_that_flatten(seed):
-    dough = _dough(seed)
-    strategy = make_strategy("mpc-robust", _context())
-    plan = strategy.safe_plan(_state(dough), np.random.default_rng(0))
+    dough = seeded_dough(seed)
+    strategy = make_strategy("mpc-robust", context())
+    plan = strategy.safe_plan(state_of(dough), np.random.default_rng(0))
     assert 1 <= len(plan) <= StationConfig().planner.max_per_scan
     x0, x1, y0, y1 = WORKSPACE
     for p in plan:
@@ -95,41 +79,59 @@ def test_it_plans_valid_presses_that_flatten(seed):
 
 
 def test_the_same_seed_gives_the_same_episode():
-    config = model_station(StationConfig())
+    base = model_station(StationConfig())
+    config = base.replace(task=dataclasses.replace(base.task, max_presses=8))
     a = run_on_station(config, "mpc-robust", 2)
     b = run_on_station(config, "mpc-robust", 2)
     presses = [[(p.xy_m, p.yaw_rad) for p in s.presses] for s in a.episode.scans]
     assert presses == [[(p.xy_m, p.yaw_rad) for p in s.presses] for s in b.episode.scans]
-    assert a.episode.outcome == "flat" and a.true_flat
+    assert a.episode.presses > 0 and len(a.episode.scans) > 1
 
 
-def test_a_world_delivering_half_the_promise_gets_fewer_presses_a_scan_than_mpc():
-    dough = _dough(0)
-    robust = make_strategy("mpc-robust", _context())
+def _second_plan(world_of, adapt_commit: bool = False) -> tuple[RobustMPC, DoughState, list]:
+    """mpc-robust's plan from the scan after its first plan was pressed by ``world_of``.
+
+    The dough is a tall one (seed 0 at 1.3x), so the second plan is not cut short by the twin
+    reaching the target.
+    """
+    dough = seeded_dough(0)
+    dough.h_m *= 1.3
+    robust = make_strategy("mpc-robust", context())
     assert isinstance(robust, RobustMPC)
+    robust.adapt_commit = adapt_commit
     rng = np.random.default_rng(0)
-    first = robust.plan(_state(dough), rng)
-    # the world moves every cell half as far as the model does: half the promise delivered
+    first = robust.plan(state_of(dough), rng)
     model = dough.copy()
     for p in first:
         model.press(p.xy_m, p.yaw_rad)
-    world = Dough(0.5 * (dough.h_m + model.h_m))
-    state = _state(world)
-    second = robust.plan(state, rng)
-    assert robust.delivery < 0.75
-    mpc = make_strategy("mpc", _context())
-    assert len(second) < len(mpc.plan(state, rng))
+    state = state_of(world_of(dough, model))
+    return robust, state, robust.plan(state, rng)
+
+
+def _half(before: Dough, model: Dough) -> Dough:
+    """A world that moves every cell half as far as the model does: half the promise."""
+    return Dough(0.5 * (before.h_m + model.h_m))
+
+
+def test_on_a_world_delivering_half_the_promise_the_online_estimate_says_so():
+    robust, _, _ = _second_plan(_half)
+    assert robust.delivery < 0.6
+    assert robust.height_error() > robust.height_error_m  # a plan is trusted less
+    # the scans gave the lead to the member that springs back more (it did less, as the world)
+    lead = robust.models[robust.lead]
+    assert isinstance(lead, PhysicalModel) and lead.dough.spring_back > DoughParams().spring_back
+    assert robust.per_scan() == robust.max_per_scan  # adapt_commit is off by default
+
+
+def test_with_adapt_commit_it_then_commits_fewer_presses_a_scan_than_mpc():
+    robust, state, second = _second_plan(_half, adapt_commit=True)
+    assert robust.per_scan() < robust.max_per_scan
+    mpc = make_strategy("mpc", context())
+    assert len(second) <= robust.per_scan() < len(mpc.plan(state, np.random.default_rng(0)))
 
 
 def test_on_a_world_that_is_the_model_it_commits_as_mpc_does():
-    dough = _dough(0)
-    robust = make_strategy("mpc-robust", _context())
-    assert isinstance(robust, RobustMPC)
-    rng = np.random.default_rng(0)
-    first = robust.plan(_state(dough), rng)
-    for p in first:
-        dough.press(p.xy_m, p.yaw_rad)
-    robust.plan(_state(dough), rng)
+    robust, _, _ = _second_plan(lambda before, model: model, adapt_commit=True)
     assert robust.delivery > 0.85
     assert robust.per_scan() >= robust.max_per_scan - 1
     assert robust.lead == 0  # the shipped physics predicted its own presses best

@@ -3,28 +3,39 @@
 ``mpc``'s beam search picks, among many candidate presses, the ones its model rates best; where
 the model is wrong it picks the ones the model over-rates (the optimiser's curse: on a 3D dough
 mpc's model promised 1.54x the loss of above-target area the dough delivered, issue 25).
-``mpc-robust`` is the same search (``pinsa.strategies.mpc``) with three changes:
+``mpc-robust`` is the same search (``pinsa.strategies.mpc``) with these changes:
 
 1. **Several models.** The twin is an ensemble (``EnsembleDough``): the station's model and
    variants of its physics (``VARIANTS``: one value each moved to an end of the ``varied``
-   world's ranges, the flow along the hand among them), all pressed alike. A candidate is
-   scored by its members' weighted mean plus ``kappa`` weighted standard deviations of the
-   cells left above the target (and of the top), so a press whose gain rests on one model's
-   flow being right loses to one that is good under all of them.
+   world's ranges, and the flow along the hand down to 0.2, nearly the same in every
+   direction), all pressed alike. A candidate is scored by its members' weighted mean plus
+   ``kappa`` weighted standard deviations of the cells left above the target (and of the top),
+   so a press whose gain rests on one model's flow being right loses to one that is good under
+   all of them.
 2. **Weighted by the scans.** After every scan, each member's prediction of it (the twin of
    the last scan pressed with the plan) is compared with what the camera saw (the map's mean
    absolute error over the footprint); members whose mean error over the episode is more than
    ``keep_within`` above the best member's get no weight, and the best member leads (its map is
-   the one candidates are drawn from and the one the plan stops on). On a dough that is the
-   model, the shipped physics predicts best and the search becomes mpc's.
-3. **The error, measured online, sets the commitment.** Each scan also compares what the plan
-   promised (the loss of area above H_th from the last scan to the prediction) with what was
-   delivered (to the scan now); their ratio of sums over the episode (``delivery``, with a
-   prior of ``prior_m2`` promised and delivered alike) caps the presses planned before the next
-   scan at ``max_per_scan * delivery`` (a model that over-promises gets looked at more often),
-   and the measured height error per press (the predicted H against the seen one, over
-   ``sqrt`` of the presses) replaces ``height_error_m`` where it is larger (a plan is trusted
-   less near the target).
+   the one candidates are drawn from). On a dough that is the model the shipped physics
+   predicts best, and only the variants that predict about as well keep a say.
+3. **The error, measured online, sets the trust.** The measured height error per press (the
+   predicted H against the seen one, over ``sqrt`` of the presses planned) replaces
+   ``height_error_m`` where it is larger, so a plan is trusted less near the target. Each scan
+   also compares what the plan promised (the loss of area above H_th from the last scan to the
+   prediction) with what was delivered (to the scan now); their ratio of sums over the
+   episode is ``delivery`` (with a prior of ``prior_m2`` promised and delivered alike). With
+   ``adapt_commit`` it caps the presses planned before the next scan at ``max_per_scan *
+   delivery / commit_below`` once it falls below ``commit_below``; off by default: on the
+   height-field worlds it only ever fell that low on ``sticky-stiff``, whose hand stops short
+   (the presses land where planned and do less), and there the extra scans cost more time
+   than they saved presses (12 seeds: 26.8 presses, 126 s, against 25.9 and 121 s without).
+
+On a dough whose flow is nearly the same in every direction and which is stiffer than the
+model (``[world] axial_flow_range = [0.1, 0.1]``, ``spring_back_range = [0.25, 0.25]``), where
+mpc's model promises 1.38x what the dough delivers for its presses, the ensemble presses 0.87x
+as often as mpc (12 seeds); on the worlds the shipped model's variants span it
+is level with mpc or better (``benchmarks/bench_robust.py``). Its search costs about 3x mpc's
+(5 variants, most of them dropped after the first scans): 2-3 s an episode on this machine.
 
 Assumptions, stated: the presses were made as planned (a press that failed ends the episode by
 default, ``[task] max_press_failures = 1``); the variants exist only for the physical model (a
@@ -36,7 +47,7 @@ from __future__ import annotations
 import dataclasses
 import math
 from dataclasses import dataclass
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from numpy.typing import ArrayLike
@@ -50,11 +61,15 @@ from pinsa.strategies.base import StrategyContext
 from pinsa.strategies.mpc import MPC, Press
 from pinsa.types import DoughState, PressPoint
 
+if TYPE_CHECKING:
+    from pinsa.learning.fit import ScanPair
+
 #: The ensemble's variants of the station's physics: one ``[dough]`` value each, moved to an end
 #: of the ``varied`` world's range (``pinsa.dough.world``): the flow along the hand, the
 #: spring-back, the yield slope and the bulge; the station's own model is always the first.
 VARIANTS: tuple[dict[str, Any], ...] = (
     {"axial_flow": 0.6},
+    {"axial_flow": 0.2},
     {"spring_back": 0.3},
     {"max_slope": 1.2},
     {"bulge_m": 0.014},
@@ -153,7 +168,7 @@ class _Prediction:
     """What the last plan predicted: the scan it started from, the members after its presses."""
 
     before_m: np.ndarray
-    presses: int
+    presses: tuple[Press, ...]
     members_m: list[np.ndarray]
 
 
@@ -173,11 +188,30 @@ class RobustMPC(MPC):
     prior_m2 = 0.0015
     #: the mechanisms, each on its own switch (bench_robust measures each)
     use_variants = True
-    adapt_commit = True
+    adapt_commit = False
     adapt_trust = True
+    #: below this delivery the presses per scan shrink: ``max_per_scan * delivery /
+    #: commit_below`` (the camera's own twin delivers ~0.9 of the promise where the world is
+    #: the model: rims it reads low)
+    commit_below = 0.7
+    #: the variants of the station's physics (``VARIANTS``)
+    variants: tuple[dict[str, Any], ...] = VARIANTS
+    #: refit the leading member on the episode's last ``window`` scan pairs after each scan
+    #: (``pinsa.learning.fit.refit_online``, as twin-search-online does)
+    refit_lead = False
+    #: other candidates than mpc's (None: mpc's ``SearchSettings``): e.g. the spine's yaws only
+    #: and the fingertip on the point, as twin-search presses
+    yaw_offsets_rad: tuple[float, ...] | None = None
+    reach_m: float | None = None
+    window = 4
+    max_evaluations = 24
 
     def __init__(self, context: StrategyContext) -> None:
         super().__init__(context)
+        if self.yaw_offsets_rad is not None:
+            self.search = dataclasses.replace(self.search, yaw_offsets_rad=self.yaw_offsets_rad)
+        if self.reach_m is not None:
+            self.search = dataclasses.replace(self.search, reach_m=self.reach_m)
         variants = self._variants(self.model) if self.use_variants else []
         self.models: list[DoughModel] = [self.model, *variants]
         self.errors_m = np.zeros(len(self.models))
@@ -187,14 +221,14 @@ class RobustMPC(MPC):
         self.height_errors_m: list[float] = []
         self.lead = 0
         self._last: _Prediction | None = None
+        self._pairs: list[ScanPair] = []
 
-    @staticmethod
-    def _variants(model: DoughModel) -> list[DoughModel]:
+    def _variants(self, model: DoughModel) -> list[DoughModel]:
         if not isinstance(model, PhysicalModel):
             return []
         return [
             PhysicalModel(dataclasses.replace(model.dough, **v), model.hand, "variant")
-            for v in VARIANTS
+            for v in self.variants
         ]
 
     # -- what the scans say of the models --------------------------------------------------------
@@ -215,7 +249,8 @@ class RobustMPC(MPC):
         """The most presses to plan before the next scan, after what the scans delivered."""
         if not self.adapt_commit:
             return self.max_per_scan
-        return max(1, min(self.max_per_scan, round(self.max_per_scan * min(1.0, self.delivery))))
+        share = min(1.0, self.delivery / self.commit_below)
+        return max(1, min(self.max_per_scan, round(self.max_per_scan * share)))
 
     def height_error(self) -> float:
         """The height error of one press: the measured one where it is larger than mpc's."""
@@ -226,7 +261,7 @@ class RobustMPC(MPC):
     def compare(self, seen_m: np.ndarray) -> None:
         """Score the last plan's prediction of this scan: each member, the promise, the top."""
         last = self._last
-        if last is None or last.presses == 0:
+        if last is None or not last.presses:
             return
         foot = (last.before_m > FOOTPRINT_M) | (seen_m > FOOTPRINT_M)
         for k, predicted in enumerate(last.members_m):
@@ -239,7 +274,7 @@ class RobustMPC(MPC):
         self.promised_m2 += before - area_above_m2(lead, cell, th)
         self.delivered_m2 += before - area_above_m2(seen_m, cell, th)
         self.height_errors_m.append(
-            abs(float(lead.max()) - float(seen_m.max())) / math.sqrt(last.presses)
+            abs(float(lead.max()) - float(seen_m.max())) / math.sqrt(len(last.presses))
         )
 
     # -- planning ----------------------------------------------------------------------------------
@@ -269,6 +304,8 @@ class RobustMPC(MPC):
         self.compare(seen)
         if self.scans_compared:
             self.lead = int(np.argmin(self.errors_m))
+            if self.refit_lead:
+                self.refit(seen)
         twin = self.twin(state)
         assert isinstance(twin, EnsembleDough)
         order = [self.lead, *(k for k in range(len(self.models)) if k != self.lead)]
@@ -287,6 +324,19 @@ class RobustMPC(MPC):
                         break
                 predicted[k] = other.h_m
             members_m.append(predicted[k])
-        planned = sum(1 for p in plan if p.source == self.name)
-        self._last = _Prediction(seen, planned, members_m) if planned == len(plan) else None
+        searched = all(p.source == self.name for p in plan)
+        presses = tuple((p.xy_m, p.yaw_rad) for p in plan)
+        self._last = _Prediction(seen, presses, members_m) if searched else None
         return plan
+
+    def refit(self, seen_m: np.ndarray) -> None:
+        """Refit the leading member on the episode's last scan pairs (``refit_lead``)."""
+        from pinsa.learning.fit import ScanPair, refit_online  # scipy, only when chosen
+
+        last, lead = self._last, self.models[self.lead]
+        if last is None or not last.presses or not isinstance(lead, PhysicalModel):
+            return
+        self._pairs.append(ScanPair(last.before_m, last.presses, seen_m))
+        self.models[self.lead] = refit_online(
+            lead, self._pairs[-self.window :], self.max_evaluations
+        )

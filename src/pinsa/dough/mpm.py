@@ -50,7 +50,8 @@ Model, units SI (metres, seconds, kilograms, pascals), board frame (z up, board 
   (its velocity relative to the hand loses its component into the hand's surface, and the rest
   slides with friction ``hand_friction``). The hand starts just above the dough, comes straight
   down at ``press_speed_m_s`` until the fingertip is ``lift_m`` above the board, holds for
-  ``hold_s``, lifts at ``lift_speed_m_s`` until clear, then the dough settles for ``settle_s``.
+  ``hold_s``, lifts ``lift_clear_m`` at ``lift_speed_m_s`` and is gone; the dough settles for
+  ``settle_s``.
 - **Time**: a press is compressed in time (tenths of a second instead of the robot's seconds):
   the hand's 0.4 m/s is about a tenth of the material's fastest (P) wave speed
   (``wave_speed_m_s``, 3.8 m/s at the defaults), so the press is quasi-static and the yield law,
@@ -66,15 +67,21 @@ Model, units SI (metres, seconds, kilograms, pascals), board frame (z up, board 
 - **Height field** (``MpmDough.surface_m``): per 2 mm cell, the highest particle centre over it;
   a grey closing fills the cells no particle lands in inside the footprint, a light 3x3
   smoothing within the footprint removes the particle lattice's ripple, and the footprint is
-  raised by the offset (about half a particle's height) that gives it the particles' volume.
+  moved by the one offset that gives it the particles' volume (``surface_offset_m``: +1.25 mm,
+  half a particle, on a fresh ball; down to about -2 mm late in an episode, where the bottom
+  layer hovers 3-4 mm over the board: MPM's grid boundary holds particles off it, a known
+  artefact of a separating wall on a 5 mm grid, which the offset puts back on the board).
   Particle mass is conserved exactly (particles are never made or removed); the particles'
   volume ``sum V0 det F_e`` is not exactly the ball's (elastic compression under its own
   weight, ~1 %), and so neither is the height field's: within 5 % (``tests``).
 
 Assumptions, stated: the hand is rigid and everything above its underside is hand (no dough
-squeezes up between the fingers); the dough does not stick to the hand or lift off the board;
-no creep beyond the settle time; single precision (Taichi's floats differ across CPUs and
-thread counts: determinism holds within a tolerance, not bit for bit).
+squeezes up between the fingers); the dough does not stick to the hand or the board (it
+separates freely, with Coulomb friction while in contact); the press is charged no physical
+time (the station's clock charges the robot's); the viscoplastic relaxation continues only
+while a press runs (a scan sees the dough as the last press's settle left it); single
+precision (Taichi's floats differ across CPUs and thread counts: determinism holds within a
+tolerance, not bit for bit).
 
 Example (not run as a doctest: it needs taichi and a second of compile):
     >>> import numpy as np  # doctest: +SKIP

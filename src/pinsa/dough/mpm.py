@@ -13,8 +13,9 @@ on a CPU and on a GPU; its wheel is 56 MB and works with NumPy 2. Genesis's and 
 were the alternatives: both drag in torch and a large dependency tree and compile slowly on a
 CPU. Taichi is imported only when this world is chosen (``pip install 'pinsa[mpm]'``);
 ``ti.init`` runs once per process (``PINSA_MPM_ARCH``: ``cpu``, the default, or ``gpu``;
-``PINSA_MPM_THREADS``: CPU threads, all cores by default), with Taichi's offline cache on, so a
-second process loads the compiled kernels instead of compiling them again.
+``PINSA_MPM_THREADS``: CPU threads, 1 by default: one thread runs serialized loops without
+atomics, faster than two threads with them, ``pinsa.dough.mpm_kernels``), with Taichi's offline
+cache on, so a second process loads the compiled kernels instead of compiling them again.
 
 Model, units SI (metres, seconds, kilograms, pascals), board frame (z up, board at z = 0):
 
@@ -260,18 +261,18 @@ def taichi() -> Any:
     arch_name = os.environ.get(ARCH_ENV, "cpu").strip().lower() or "cpu"
     if arch_name not in ("cpu", "gpu"):
         raise InputError(f"{ARCH_ENV}={arch_name!r}: must be cpu or gpu")
-    threads_text = os.environ.get(THREADS_ENV, "").strip()
-    kwargs: dict[str, Any] = {}
-    _ARCH, _THREADS = arch_name, os.cpu_count()
-    if threads_text:
-        try:
-            threads = int(threads_text)
-        except ValueError:
-            threads = 0
-        if threads < 1:
-            raise InputError(f"{THREADS_ENV}={threads_text!r}: must be a whole number >= 1")
-        kwargs["cpu_max_num_threads"] = threads
-        _THREADS = threads
+    # One thread unless asked: serialized loops scatter without atomics, which one thread does
+    # 18 times faster than with them; several threads need atomics and win only on many idle
+    # cores (2 threads on this 2-core machine: 6.4 s a press against 2.2 s on one).
+    threads_text = os.environ.get(THREADS_ENV, "").strip() or "1"
+    try:
+        threads = int(threads_text)
+    except ValueError:
+        threads = 0
+    if threads < 1:
+        raise InputError(f"{THREADS_ENV}={threads_text!r}: must be a whole number >= 1")
+    _ARCH, _THREADS = arch_name, threads
+    kwargs: dict[str, Any] = {"cpu_max_num_threads": threads}
     with contextlib.redirect_stdout(io.StringIO()):
         ti.init(
             arch=ti.cpu if arch_name == "cpu" else ti.gpu,

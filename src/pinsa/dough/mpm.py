@@ -13,8 +13,9 @@ on a CPU and on a GPU; its wheel is 56 MB and works with NumPy 2. Genesis's and 
 were the alternatives: both drag in torch and a large dependency tree and compile slowly on a
 CPU. Taichi is imported only when this world is chosen (``pip install 'pinsa[mpm]'``);
 ``ti.init`` runs once per process (``PINSA_MPM_ARCH``: ``cpu``, the default, or ``gpu``;
-``PINSA_MPM_THREADS``: CPU threads, all cores by default), with Taichi's offline cache on, so a
-second process loads the compiled kernels instead of compiling them again.
+``PINSA_MPM_THREADS``: CPU threads, 1 by default: one thread runs serialized loops without
+atomics, faster than two threads with them, ``pinsa.dough.mpm_kernels``), with Taichi's offline
+cache on, so a second process loads the compiled kernels instead of compiling them again.
 
 Model, units SI (metres, seconds, kilograms, pascals), board frame (z up, board at z = 0):
 
@@ -50,7 +51,8 @@ Model, units SI (metres, seconds, kilograms, pascals), board frame (z up, board 
   (its velocity relative to the hand loses its component into the hand's surface, and the rest
   slides with friction ``hand_friction``). The hand starts just above the dough, comes straight
   down at ``press_speed_m_s`` until the fingertip is ``lift_m`` above the board, holds for
-  ``hold_s``, lifts at ``lift_speed_m_s`` until clear, then the dough settles for ``settle_s``.
+  ``hold_s``, lifts ``lift_clear_m`` at ``lift_speed_m_s`` and is gone; the dough settles for
+  ``settle_s``.
 - **Time**: a press is compressed in time (tenths of a second instead of the robot's seconds):
   the hand's 0.4 m/s is about a tenth of the material's fastest (P) wave speed
   (``wave_speed_m_s``, 3.8 m/s at the defaults), so the press is quasi-static and the yield law,
@@ -66,15 +68,21 @@ Model, units SI (metres, seconds, kilograms, pascals), board frame (z up, board 
 - **Height field** (``MpmDough.surface_m``): per 2 mm cell, the highest particle centre over it;
   a grey closing fills the cells no particle lands in inside the footprint, a light 3x3
   smoothing within the footprint removes the particle lattice's ripple, and the footprint is
-  raised by the offset (about half a particle's height) that gives it the particles' volume.
+  moved by the one offset that gives it the particles' volume (``surface_offset_m``: +1.25 mm,
+  half a particle, on a fresh ball; down to about -2 mm late in an episode, where the bottom
+  layer hovers 3-4 mm over the board: MPM's grid boundary holds particles off it, a known
+  artefact of a separating wall on a 5 mm grid, which the offset puts back on the board).
   Particle mass is conserved exactly (particles are never made or removed); the particles'
   volume ``sum V0 det F_e`` is not exactly the ball's (elastic compression under its own
   weight, ~1 %), and so neither is the height field's: within 5 % (``tests``).
 
 Assumptions, stated: the hand is rigid and everything above its underside is hand (no dough
-squeezes up between the fingers); the dough does not stick to the hand or lift off the board;
-no creep beyond the settle time; single precision (Taichi's floats differ across CPUs and
-thread counts: determinism holds within a tolerance, not bit for bit).
+squeezes up between the fingers); the dough does not stick to the hand or the board (it
+separates freely, with Coulomb friction while in contact); the press is charged no physical
+time (the station's clock charges the robot's); the viscoplastic relaxation continues only
+while a press runs (a scan sees the dough as the last press's settle left it); single
+precision (Taichi's floats differ across CPUs and thread counts: determinism holds within a
+tolerance, not bit for bit).
 
 Example (not run as a doctest: it needs taichi and a second of compile):
     >>> import numpy as np  # doctest: +SKIP
@@ -253,18 +261,18 @@ def taichi() -> Any:
     arch_name = os.environ.get(ARCH_ENV, "cpu").strip().lower() or "cpu"
     if arch_name not in ("cpu", "gpu"):
         raise InputError(f"{ARCH_ENV}={arch_name!r}: must be cpu or gpu")
-    threads_text = os.environ.get(THREADS_ENV, "").strip()
-    kwargs: dict[str, Any] = {}
-    _ARCH, _THREADS = arch_name, os.cpu_count()
-    if threads_text:
-        try:
-            threads = int(threads_text)
-        except ValueError:
-            threads = 0
-        if threads < 1:
-            raise InputError(f"{THREADS_ENV}={threads_text!r}: must be a whole number >= 1")
-        kwargs["cpu_max_num_threads"] = threads
-        _THREADS = threads
+    # One thread unless asked: serialized loops scatter without atomics, which one thread does
+    # 18 times faster than with them; several threads need atomics and win only on many idle
+    # cores (2 threads on this 2-core machine: 6.4 s a press against 2.2 s on one).
+    threads_text = os.environ.get(THREADS_ENV, "").strip() or "1"
+    try:
+        threads = int(threads_text)
+    except ValueError:
+        threads = 0
+    if threads < 1:
+        raise InputError(f"{THREADS_ENV}={threads_text!r}: must be a whole number >= 1")
+    _ARCH, _THREADS = arch_name, threads
+    kwargs: dict[str, Any] = {"cpu_max_num_threads": threads}
     with contextlib.redirect_stdout(io.StringIO()):
         ti.init(
             arch=ti.cpu if arch_name == "cpu" else ti.gpu,

@@ -99,3 +99,17 @@ def test_a_bench_row_carries_the_episodes_promise(tmp_path):
     md = table1_markdown((row,), ("greedy",))
     assert "promised/delivered" in md.splitlines()[0]
     assert f"| {row.promise_ratio:.2f} |" in md
+
+
+def test_a_truth_on_a_wider_grid_than_the_models_is_pressed_without_a_promise():
+    # the dough_pushed fault widens the simulator's grid in y: the model cannot take that map,
+    # and the press on the truth must go on as it would without the audit
+    wide = dataclasses.replace(DoughParams(), grid_extent_m=(-0.2, 0.2, -0.24, 0.24))
+    truth = Dough.random(wide, np.random.default_rng(2))
+    plain = truth.copy()
+    audit = PromiseAudit(PhysicalModel(), TH)
+    audited_press(truth, truth.highest_xy_m(), 0.3, audit)
+    plain.press(plain.highest_xy_m(), 0.3)
+    np.testing.assert_array_equal(truth.h_m, plain.h_m)
+    assert math.isnan(audit.presses[0].promised_m2) and audit.presses[0].delivered_m2 >= 0.0
+    assert math.isnan(audit.ratio)

@@ -99,8 +99,9 @@ class PromiseAudit:
         """What the model promises for a press at ``xy_m``, ``yaw_rad`` from ``truth`` as it is."""
         cell_m = truth.cell_m
         before = area_above_m2(truth.h_m, cell_m, self.level_m)
-        twin = self.model.from_map(truth.h_m)
         try:
+            # a grid the simulator widened (the dough_pushed fault) is not the model's: no twin
+            twin = self.model.from_map(truth.h_m)
             twin.press(xy_m, yaw_rad)
         except InputError:
             return math.nan  # the model's grid cannot hold it: no promise to compare

@@ -32,6 +32,7 @@ from common import earlier_predictor, out_dir
 # isort: split
 import argparse
 import math
+import shutil
 import time
 from pathlib import Path
 
@@ -40,6 +41,8 @@ from bench_robust import Row, _bench, _fitted, _paired, _rows, _station, _table,
 OUT = out_dir("bench_transfer")
 DYNAMICS = out_dir("bench_dynamics")
 THREE_D = "mpm"
+#: what a run does per world: the planners on the shipped model, mpc on the world's own models
+PARTS = ("planners", "models")
 HEIGHT_FIELD = ("default", "varied", "creep", "sticky-stiff")
 #: in table order; the ones this tree does not register are left out (and said so)
 PLANNERS = (
@@ -62,7 +65,35 @@ def _registered(names: tuple[str, ...]) -> tuple[tuple[str, ...], list[str]]:
     return kept, [f"{n} left out: not registered in this tree" for n in names if n not in kept]
 
 
-def world_rows(world: str, seeds: int, workers: int | None) -> tuple[list[Row], list[str]]:
+def _models(world: str) -> tuple[list[tuple[str, Path]], list[str]]:
+    """The world's fitted and learned models, as this benchmark first took them.
+
+    bench_dynamics' files are copied into ``out/bench_transfer/models/`` the first time, so its
+    next run (which writes them anew) does not invalidate the journals made with these; delete
+    that folder to take new ones. No fitted file: 100 presses are collected and fitted here.
+    """
+    kept = OUT / "models"
+    models, notes = [], []
+    for tag, ext in (("fitted", "toml"), ("learned", "pt")):
+        name = f"{world}_{tag}.{ext}"
+        if not (kept / name).exists() and (DYNAMICS / name).exists():
+            kept.mkdir(parents=True, exist_ok=True)
+            shutil.copyfile(DYNAMICS / name, kept / name)
+        if (kept / name).exists():
+            models.append((tag, kept / name))
+            notes.append(f"{tag} model: bench_dynamics' ({kept / name})")
+        elif tag == "fitted":
+            path, how = _fitted(world)
+            models.append((tag, path))
+            notes.append(f"fitted model: {how}")
+        else:
+            notes.append("mpc (learned) left out: no learned model from bench_dynamics")
+    return models, notes
+
+
+def world_rows(
+    world: str, seeds: int, workers: int | None, parts: tuple[str, ...] = PARTS
+) -> tuple[list[Row], list[str]]:
     """Every planner, and mpc on the world's own models, in one world; notes on what is not."""
     from pinsa.config import TaskConfig
 
@@ -75,32 +106,24 @@ def world_rows(world: str, seeds: int, workers: int | None) -> tuple[list[Row], 
     if world == THREE_D:
         planners = tuple(p for p in planners if p != "oracle")
         notes.append("oracle left out: it would press MPM copies of the truth for every candidate")
-    folder = OUT / world
-    res = _bench(
-        planners, world, seeds, workers, out_dir=folder, station_path=_station(folder),
-        model_path=predictor,
-    )  # fmt: skip
-    rows = _rows(res, {}, th)
-    models: list[tuple[str, Path, str]] = []
-    fitted = DYNAMICS / f"{world}_fitted.toml"
-    if fitted.exists():
-        models.append(("fitted", fitted, "bench_dynamics' fit"))
-    else:
-        path, how = _fitted(world)
-        models.append(("fitted", path, how))
-    learned = DYNAMICS / f"{world}_learned.pt"
-    if learned.exists():
-        models.append(("learned", learned, "bench_dynamics' learned model"))
-    else:
-        notes.append("mpc (learned) left out: no learned model from bench_dynamics")
-    for tag, path, how in models:
-        notes.append(f"{tag} model: {how}")
-        sub = OUT / f"{world}_{tag}"
+    rows: list[Row] = []
+    if "planners" in parts:
+        folder = OUT / world
         res = _bench(
-            ("mpc",), world, seeds, workers, out_dir=sub, station_path=_station(sub),
-            dough_model=str(path),
+            planners, world, seeds, workers, out_dir=folder, station_path=_station(folder),
+            model_path=predictor,
         )  # fmt: skip
-        rows += _rows(res, {"mpc": f"mpc ({tag})"}, th)
+        rows += _rows(res, {}, th)
+    if "models" in parts:
+        models, more = _models(world)
+        notes += more
+        for tag, path in models:
+            sub = OUT / f"{world}_{tag}"
+            res = _bench(
+                ("mpc",), world, seeds, workers, out_dir=sub, station_path=_station(sub),
+                dough_model=str(path),
+            )  # fmt: skip
+            rows += _rows(res, {"mpc": f"mpc ({tag})"}, th)
     return rows, notes
 
 
@@ -205,13 +228,18 @@ def figure(results: dict[str, list[Row]], path: Path) -> None:
     plt.close(fig)
 
 
-def run(seeds: int = 8, workers: int | None = 2, worlds: tuple[str, ...] = ()) -> str:
+def run(
+    seeds: int = 8,
+    workers: int | None = 2,
+    worlds: tuple[str, ...] = (),
+    parts: tuple[str, ...] = PARTS,
+) -> str:
     t0 = time.perf_counter()
     chosen = worlds or (*HEIGHT_FIELD, THREE_D)
     results: dict[str, list[Row]] = {}
     notes: dict[str, list[str]] = {}
     for world in chosen:
-        results[world], notes[world] = world_rows(world, seeds, workers)
+        results[world], notes[world] = world_rows(world, seeds, workers, parts)
     wall = time.perf_counter() - t0
     picture = Path("benchmarks/figures/bench_transfer.png")
     figure(results, picture)
@@ -253,5 +281,6 @@ if __name__ == "__main__":
     parser.add_argument("--seeds", type=int, default=8)
     parser.add_argument("--workers", type=int, default=2)
     parser.add_argument("--worlds", nargs="*", default=())
+    parser.add_argument("--parts", nargs="*", default=PARTS, choices=PARTS)
     args = parser.parse_args()
-    print(run(args.seeds, args.workers, tuple(args.worlds)))
+    print(run(args.seeds, args.workers, tuple(args.worlds), tuple(args.parts)))

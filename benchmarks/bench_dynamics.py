@@ -17,8 +17,14 @@ The default world's default model is the simulator's own physics: its error ther
 measurement's (camera noise, the segmentation's 3 mm cut at the rim, the height map's
 binning), the floor every model shares.
 
-Run: ``python benchmarks/bench_dynamics.py`` (or ``make bench``); ~30 min on 2 cores. Datasets
-and models are kept in ``out/bench_dynamics/`` and reused.
+The 3D world (``mpm``, ``pinsa.dough.mpm``: MLS-MPM on Taichi, ~1.5-3 s a press on one core)
+gets its own, smaller dataset (``PRESSES_BY_WORLD``) and no episodes here: bench_transfer runs
+every planner there, mpc with the models this benchmark writes (``mpm_fitted.toml``,
+``mpm_learned.pt``). It is left out, and said so, where taichi is not installed.
+
+Run: ``python benchmarks/bench_dynamics.py [--worlds NAME ...]`` (or ``make bench``); ~30 min on
+2 cores for the height-field worlds, plus ~15 min for mpm's collection the first time. Datasets
+and models are kept in ``out/bench_dynamics/`` and reused; an interrupted collection resumes.
 """
 
 from __future__ import annotations
@@ -27,6 +33,8 @@ from __future__ import annotations
 from common import out_dir, station_with
 
 # isort: split
+import argparse
+import importlib.util
 import statistics
 import time
 from pathlib import Path
@@ -34,6 +42,10 @@ from typing import Any
 
 OUT = out_dir("bench_dynamics")
 PRESSES = 640
+#: a press of the 3D world costs ~1.5-3 s (the height field's: ~0.1 s), so it gets fewer
+PRESSES_BY_WORLD = {"mpm": 300}
+#: worlds whose planners are left to bench_transfer (a Greedy episode on mpm is ~30 presses)
+NO_EPISODES = ("mpm",)
 COLLECT_SEED = 11  # doughs disjoint from the episodes' seeds 0..
 CURVE = (25, 100, 400)
 EVALUATIONS = 60
@@ -44,6 +56,10 @@ K_MAX = 5
 
 def _mm(v: float | None) -> str:
     return "-" if v is None else f"{v * 1000:.2f}"
+
+
+def _presses(world: str) -> int:
+    return PRESSES_BY_WORLD.get(world, PRESSES)
 
 
 def _world_models(world: str) -> dict[str, Any]:
@@ -67,7 +83,7 @@ def _world_models(world: str) -> dict[str, Any]:
         run_collect(
             CollectJob(
                 out_path=data,
-                presses=PRESSES,
+                presses=_presses(world),
                 seed=COLLECT_SEED,
                 world=world,
                 resume=parts_dir_for(data).exists(),
@@ -129,15 +145,43 @@ def _episode(task: tuple[str, str, str | None, int]) -> tuple[str, str, int, int
     return world, label, seed, ep.presses, ep.duration_s, ep.outcome
 
 
-def run(workers: int | None = None) -> str:
+def _floor_3ahead_m(results: dict[str, dict[str, Any]]) -> float | None:
+    """The default model's 3-ahead MAE on the default world: this run's, else its cached data's."""
+    if "default" in results:
+        e = results["default"]["curves"]["default"][2]
+        return None if e is None else float(e.mae_m)
+    data = OUT / "default.h5"
+    if not data.exists():
+        return None
+    from pinsa.learning.dataset import load_dataset
+    from pinsa.learning.fit import k_step_curve, press_maps, split_doughs
+    from pinsa.learning.fit_job import dataset_model
+
+    dataset = load_dataset(data)
+    default = dataset_model(dataset, str(data))
+    _, held = split_doughs(press_maps(dataset, default.dough), 0.25, 0)
+    e = k_step_curve(default, held, 3)[2]
+    return None if e is None else float(e.mae_m)
+
+
+def run(workers: int | None = None, worlds: tuple[str, ...] = ()) -> str:
+    """The section for BENCHMARKS.md: every world of ``worlds`` (default: all of them)."""
     from pinsa.bench.executor import make_executor
-    from pinsa.dough.world import HEIGHTFIELD_WORLDS as WORLDS  # mpm: issue 25's item 3
+    from pinsa.dough.world import WORLDS, world_variant
 
     t0 = time.perf_counter()
-    worlds = list(WORLDS)
-    results = {r["world"]: r for r in make_executor(workers).imap_unordered(_world_models, worlds)}
+    names = list(worlds or WORLDS)
+    for w in names:
+        world_variant(w)  # an unknown name fails here, with the known ones
+    skipped = []
+    if "mpm" in names and importlib.util.find_spec("taichi") is None:
+        names.remove("mpm")
+        skipped.append("mpm left out: taichi is not installed (pip install 'pinsa[mpm]')")
+    results = {r["world"]: r for r in make_executor(workers).imap_unordered(_world_models, names)}
     tasks: list[tuple[str, str, str | None, int]] = []
-    for w in worlds:
+    for w in names:
+        if w in NO_EPISODES:
+            continue
         r = results[w]
         for seed in range(EPISODE_SEEDS):
             tasks += [
@@ -155,9 +199,10 @@ def run(workers: int | None = None) -> str:
     lines = [
         "## Dough models on worlds they were not built from (`bench_dynamics`)",
         "",
-        f"Per world (`pinsa worlds`): {PRESSES} presses collected on the simulated station in "
-        f"that world (`pinsa collect --world W --seed {COLLECT_SEED}`: camera, markers and "
-        "segmentation, 70 % at the highest point, 30 % at random footprint points), split by "
+        f"Per world (`pinsa worlds`): {PRESSES} presses (mpm: {_presses('mpm')}) collected on "
+        f"the simulated station in that world (`pinsa collect --world W --seed {COLLECT_SEED}`: "
+        "camera, markers and segmentation, 70 % at the highest point, 30 % at random footprint "
+        "points), split by "
         "dough (a quarter of the doughs held out, `--split-seed 0`). Errors are on the held-out "
         "doughs only: |model - measured| over the dough's footprint on the 2 mm model grid, "
         "pooled over presses. *k presses ahead*: the model presses k recorded presses one "
@@ -170,8 +215,9 @@ def run(workers: int | None = None) -> str:
         "The floor: in the default world the default model *is* the simulator's physics, so its "
         "error there (first rows) is the measurement's own (depth noise, the segmentation's "
         "3 mm cut at the rim, binning, the flank the camera cannot see), the error an exact "
-        "model has. *Excess*: a model's 3-ahead error less that floor, as a share of the "
-        "default model's excess in the same world.",
+        "model has (the mpm world has the same camera and segmentation). *Excess*: a model's "
+        "3-ahead error less that floor, as a share of the default model's excess in the same "
+        "world.",
         "",
         "### After-press map error on held-out doughs, MAE [mm] (p95)",
         "",
@@ -180,9 +226,9 @@ def run(workers: int | None = None) -> str:
         "|---|---|---|---|---|---|---|---|---|",
     ]
     held_target: list[str] = []
-    floor3 = results["default"]["curves"]["default"][2]
-    floor_mae = floor3.mae_m if floor3 is not None else 0.0
-    for w in worlds:
+    floor = _floor_3ahead_m(results)
+    floor_mae = floor if floor is not None else 0.0
+    for w in names:
         r = results[w]
         base3 = r["curves"]["default"][2]
         for name, curve in r["curves"].items():
@@ -193,7 +239,12 @@ def run(workers: int | None = None) -> str:
                 else "-"
             )
             excess = "-"
-            if curve[2] is not None and base3 is not None and base3.mae_m > floor_mae:
+            if (
+                floor is not None
+                and curve[2] is not None
+                and base3 is not None
+                and base3.mae_m > floor_mae
+            ):
                 excess = f"{(curve[2].mae_m - floor_mae) / (base3.mae_m - floor_mae):.2f}"
             lines.append(f"| {w} | {name} | " + " | ".join(cells) + f" | {ratio} | {excess} |")
         best = min(
@@ -203,7 +254,7 @@ def run(workers: int | None = None) -> str:
         if best is not None and base3 is not None:
             ok = best <= 0.5 * base3.mae_m
             over = base3.mae_m - floor_mae
-            excess = f"{(best - floor_mae) / over:.2f}" if over > 0 else "-"
+            excess = f"{(best - floor_mae) / over:.2f}" if over > 0 and floor is not None else "-"
             held_target.append(
                 f"{w}: best 3-ahead {_mm(best)} mm vs default {_mm(base3.mae_m)} mm, ratio "
                 f"{best / base3.mae_m:.2f}: {'holds' if ok else 'does not hold'} (excess over "
@@ -211,7 +262,7 @@ def run(workers: int | None = None) -> str:
             )
     data = ", ".join(
         f"{w} {results[w]['n_train']} training / {results[w]['n_held']} held-out presses"
-        for w in worlds
+        for w in names
     )
     sizes_head = " | ".join(f"{n} presses" for n in (*CURVE, "all"))
     lines += [
@@ -227,7 +278,7 @@ def run(workers: int | None = None) -> str:
         f"| world | {sizes_head} | 100 within 20 % of all |",
         "|---|" + "---|" * (len(CURVE) + 2),
     ]
-    for w in worlds:
+    for w in names:
         r = results[w]
         cells = {
             n: f"{_mm(a.mae_m)} / {_mm(None if b is None else b.mae_m)}"
@@ -242,7 +293,7 @@ def run(workers: int | None = None) -> str:
             verdict = f"{'yes' if rel <= 0.2 else 'no'} ({rel:+.0%}, 3 ahead)"
         lines.append(f"| {w} | " + " | ".join(row) + f" | {verdict} |")
     lines += ["", "Fitted values (all training presses):", ""]
-    for w in worlds:
+    for w in names:
         vals = ", ".join(f"{k.split('.')[1]} {v:.3g}" for k, v in results[w]["values"].items())
         lines.append(f"- {w}: {vals}")
     lines += [
@@ -253,7 +304,9 @@ def run(workers: int | None = None) -> str:
         "| T / greedy (median per seed) | flat |",
         "|---|---|---|---|---|---|---|",
     ]
-    for w in worlds:
+    for w in names:
+        if w in NO_EPISODES:
+            continue
         greedy = eps[(w, "greedy")]
         for (ww, label), runs in eps.items():
             if ww != w:
@@ -276,11 +329,22 @@ def run(workers: int | None = None) -> str:
     timing = ", ".join(
         f"{w}: {collected(results[w])}, fits {results[w]['fit_s']:.0f} s"
         + (f", learned {results[w]['learn_s']:.0f} s" if "learn_s" in results[w] else "")
-        for w in worlds
+        for w in names
     )
+    left = [
+        f"{w}: no episodes here; bench_transfer plans there with this benchmark's models"
+        for w in names
+        if w in NO_EPISODES
+    ]
+    if left or skipped:
+        lines += ["", *(f"- {n}" for n in left + skipped)]
     lines += ["", f"Wall time {time.perf_counter() - t0:.0f} s ({timing}).", ""]
     return "\n".join(lines)
 
 
 if __name__ == "__main__":
-    print(run())
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--workers", type=int, default=None, help="processes (default: cores)")
+    parser.add_argument("--worlds", nargs="*", default=(), help="world names (default: all)")
+    args = parser.parse_args()
+    print(run(args.workers, tuple(args.worlds)))

@@ -18,7 +18,7 @@ measurement's (camera noise, the segmentation's 3 mm cut at the rim, the height 
 binning), the floor every model shares.
 
 The 3D world (``mpm``, ``pinsa.dough.mpm``: MLS-MPM on Taichi, ~1.5-3 s a press on one core)
-gets its own, smaller dataset (``PRESSES_BY_WORLD``) and no episodes here: bench_transfer runs
+gets its own, smaller dataset, a wider fit box (``PLANS``) and no episodes here: bench_transfer runs
 every planner there, mpc with the models this benchmark writes (``mpm_fitted.toml``,
 ``mpm_learned.pt``). It is left out, and said so, where taichi is not installed.
 
@@ -37,29 +37,61 @@ import argparse
 import importlib.util
 import statistics
 import time
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 OUT = out_dir("bench_dynamics")
-PRESSES = 640
-#: a press of the 3D world costs ~1.5-3 s (the height field's: ~0.1 s), so it gets fewer
-PRESSES_BY_WORLD = {"mpm": 300}
-#: worlds whose planners are left to bench_transfer (a Greedy episode on mpm is ~30 presses)
-NO_EPISODES = ("mpm",)
 COLLECT_SEED = 11  # doughs disjoint from the episodes' seeds 0..
 CURVE = (25, 100, 400)
-EVALUATIONS = 60
 EPISODE_SEEDS = 6
-LEARN_EPOCHS = 12
 K_MAX = 5
+
+
+@dataclass(frozen=True)
+class WorldPlan:
+    """What one world gets: its dataset's size, the fit's budget and box, training, episodes.
+
+    Attributes:
+        presses: presses collected.
+        evaluations: Powell's objective evaluations per fit.
+        epochs: the learned models' training epochs.
+        boxes: ``(key, low, high)`` replacing ``pinsa fit``'s box of those values
+            (``pinsa.learning.fit.PARAMETER_BOXES``).
+        episodes: twin-search's episodes with each model here (else left to bench_transfer).
+    """
+
+    presses: int = 640
+    evaluations: int = 60
+    epochs: int = 12
+    boxes: tuple[tuple[str, float, float], ...] = ()
+    episodes: bool = True
+
+
+#: A press of the 3D world costs ~2.4 s on the loaded machine (the height field's ~0.1 s), so
+#: it gets 300 presses (9 doughs) and no episodes (Greedy needs ~30 presses an episode there;
+#: bench_transfer plans on mpm with the models written here). Its fits and training are cheap on
+#: so few presses, so they get more: 300 evaluations (at 60 Powell had moved 3 of the 6 values)
+#: and 40 epochs. Its dough springs back more and slumps less than ``pinsa fit``'s box allows
+#: (spring-back 0.6 and yield slope 0.4 were both at the box's edge), so the box is wider there:
+#: 300 presses' 3-ahead error 2.27 mm in the box, 2.08 mm in the wide one.
+PLANS: dict[str, WorldPlan] = {
+    "mpm": WorldPlan(
+        presses=300,
+        evaluations=300,
+        epochs=40,
+        boxes=(("dough.spring_back", 0.0, 0.95), ("dough.max_slope", 0.05, 4.0)),
+        episodes=False,
+    )
+}
 
 
 def _mm(v: float | None) -> str:
     return "-" if v is None else f"{v * 1000:.2f}"
 
 
-def _presses(world: str) -> int:
-    return PRESSES_BY_WORLD.get(world, PRESSES)
+def _plan(world: str) -> WorldPlan:
+    return PLANS.get(world, WorldPlan())
 
 
 def _world_models(world: str) -> dict[str, Any]:
@@ -67,6 +99,8 @@ def _world_models(world: str) -> dict[str, Any]:
     from pinsa.learning.collect import CollectJob, parts_dir_for, run_collect
     from pinsa.learning.dataset import load_dataset
     from pinsa.learning.fit import (
+        FIT_PARAMETERS,
+        FreeParameter,
         first_presses,
         fit_physical,
         k_step_curve,
@@ -76,6 +110,9 @@ def _world_models(world: str) -> dict[str, Any]:
     from pinsa.learning.fit_job import dataset_model
     from pinsa.learning.model_file import physical_model_toml
 
+    plan = _plan(world)
+    boxes = {key: FreeParameter(*key.split("."), lo, hi) for key, lo, hi in plan.boxes}
+    parameters = tuple(boxes.get(p.key, p) for p in FIT_PARAMETERS)
     OUT.mkdir(parents=True, exist_ok=True)
     data = OUT / f"{world}.h5"
     t0 = time.perf_counter()
@@ -83,7 +120,7 @@ def _world_models(world: str) -> dict[str, Any]:
         run_collect(
             CollectJob(
                 out_path=data,
-                presses=_presses(world),
+                presses=plan.presses,
                 seed=COLLECT_SEED,
                 world=world,
                 resume=parts_dir_for(data).exists(),
@@ -106,7 +143,7 @@ def _world_models(world: str) -> dict[str, Any]:
     t0 = time.perf_counter()
     fitted = None
     for n in [s for s in CURVE if s < n_train] + [n_train]:
-        fit = fit_physical(first_presses(train, n), default, EVALUATIONS)
+        fit = fit_physical(first_presses(train, n), default, plan.evaluations, parameters)
         curve = k_step_curve(fit.model, held, 3)
         out["learning"].append((n, curve[0], curve[2]))
         fitted = fit
@@ -122,14 +159,15 @@ def _world_models(world: str) -> dict[str, Any]:
     except ImportError:
         return out
     t0 = time.perf_counter()
-    learned = train_learned(train, fitted.model, seed=0, epochs=LEARN_EPOCHS)
+    learned = train_learned(train, fitted.model, seed=0, epochs=plan.epochs)
     out["learn_s"] = time.perf_counter() - t0
     out["curves"]["learned"] = k_step_curve(learned, held, K_MAX)
     learned_path = OUT / f"{world}_learned.pt"
     learned.save(learned_path, {"world": world})
     out["learned_path"] = str(learned_path)
-    plain = train_learned(train, fitted.model, residual=False, seed=0, epochs=LEARN_EPOCHS)
+    plain = train_learned(train, fitted.model, residual=False, seed=0, epochs=plan.epochs)
     out["curves"]["learned, no physics"] = k_step_curve(plain, held, K_MAX)
+    plain.save(OUT / f"{world}_learned_no_physics.pt", {"world": world})
     return out
 
 
@@ -180,7 +218,7 @@ def run(workers: int | None = None, worlds: tuple[str, ...] = ()) -> str:
     results = {r["world"]: r for r in make_executor(workers).imap_unordered(_world_models, names)}
     tasks: list[tuple[str, str, str | None, int]] = []
     for w in names:
-        if w in NO_EPISODES:
+        if not _plan(w).episodes:
             continue
         r = results[w]
         for seed in range(EPISODE_SEEDS):
@@ -196,10 +234,22 @@ def run(workers: int | None = None, worlds: tuple[str, ...] = ()) -> str:
     for w, label, seed, n, t, outcome in make_executor(workers).imap_unordered(_episode, tasks):
         eps.setdefault((w, label), {})[seed] = (n, t, outcome)
 
+    base = WorldPlan()
+    plans = {w: _plan(w) for w in names if w in PLANS}
+
+    def but(cell: Any) -> str:  # " (mpm: 300)": the worlds whose plan differs
+        return f" ({'; '.join(f'{w}: {cell(p)}' for w, p in plans.items())})" if plans else ""
+
+    def fit_cell(p: WorldPlan) -> str:
+        return f"{p.evaluations}" + "".join(
+            f", {k.split('.')[1]} in [{lo:g}, {hi:g}]" for k, lo, hi in p.boxes
+        )
+
     lines = [
         "## Dough models on worlds they were not built from (`bench_dynamics`)",
         "",
-        f"Per world (`pinsa worlds`): {PRESSES} presses (mpm: {_presses('mpm')}) collected on "
+        f"Per world (`pinsa worlds`): {base.presses} presses{but(lambda p: p.presses)} "
+        "collected on "
         f"the simulated station in that world (`pinsa collect --world W --seed {COLLECT_SEED}`: "
         "camera, markers and segmentation, 70 % at the highest point, 30 % at random footprint "
         "points), split by "
@@ -208,7 +258,8 @@ def run(workers: int | None = None, worlds: tuple[str, ...] = ()) -> str:
         "pooled over presses. *k presses ahead*: the model presses k recorded presses one "
         "after the other from the scan before the first, with no scan between, and is compared "
         "with the scan after the last. `fitted`: the physics' values identified by Powell on "
-        f"the training presses ({EVALUATIONS} evaluations); `learned`: the residual network "
+        f"the training presses ({base.evaluations} evaluations{but(fit_cell)}); `learned`: the "
+        f"residual network ({base.epochs} epochs{but(lambda p: p.epochs)}) "
         "over the fitted physics; `learned, no physics`: the same network predicting the map "
         "alone.",
         "",
@@ -296,16 +347,17 @@ def run(workers: int | None = None, worlds: tuple[str, ...] = ()) -> str:
     for w in names:
         vals = ", ".join(f"{k.split('.')[1]} {v:.3g}" for k, v in results[w]["values"].items())
         lines.append(f"- {w}: {vals}")
-    lines += [
-        "",
-        f"### What the model does to the planner (seeds 0-{EPISODE_SEEDS - 1}, timing `paper`)",
-        "",
-        "| world | strategy (model) | N_a mean | T mean [s] | N_a / greedy (median per seed) "
-        "| T / greedy (median per seed) | flat |",
-        "|---|---|---|---|---|---|---|",
-    ]
+    if eps:
+        lines += [
+            "",
+            f"### What the model does to the planner (seeds 0-{EPISODE_SEEDS - 1}, timing `paper`)",
+            "",
+            "| world | strategy (model) | N_a mean | T mean [s] | N_a / greedy (median per seed) "
+            "| T / greedy (median per seed) | flat |",
+            "|---|---|---|---|---|---|---|",
+        ]
     for w in names:
-        if w in NO_EPISODES:
+        if not _plan(w).episodes:
             continue
         greedy = eps[(w, "greedy")]
         for (ww, label), runs in eps.items():
@@ -334,7 +386,7 @@ def run(workers: int | None = None, worlds: tuple[str, ...] = ()) -> str:
     left = [
         f"{w}: no episodes here; bench_transfer plans there with this benchmark's models"
         for w in names
-        if w in NO_EPISODES
+        if not _plan(w).episodes
     ]
     if left or skipped:
         lines += ["", *(f"- {n}" for n in left + skipped)]

@@ -94,6 +94,28 @@ def _plan(world: str) -> WorldPlan:
     return PLANS.get(world, WorldPlan())
 
 
+def _no_change(base: Any) -> Any:
+    """A model whose press changes nothing: the scan before, as the prediction (a baseline)."""
+    from pinsa.dough.heightfield import Dough
+    from pinsa.dough.model import DoughModel
+
+    class Still(Dough):
+        def press(self, *args: Any, **kwargs: Any) -> Any:
+            return None
+
+    class NoChange(DoughModel):
+        label = "no change"
+
+        @property
+        def params(self) -> Any:
+            return base.dough
+
+        def from_map(self, h_m: Any) -> Dough:
+            return Still(h_m, base.dough, base.hand)
+
+    return NoChange()
+
+
 def _world_models(world: str) -> dict[str, Any]:
     """Collect, fit and train in one world; the held-out errors of every model."""
     from pinsa.learning.collect import CollectJob, parts_dir_for, run_collect
@@ -138,6 +160,7 @@ def _world_models(world: str) -> dict[str, Any]:
         "n_doughs": (len(train), len(held)),
         "collect_s": collect_s,
         "curves": {"default": k_step_curve(default, held, K_MAX)},
+        "still": k_step_curve(_no_change(default), held, K_MAX),
         "learning": [],
     }
     t0 = time.perf_counter()
@@ -261,7 +284,8 @@ def run(workers: int | None = None, worlds: tuple[str, ...] = ()) -> str:
         f"the training presses ({base.evaluations} evaluations{but(fit_cell)}); `learned`: the "
         f"residual network ({base.epochs} epochs{but(lambda p: p.epochs)}) "
         "over the fitted physics; `learned, no physics`: the same network predicting the map "
-        "alone.",
+        "alone; *no change*: the scan before the first press as the prediction, what a model "
+        "must beat.",
         "",
         "The floor: in the default world the default model *is* the simulator's physics, so its "
         "error there (first rows) is the measurement's own (depth noise, the segmentation's "
@@ -298,6 +322,8 @@ def run(workers: int | None = None, worlds: tuple[str, ...] = ()) -> str:
             ):
                 excess = f"{(curve[2].mae_m - floor_mae) / (base3.mae_m - floor_mae):.2f}"
             lines.append(f"| {w} | {name} | " + " | ".join(cells) + f" | {ratio} | {excess} |")
+        cells = ["-" if e is None else f"{_mm(e.mae_m)} ({_mm(e.p95_m)})" for e in r["still"]]
+        lines.append(f"| {w} | *no change* | " + " | ".join(cells) + " | | |")
         best = min(
             (c[2].mae_m for n, c in r["curves"].items() if n != "default" and c[2] is not None),
             default=None,

@@ -17,8 +17,14 @@ The default world's default model is the simulator's own physics: its error ther
 measurement's (camera noise, the segmentation's 3 mm cut at the rim, the height map's
 binning), the floor every model shares.
 
-Run: ``python benchmarks/bench_dynamics.py`` (or ``make bench``); ~30 min on 2 cores. Datasets
-and models are kept in ``out/bench_dynamics/`` and reused.
+The 3D world (``mpm``, ``pinsa.dough.mpm``: MLS-MPM on Taichi, ~1.5-3 s a press on one core)
+gets its own, smaller dataset, a wider fit box (``PLANS``) and no episodes here: bench_transfer runs
+every planner there, mpc with the models this benchmark writes (``mpm_fitted.toml``,
+``mpm_learned.pt``). It is left out, and said so, where taichi is not installed.
+
+Run: ``python benchmarks/bench_dynamics.py [--worlds NAME ...]`` (or ``make bench``); ~30 min on
+2 cores for the height-field worlds, plus ~15 min for mpm's collection the first time. Datasets
+and models are kept in ``out/bench_dynamics/`` and reused; an interrupted collection resumes.
 """
 
 from __future__ import annotations
@@ -27,23 +33,87 @@ from __future__ import annotations
 from common import out_dir, station_with
 
 # isort: split
+import argparse
+import importlib.util
 import statistics
 import time
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 OUT = out_dir("bench_dynamics")
-PRESSES = 640
 COLLECT_SEED = 11  # doughs disjoint from the episodes' seeds 0..
 CURVE = (25, 100, 400)
-EVALUATIONS = 60
 EPISODE_SEEDS = 6
-LEARN_EPOCHS = 12
 K_MAX = 5
+
+
+@dataclass(frozen=True)
+class WorldPlan:
+    """What one world gets: its dataset's size, the fit's budget and box, training, episodes.
+
+    Attributes:
+        presses: presses collected.
+        evaluations: Powell's objective evaluations per fit.
+        epochs: the learned models' training epochs.
+        boxes: ``(key, low, high)`` replacing ``pinsa fit``'s box of those values
+            (``pinsa.learning.fit.PARAMETER_BOXES``).
+        episodes: twin-search's episodes with each model here (else left to bench_transfer).
+    """
+
+    presses: int = 640
+    evaluations: int = 60
+    epochs: int = 12
+    boxes: tuple[tuple[str, float, float], ...] = ()
+    episodes: bool = True
+
+
+#: A press of the 3D world costs ~2.4 s on the loaded machine (the height field's ~0.1 s), so
+#: it gets 300 presses (9 doughs) and no episodes (Greedy needs ~30 presses an episode there;
+#: bench_transfer plans on mpm with the models written here). Its fits and training are cheap on
+#: so few presses, so they get more: 300 evaluations (at 60 Powell had moved 3 of the 6 values)
+#: and 40 epochs. Its dough springs back more and slumps less than ``pinsa fit``'s box allows
+#: (spring-back 0.6 and yield slope 0.4 were both at the box's edge), so the box is wider there:
+#: 300 presses' 3-ahead error 2.27 mm in the box, 2.08 mm in the wide one.
+PLANS: dict[str, WorldPlan] = {
+    "mpm": WorldPlan(
+        presses=300,
+        evaluations=300,
+        epochs=40,
+        boxes=(("dough.spring_back", 0.0, 0.95), ("dough.max_slope", 0.05, 4.0)),
+        episodes=False,
+    )
+}
 
 
 def _mm(v: float | None) -> str:
     return "-" if v is None else f"{v * 1000:.2f}"
+
+
+def _plan(world: str) -> WorldPlan:
+    return PLANS.get(world, WorldPlan())
+
+
+def _no_change(base: Any) -> Any:
+    """A model whose press changes nothing: the scan before, as the prediction (a baseline)."""
+    from pinsa.dough.heightfield import Dough
+    from pinsa.dough.model import DoughModel
+
+    class Still(Dough):
+        def press(self, *args: Any, **kwargs: Any) -> Any:
+            return None
+
+    class NoChange(DoughModel):
+        label = "no change"
+
+        @property
+        def params(self) -> Any:
+            return base.dough
+
+        def from_map(self, h_m: Any) -> Dough:
+            return Still(h_m, base.dough, base.hand)
+
+    return NoChange()
 
 
 def _world_models(world: str) -> dict[str, Any]:
@@ -51,6 +121,8 @@ def _world_models(world: str) -> dict[str, Any]:
     from pinsa.learning.collect import CollectJob, parts_dir_for, run_collect
     from pinsa.learning.dataset import load_dataset
     from pinsa.learning.fit import (
+        FIT_PARAMETERS,
+        FreeParameter,
         first_presses,
         fit_physical,
         k_step_curve,
@@ -60,6 +132,9 @@ def _world_models(world: str) -> dict[str, Any]:
     from pinsa.learning.fit_job import dataset_model
     from pinsa.learning.model_file import physical_model_toml
 
+    plan = _plan(world)
+    boxes = {key: FreeParameter(*key.split("."), lo, hi) for key, lo, hi in plan.boxes}
+    parameters = tuple(boxes.get(p.key, p) for p in FIT_PARAMETERS)
     OUT.mkdir(parents=True, exist_ok=True)
     data = OUT / f"{world}.h5"
     t0 = time.perf_counter()
@@ -67,7 +142,7 @@ def _world_models(world: str) -> dict[str, Any]:
         run_collect(
             CollectJob(
                 out_path=data,
-                presses=PRESSES,
+                presses=plan.presses,
                 seed=COLLECT_SEED,
                 world=world,
                 resume=parts_dir_for(data).exists(),
@@ -85,12 +160,13 @@ def _world_models(world: str) -> dict[str, Any]:
         "n_doughs": (len(train), len(held)),
         "collect_s": collect_s,
         "curves": {"default": k_step_curve(default, held, K_MAX)},
+        "still": k_step_curve(_no_change(default), held, K_MAX),
         "learning": [],
     }
     t0 = time.perf_counter()
     fitted = None
     for n in [s for s in CURVE if s < n_train] + [n_train]:
-        fit = fit_physical(first_presses(train, n), default, EVALUATIONS)
+        fit = fit_physical(first_presses(train, n), default, plan.evaluations, parameters)
         curve = k_step_curve(fit.model, held, 3)
         out["learning"].append((n, curve[0], curve[2]))
         fitted = fit
@@ -106,14 +182,15 @@ def _world_models(world: str) -> dict[str, Any]:
     except ImportError:
         return out
     t0 = time.perf_counter()
-    learned = train_learned(train, fitted.model, seed=0, epochs=LEARN_EPOCHS)
+    learned = train_learned(train, fitted.model, seed=0, epochs=plan.epochs)
     out["learn_s"] = time.perf_counter() - t0
     out["curves"]["learned"] = k_step_curve(learned, held, K_MAX)
     learned_path = OUT / f"{world}_learned.pt"
     learned.save(learned_path, {"world": world})
     out["learned_path"] = str(learned_path)
-    plain = train_learned(train, fitted.model, residual=False, seed=0, epochs=LEARN_EPOCHS)
+    plain = train_learned(train, fitted.model, residual=False, seed=0, epochs=plan.epochs)
     out["curves"]["learned, no physics"] = k_step_curve(plain, held, K_MAX)
+    plain.save(OUT / f"{world}_learned_no_physics.pt", {"world": world})
     return out
 
 
@@ -129,15 +206,43 @@ def _episode(task: tuple[str, str, str | None, int]) -> tuple[str, str, int, int
     return world, label, seed, ep.presses, ep.duration_s, ep.outcome
 
 
-def run(workers: int | None = None) -> str:
+def _floor_3ahead_m(results: dict[str, dict[str, Any]]) -> float | None:
+    """The default model's 3-ahead MAE on the default world: this run's, else its cached data's."""
+    if "default" in results:
+        e = results["default"]["curves"]["default"][2]
+        return None if e is None else float(e.mae_m)
+    data = OUT / "default.h5"
+    if not data.exists():
+        return None
+    from pinsa.learning.dataset import load_dataset
+    from pinsa.learning.fit import k_step_curve, press_maps, split_doughs
+    from pinsa.learning.fit_job import dataset_model
+
+    dataset = load_dataset(data)
+    default = dataset_model(dataset, str(data))
+    _, held = split_doughs(press_maps(dataset, default.dough), 0.25, 0)
+    e = k_step_curve(default, held, 3)[2]
+    return None if e is None else float(e.mae_m)
+
+
+def run(workers: int | None = None, worlds: tuple[str, ...] = ()) -> str:
+    """The section for BENCHMARKS.md: every world of ``worlds`` (default: all of them)."""
     from pinsa.bench.executor import make_executor
-    from pinsa.dough.world import HEIGHTFIELD_WORLDS as WORLDS  # mpm: issue 25's item 3
+    from pinsa.dough.world import WORLDS, world_variant
 
     t0 = time.perf_counter()
-    worlds = list(WORLDS)
-    results = {r["world"]: r for r in make_executor(workers).imap_unordered(_world_models, worlds)}
+    names = list(worlds or WORLDS)
+    for w in names:
+        world_variant(w)  # an unknown name fails here, with the known ones
+    skipped = []
+    if "mpm" in names and importlib.util.find_spec("taichi") is None:
+        names.remove("mpm")
+        skipped.append("mpm left out: taichi is not installed (pip install 'pinsa[mpm]')")
+    results = {r["world"]: r for r in make_executor(workers).imap_unordered(_world_models, names)}
     tasks: list[tuple[str, str, str | None, int]] = []
-    for w in worlds:
+    for w in names:
+        if not _plan(w).episodes:
+            continue
         r = results[w]
         for seed in range(EPISODE_SEEDS):
             tasks += [
@@ -152,26 +257,42 @@ def run(workers: int | None = None) -> str:
     for w, label, seed, n, t, outcome in make_executor(workers).imap_unordered(_episode, tasks):
         eps.setdefault((w, label), {})[seed] = (n, t, outcome)
 
+    base = WorldPlan()
+    plans = {w: _plan(w) for w in names if w in PLANS}
+
+    def but(cell: Any) -> str:  # " (mpm: 300)": the worlds whose plan differs
+        return f" ({'; '.join(f'{w}: {cell(p)}' for w, p in plans.items())})" if plans else ""
+
+    def fit_cell(p: WorldPlan) -> str:
+        return f"{p.evaluations}" + "".join(
+            f", {k.split('.')[1]} in [{lo:g}, {hi:g}]" for k, lo, hi in p.boxes
+        )
+
     lines = [
         "## Dough models on worlds they were not built from (`bench_dynamics`)",
         "",
-        f"Per world (`pinsa worlds`): {PRESSES} presses collected on the simulated station in "
-        f"that world (`pinsa collect --world W --seed {COLLECT_SEED}`: camera, markers and "
-        "segmentation, 70 % at the highest point, 30 % at random footprint points), split by "
+        f"Per world (`pinsa worlds`): {base.presses} presses{but(lambda p: p.presses)} "
+        "collected on "
+        f"the simulated station in that world (`pinsa collect --world W --seed {COLLECT_SEED}`: "
+        "camera, markers and segmentation, 70 % at the highest point, 30 % at random footprint "
+        "points), split by "
         "dough (a quarter of the doughs held out, `--split-seed 0`). Errors are on the held-out "
         "doughs only: |model - measured| over the dough's footprint on the 2 mm model grid, "
         "pooled over presses. *k presses ahead*: the model presses k recorded presses one "
         "after the other from the scan before the first, with no scan between, and is compared "
         "with the scan after the last. `fitted`: the physics' values identified by Powell on "
-        f"the training presses ({EVALUATIONS} evaluations); `learned`: the residual network "
+        f"the training presses ({base.evaluations} evaluations{but(fit_cell)}); `learned`: the "
+        f"residual network ({base.epochs} epochs{but(lambda p: p.epochs)}) "
         "over the fitted physics; `learned, no physics`: the same network predicting the map "
-        "alone.",
+        "alone; *no change*: the scan before the first press as the prediction, what a model "
+        "must beat.",
         "",
         "The floor: in the default world the default model *is* the simulator's physics, so its "
         "error there (first rows) is the measurement's own (depth noise, the segmentation's "
         "3 mm cut at the rim, binning, the flank the camera cannot see), the error an exact "
-        "model has. *Excess*: a model's 3-ahead error less that floor, as a share of the "
-        "default model's excess in the same world.",
+        "model has (the mpm world has the same camera and segmentation). *Excess*: a model's "
+        "3-ahead error less that floor, as a share of the default model's excess in the same "
+        "world.",
         "",
         "### After-press map error on held-out doughs, MAE [mm] (p95)",
         "",
@@ -180,9 +301,9 @@ def run(workers: int | None = None) -> str:
         "|---|---|---|---|---|---|---|---|---|",
     ]
     held_target: list[str] = []
-    floor3 = results["default"]["curves"]["default"][2]
-    floor_mae = floor3.mae_m if floor3 is not None else 0.0
-    for w in worlds:
+    floor = _floor_3ahead_m(results)
+    floor_mae = floor if floor is not None else 0.0
+    for w in names:
         r = results[w]
         base3 = r["curves"]["default"][2]
         for name, curve in r["curves"].items():
@@ -193,9 +314,16 @@ def run(workers: int | None = None) -> str:
                 else "-"
             )
             excess = "-"
-            if curve[2] is not None and base3 is not None and base3.mae_m > floor_mae:
+            if (
+                floor is not None
+                and curve[2] is not None
+                and base3 is not None
+                and base3.mae_m > floor_mae
+            ):
                 excess = f"{(curve[2].mae_m - floor_mae) / (base3.mae_m - floor_mae):.2f}"
             lines.append(f"| {w} | {name} | " + " | ".join(cells) + f" | {ratio} | {excess} |")
+        cells = ["-" if e is None else f"{_mm(e.mae_m)} ({_mm(e.p95_m)})" for e in r["still"]]
+        lines.append(f"| {w} | *no change* | " + " | ".join(cells) + " | | |")
         best = min(
             (c[2].mae_m for n, c in r["curves"].items() if n != "default" and c[2] is not None),
             default=None,
@@ -203,7 +331,7 @@ def run(workers: int | None = None) -> str:
         if best is not None and base3 is not None:
             ok = best <= 0.5 * base3.mae_m
             over = base3.mae_m - floor_mae
-            excess = f"{(best - floor_mae) / over:.2f}" if over > 0 else "-"
+            excess = f"{(best - floor_mae) / over:.2f}" if over > 0 and floor is not None else "-"
             held_target.append(
                 f"{w}: best 3-ahead {_mm(best)} mm vs default {_mm(base3.mae_m)} mm, ratio "
                 f"{best / base3.mae_m:.2f}: {'holds' if ok else 'does not hold'} (excess over "
@@ -211,7 +339,7 @@ def run(workers: int | None = None) -> str:
             )
     data = ", ".join(
         f"{w} {results[w]['n_train']} training / {results[w]['n_held']} held-out presses"
-        for w in worlds
+        for w in names
     )
     sizes_head = " | ".join(f"{n} presses" for n in (*CURVE, "all"))
     lines += [
@@ -227,7 +355,7 @@ def run(workers: int | None = None) -> str:
         f"| world | {sizes_head} | 100 within 20 % of all |",
         "|---|" + "---|" * (len(CURVE) + 2),
     ]
-    for w in worlds:
+    for w in names:
         r = results[w]
         cells = {
             n: f"{_mm(a.mae_m)} / {_mm(None if b is None else b.mae_m)}"
@@ -242,18 +370,21 @@ def run(workers: int | None = None) -> str:
             verdict = f"{'yes' if rel <= 0.2 else 'no'} ({rel:+.0%}, 3 ahead)"
         lines.append(f"| {w} | " + " | ".join(row) + f" | {verdict} |")
     lines += ["", "Fitted values (all training presses):", ""]
-    for w in worlds:
+    for w in names:
         vals = ", ".join(f"{k.split('.')[1]} {v:.3g}" for k, v in results[w]["values"].items())
         lines.append(f"- {w}: {vals}")
-    lines += [
-        "",
-        f"### What the model does to the planner (seeds 0-{EPISODE_SEEDS - 1}, timing `paper`)",
-        "",
-        "| world | strategy (model) | N_a mean | T mean [s] | N_a / greedy (median per seed) "
-        "| T / greedy (median per seed) | flat |",
-        "|---|---|---|---|---|---|---|",
-    ]
-    for w in worlds:
+    if eps:
+        lines += [
+            "",
+            f"### What the model does to the planner (seeds 0-{EPISODE_SEEDS - 1}, timing `paper`)",
+            "",
+            "| world | strategy (model) | N_a mean | T mean [s] | N_a / greedy (median per seed) "
+            "| T / greedy (median per seed) | flat |",
+            "|---|---|---|---|---|---|---|",
+        ]
+    for w in names:
+        if not _plan(w).episodes:
+            continue
         greedy = eps[(w, "greedy")]
         for (ww, label), runs in eps.items():
             if ww != w:
@@ -276,11 +407,22 @@ def run(workers: int | None = None) -> str:
     timing = ", ".join(
         f"{w}: {collected(results[w])}, fits {results[w]['fit_s']:.0f} s"
         + (f", learned {results[w]['learn_s']:.0f} s" if "learn_s" in results[w] else "")
-        for w in worlds
+        for w in names
     )
+    left = [
+        f"{w}: no episodes here; bench_transfer plans there with this benchmark's models"
+        for w in names
+        if not _plan(w).episodes
+    ]
+    if left or skipped:
+        lines += ["", *(f"- {n}" for n in left + skipped)]
     lines += ["", f"Wall time {time.perf_counter() - t0:.0f} s ({timing}).", ""]
     return "\n".join(lines)
 
 
 if __name__ == "__main__":
-    print(run())
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--workers", type=int, default=None, help="processes (default: cores)")
+    parser.add_argument("--worlds", nargs="*", default=(), help="world names (default: all)")
+    args = parser.parse_args()
+    print(run(args.workers, tuple(args.worlds)))

@@ -35,6 +35,8 @@ import math
 import shutil
 import time
 from pathlib import Path
+from types import SimpleNamespace
+from typing import Any
 
 from bench_robust import Row, _bench, _fitted, _paired, _rows, _station, _table, promise
 
@@ -43,6 +45,8 @@ DYNAMICS = out_dir("bench_dynamics")
 THREE_D = "mpm"
 #: what a run does per world: the planners on the shipped model, mpc on the world's own models
 PARTS = ("planners", "models")
+#: read the journals only, run nothing (``--journaled``: a report of what is done so far)
+JOURNALED = False
 HEIGHT_FIELD = ("default", "varied", "creep", "sticky-stiff")
 #: in table order; the ones this tree does not register are left out (and said so)
 PLANNERS = (
@@ -63,6 +67,27 @@ def _registered(names: tuple[str, ...]) -> tuple[tuple[str, ...], list[str]]:
 
     kept = tuple(n for n in names if n in known_strategies())
     return kept, [f"{n} left out: not registered in this tree" for n in names if n not in kept]
+
+
+def _episodes(
+    strategies: tuple[str, ...], world: str, seeds: int, workers: int | None, **kw: Any
+) -> Any:
+    """Run (resuming) the episodes, or with ``JOURNALED`` set only read what the journal holds."""
+    if not JOURNALED:
+        return _bench(strategies, world, seeds, workers, **kw)
+    from pinsa.bench.table1 import BenchJournal
+
+    path = Path(kw["out_dir"]) / "episodes.jsonl"
+    done = BenchJournal.finished(path) if path.exists() else {}
+    rows = [r for (s, k), r in sorted(done.items()) if s in strategies and k < seeds]
+    return SimpleNamespace(rows=rows)
+
+
+def _common_seeds(rows: list[Row]) -> list[Row]:
+    """The rows of the seeds every label of the world has (the comparisons are paired)."""
+    labels = {r.label for r in rows}
+    seeds = [k for k in {r.seed for r in rows} if {r.label for r in rows if r.seed == k} == labels]
+    return [r for r in rows if r.seed in seeds]
 
 
 def _models(world: str) -> tuple[list[tuple[str, Path]], list[str]]:
@@ -109,17 +134,17 @@ def world_rows(
     rows: list[Row] = []
     if "planners" in parts:
         folder = OUT / world
-        res = _bench(
+        res = _episodes(
             planners, world, seeds, workers, out_dir=folder, station_path=_station(folder),
             model_path=predictor,
         )  # fmt: skip
-        rows += _rows(res, {}, th)
+        rows += _common_seeds(_rows(res, {}, th))
     if "models" in parts:
         models, more = _models(world)
         notes += more
         for tag, path in models:
             sub = OUT / f"{world}_{tag}"
-            res = _bench(
+            res = _episodes(
                 ("mpc",), world, seeds, workers, out_dir=sub, station_path=_station(sub),
                 dough_model=str(path),
             )  # fmt: skip
@@ -282,5 +307,7 @@ if __name__ == "__main__":
     parser.add_argument("--workers", type=int, default=2)
     parser.add_argument("--worlds", nargs="*", default=())
     parser.add_argument("--parts", nargs="*", default=PARTS, choices=PARTS)
+    parser.add_argument("--journaled", action="store_true", help="report the journals, run none")
     args = parser.parse_args()
+    JOURNALED = args.journaled
     print(run(args.seeds, args.workers, tuple(args.worlds), tuple(args.parts)))

@@ -657,7 +657,7 @@ class BenchJournal:
         return cls(path), done
 
     @staticmethod
-    def _read(path: Path, settings: dict[str, Any]) -> dict[tuple[str, int], EpisodeRow]:
+    def _read(path: Path, settings: Any) -> dict[tuple[str, int], EpisodeRow]:
         where = f"--resume: {path}"
         try:
             data = path.read_bytes()
@@ -686,6 +686,28 @@ class BenchJournal:
                 "choose another --out (a journal of an older pinsa, whose station had other "
                 "settings, such as the [task] flat confirmation, cannot be resumed either)"
             )
+        return BenchJournal._valid_rows(lines)
+
+    @staticmethod
+    def finished(path: Path) -> dict[tuple[str, int], EpisodeRow]:
+        """The rows a journal holds, whatever settings it was written with (for reports).
+
+        Raises:
+            InputError: it cannot be read, or is not a bench journal of this format.
+        """
+        try:
+            head = json.loads(path.read_bytes().split(b"\n")[0])
+        except OSError as exc:
+            raise InputError(f"{path}: cannot read it ({exc.strerror})") from None
+        except (json.JSONDecodeError, UnicodeDecodeError):
+            head = None
+        if not isinstance(head, dict):
+            raise InputError(f"{path}: not a pinsa bench journal")
+        return BenchJournal._read(path, head.get("settings"))
+
+    @staticmethod
+    def _valid_rows(lines: list[bytes]) -> dict[tuple[str, int], EpisodeRow]:
+        """The rows of a journal's lines (after the header) whose checksum holds."""
         done: dict[tuple[str, int], EpisodeRow] = {}
         # the part after the last newline is a line the kill cut short: never complete
         for raw in lines[1:-1]:

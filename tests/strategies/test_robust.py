@@ -88,7 +88,9 @@ def test_the_same_seed_gives_the_same_episode():
     assert a.episode.presses > 0 and len(a.episode.scans) > 1
 
 
-def _second_plan(world_of, adapt_commit: bool = False) -> tuple[RobustMPC, DoughState, list]:
+def _second_plan(
+    world_of, adapt_commit: bool = False, refit: bool = False
+) -> tuple[RobustMPC, DoughState, list]:
     """mpc-robust's plan from the scan after its first plan was pressed by ``world_of``.
 
     The dough is a tall one (seed 0 at 1.3x), so the second plan is not cut short by the twin
@@ -99,6 +101,7 @@ def _second_plan(world_of, adapt_commit: bool = False) -> tuple[RobustMPC, Dough
     robust = make_strategy("mpc-robust", context())
     assert isinstance(robust, RobustMPC)
     robust.adapt_commit = adapt_commit
+    robust.refit_lead = refit
     rng = np.random.default_rng(0)
     first = robust.plan(state_of(dough), rng)
     model = dough.copy()
@@ -135,3 +138,11 @@ def test_on_a_world_that_is_the_model_it_commits_as_mpc_does():
     assert robust.delivery > 0.85
     assert robust.per_scan() >= robust.max_per_scan - 1
     assert robust.lead == 0  # the shipped physics predicted its own presses best
+
+
+def test_refit_lead_refits_the_leading_member_on_the_scans():
+    robust, _, _ = _second_plan(_half)
+    before = robust.models[robust.lead]
+    refitting, _, _ = _second_plan(_half, refit=True)
+    after = refitting.models[refitting.lead]
+    assert isinstance(after, PhysicalModel) and after != before and after.label == "online"

@@ -30,6 +30,14 @@ mpc's model promised 1.54x the loss of above-target area the dough delivered, is
    (the presses land where planned and do less), and there the extra scans cost more time
    than they saved presses (12 seeds: 26.8 presses, 126 s, against 25.9 and 121 s without).
 
+Also measured and left off (6 seeds each on default, varied, creep, sticky-stiff and the dough
+below, against the 4-variant ensemble with the commitment cap; ``refit_lead``): refitting the
+leading member online on the episode's scan pairs as twin-search-online does (no gain beyond the
+seeds' spread: 13.7 against 14.2 presses on default, 21.3 against 18.3 on the dough below);
+``kappa = 0`` (the members' mean, no deviation: within the spread everywhere); and counting what
+is left as the volume above the target instead of the cells (twin-search's rule), with stiffer
+variants, on the ``mpm`` world's seed 0 (29 presses either way).
+
 On a dough whose flow is nearly the same in every direction and which is stiffer than the
 model (``[world] axial_flow_range = [0.1, 0.1]``, ``spring_back_range = [0.25, 0.25]``), where
 mpc's model promises 1.38x what the dough delivers for its presses, the ensemble presses 0.87x
@@ -186,7 +194,7 @@ class RobustMPC(MPC):
     kappa = 1.0
     keep_within = 0.15
     prior_m2 = 0.0015
-    #: the mechanisms, each on its own switch (bench_robust measures each)
+    #: the mechanisms, each on its own switch (the module docstring says what each measured)
     use_variants = True
     adapt_commit = False
     adapt_trust = True
@@ -199,19 +207,11 @@ class RobustMPC(MPC):
     #: refit the leading member on the episode's last ``window`` scan pairs after each scan
     #: (``pinsa.learning.fit.refit_online``, as twin-search-online does)
     refit_lead = False
-    #: other candidates than mpc's (None: mpc's ``SearchSettings``): e.g. the spine's yaws only
-    #: and the fingertip on the point, as twin-search presses
-    yaw_offsets_rad: tuple[float, ...] | None = None
-    reach_m: float | None = None
     window = 4
     max_evaluations = 24
 
     def __init__(self, context: StrategyContext) -> None:
         super().__init__(context)
-        if self.yaw_offsets_rad is not None:
-            self.search = dataclasses.replace(self.search, yaw_offsets_rad=self.yaw_offsets_rad)
-        if self.reach_m is not None:
-            self.search = dataclasses.replace(self.search, reach_m=self.reach_m)
         variants = self._variants(self.model) if self.use_variants else []
         self.models: list[DoughModel] = [self.model, *variants]
         self.errors_m = np.zeros(len(self.models))

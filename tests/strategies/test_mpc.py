@@ -151,3 +151,12 @@ def test_oracle_is_refused_on_a_hardware_station_before_anything_opens():
     cfg = cfg.replace(robot=replace(cfg.robot, backend="doosan"))
     with pytest.raises(InputError, match="runs only on a simulated station"):
         run_on_station(cfg, "oracle", 0)
+
+
+def test_the_volume_share_counts_what_is_left_as_volume_above_the_target():
+    d = Dough(np.zeros(DoughParams().grid_shape()))
+    d.h_m[100, 100:103] = 0.03
+    volume = SearchSettings(volume_share=1.0)
+    assert left_to_flatten(d, TH, volume) == pytest.approx((15.0, 0.03))  # 3 cells x 5 mm
+    half = SearchSettings(volume_share=0.5)
+    assert left_to_flatten(d, TH, half)[0] == pytest.approx(9.0)

@@ -89,7 +89,7 @@ def test_the_same_seed_gives_the_same_episode():
 
 
 def _second_plan(
-    world_of, adapt_commit: bool = False, refit: bool = False
+    world_of, adapt_commit: bool = False, refit: bool = False, distrust_below: float = 0.0
 ) -> tuple[RobustMPC, DoughState, list]:
     """mpc-robust's plan from the scan after its first plan was pressed by ``world_of``.
 
@@ -102,6 +102,8 @@ def _second_plan(
     assert isinstance(robust, RobustMPC)
     robust.adapt_commit = adapt_commit
     robust.refit_lead = refit
+    robust.distrust_below = distrust_below
+    robust.distrust_after = 1
     rng = np.random.default_rng(0)
     first = robust.plan(state_of(dough), rng)
     model = dough.copy()
@@ -146,3 +148,11 @@ def test_refit_lead_refits_the_leading_member_on_the_scans():
     refitting, _, _ = _second_plan(_half, refit=True)
     after = refitting.models[refitting.lead]
     assert isinstance(after, PhysicalModel) and after != before and after.label == "online"
+
+
+def test_a_model_it_distrusts_plans_with_twin_search_s_candidates():
+    robust, _, second = _second_plan(_half, distrust_below=0.9)
+    assert robust.search is robust.cautious and second
+    assert robust.cautious.yaw_offsets_rad == (0.0, math.pi) and robust.cautious.reach_m == 0.0
+    trusting, _, _ = _second_plan(lambda before, model: model, distrust_below=0.5)
+    assert trusting.search is trusting.trusting

@@ -73,6 +73,10 @@ class SearchSettings:
     Attributes:
         shape_weight: the price of the dough outside ``target_ellipse_m`` (``[planner]``).
         target_ellipse_m: the target shape's full axes (``[task]``); () for none.
+        volume_share: how much of what is left counts as the volume above the target (in
+            cells times mm) instead of the cells above it: 0 (mpc) the cells only, 1 the
+            volume only (twin-search's rule; ``pinsa.strategies.robust`` when it distrusts
+            its model).
     """
 
     peaks: int = 8
@@ -84,6 +88,7 @@ class SearchSettings:
     commit: int = 3
     shape_weight: float = 0.0
     target_ellipse_m: tuple[float, ...] = ()
+    volume_share: float = 0.0
 
     @classmethod
     def of(cls, planner: PlannerConfig, target_ellipse_m: tuple[float, ...]) -> SearchSettings:
@@ -102,8 +107,10 @@ def left_to_flatten(
 ) -> tuple[float, float]:
     """What a sequence leaves: the cells above ``target_m`` (plus the shape's price), the top.
 
-    With a shape goal (``settings.shape_weight`` > 0 and a target ellipse), the first figure
-    adds ``shape_weight * (1 - IoU) * the target's area in cells``.
+    With ``settings.volume_share`` > 0, that share of the first figure is the volume above
+    ``target_m`` in cells times mm instead. With a shape goal (``settings.shape_weight`` > 0
+    and a target ellipse), the first figure adds ``shape_weight * (1 - IoU) * the target's
+    area in cells``.
 
     Example:
         >>> from pinsa.dough import DoughParams
@@ -113,6 +120,9 @@ def left_to_flatten(
         (3.0, 0.03)
     """
     cost = float(np.count_nonzero(dough.h_m > target_m))
+    if settings is not None and settings.volume_share > 0.0:
+        excess_m = float(np.clip(dough.h_m - target_m, 0.0, None).sum())
+        cost = _blend(cost, excess_m, settings)
     if settings is not None and settings.shape_weight > 0.0:
         a, b = settings.target_ellipse_m
         iou = shape_of(dough.h_m, dough.cell_m, (a, b)).iou or 0.0
@@ -186,8 +196,16 @@ def _trial_node(
     """``_node`` of a trial press, from the scores ``press_batch`` made (the same numbers)."""
     if settings.shape_weight > 0.0:
         return _node(presses, trial.dough, target_m, settings)
-    left = (float(trial.cells_above), trial.height_m)
-    return _Node(presses, trial.dough, trial.height_m <= target_m, left)
+    cells = float(trial.cells_above)
+    if settings.volume_share > 0.0:
+        cells = _blend(cells, trial.excess_above_m, settings)
+    return _Node(presses, trial.dough, trial.height_m <= target_m, (cells, trial.height_m))
+
+
+def _blend(cells: float, excess_m: float, settings: SearchSettings) -> float:
+    """The cells above, ``volume_share`` of it counted as the volume above (cells x mm)."""
+    share = settings.volume_share
+    return (1.0 - share) * cells + share * excess_m / 0.001
 
 
 #: Presses every candidate on its own copy of a node's dough and scores it (``press_batch``).

@@ -29,6 +29,18 @@ mpc's model promised 1.54x the loss of above-target area the dough delivered, is
    height-field worlds it only ever fell that low on ``sticky-stiff``, whose hand stops short
    (the presses land where planned and do less), and there the extra scans cost more time
    than they saved presses (12 seeds: 26.8 presses, 126 s, against 25.9 and 121 s without).
+4. **A model it distrusts does not choose the flow.** Once ``delivery`` is below
+   ``distrust_below`` (0.4: the model promised 2.5x what the dough did) from the
+   ``distrust_after``-th scan compared on, the search's
+   candidates are twin-search's, which do not hinge on the model's flow direction being right
+   (the hand along the spine either way, the fingertip on the point), and what a sequence
+   leaves is counted as the volume above the target (``SearchSettings.volume_share``), the
+   figure a model's press predicts better than the area. On the height-field worlds the
+   delivery stays above it; on the ``mpm`` world (a 3D dough whose area above H_th the model
+   over-promises ~3x for every planner, Greedy's presses too) it falls to 0.1-0.35 after the
+   first scan, and there these candidates take 29.5 presses and 130 s on seeds 0-3 where mpc's
+   take 31.5 and 143 s with this ensemble (33.5 and 150 s without the cautious candidates; mpc
+   33.5 and 150 s; twin-search 30.2 and 123 s; Greedy 29.8 and 238 s).
 
 Also measured and left off (6 seeds each on default, varied, creep, sticky-stiff and the dough
 below, against the 4-variant ensemble with the commitment cap; ``refit_lead``): refitting the
@@ -47,7 +59,7 @@ is level with mpc or better (``benchmarks/bench_robust.py``). Its search costs a
 
 Assumptions, stated: the presses were made as planned (a press that failed ends the episode by
 default, ``[task] max_press_failures = 1``); the variants exist only for the physical model (a
-learned ``[model] dough_model`` is planned on alone, with the online measure of 3).
+learned ``[model] dough_model`` is planned on alone, with the online measures of 3 and 4).
 """
 
 from __future__ import annotations
@@ -146,7 +158,8 @@ class EnsembleDough(Dough):
 def ensemble_batch(dough: Dough, presses: list[Press], target_m: float) -> list[Trial | None]:
     """``press_batch`` on every member; each trial scored by ``EnsembleDough.aggregate``.
 
-    A press some member's grid cannot hold, or that touches no dough in the lead, is None.
+    A press some member's grid cannot hold is None; the trial's effect is the lead's (the
+    search skips a press that touches no dough by it).
     """
     if not isinstance(dough, EnsembleDough):
         return press_batch(dough, presses, target_m)
@@ -181,7 +194,7 @@ class _Prediction:
 
 
 class RobustMPC(MPC):
-    """mpc's search over an ensemble of models, weighted by the scans, committing by its error.
+    """mpc's search over an ensemble of models, weighted by the scans, trusting by its error.
 
     Attributes (the module docstring says what they do):
         kappa: weighted standard deviations over the members added to a candidate's score.
@@ -209,9 +222,24 @@ class RobustMPC(MPC):
     refit_lead = False
     window = 4
     max_evaluations = 24
+    #: below this delivery the model's flow is not trusted: the candidates are twin-search's
+    #: (the hand along the spine either way, the fingertip on the point) and what is left
+    #: counts ``cautious_volume_share`` as the volume above the target; 0: never
+    distrust_below = 0.4
+    #: ... from this many scans compared on (the first plan's presses on a tall dome lower the
+    #: area above H_th little in every world: sticky-stiff's first delivery is 0.17-0.6)
+    distrust_after = 2
+    cautious_volume_share = 1.0
 
     def __init__(self, context: StrategyContext) -> None:
         super().__init__(context)
+        self.trusting = self.search
+        self.cautious = dataclasses.replace(
+            self.search,
+            yaw_offsets_rad=(0.0, math.pi),
+            reach_m=0.0,
+            volume_share=self.cautious_volume_share,
+        )
         variants = self._variants(self.model) if self.use_variants else []
         self.models: list[DoughModel] = [self.model, *variants]
         self.errors_m = np.zeros(len(self.models))
@@ -306,6 +334,8 @@ class RobustMPC(MPC):
             self.lead = int(np.argmin(self.errors_m))
             if self.refit_lead:
                 self.refit(seen)
+        trusted = self.scans_compared < self.distrust_after or self.delivery >= self.distrust_below
+        self.search = self.trusting if trusted else self.cautious
         twin = self.twin(state)
         assert isinstance(twin, EnsembleDough)
         order = [self.lead, *(k for k in range(len(self.models)) if k != self.lead)]

@@ -39,9 +39,10 @@ mpc's model promised 1.54x the loss of above-target area the dough delivered, is
    delivery stays above it; on the ``mpm`` world (a 3D dough whose area above H_th the model
    over-promises ~3x for every planner, Greedy's presses too) it falls to 0.1-0.35 after the
    first scan. There, on seeds 0-7 (timing ``paper``, paired), mpc-robust takes 33.4 presses
-   and 143 s, mpc 37.8 and 167 s, twin-search 34.4 and 140 s, Greedy 34.6 and 276 s (on seeds
-   0-3, mpc's candidates kept with this ensemble: 31.5 presses, 143 s; without the ensemble's
-   distrust at all: 33.5 and 150 s, as mpc). No planner's presses are far from Greedy's there.
+   and 143 s, mpc 37.8 and 167 s, twin-search 34.4 and 140 s, Greedy 34.6 and 276 s. On seeds
+   0-3: 30.0 presses and 128 s; the cautious candidates with the cells still counted, 31.5 and
+   143 s; no distrust at all, 33.5 and 150 s (as mpc). No planner's presses are far from
+   Greedy's there.
 
 Also measured and left off (6 seeds each on default, varied, creep, sticky-stiff and the dough
 below, against the 4-variant ensemble with the commitment cap; ``refit_lead``): refitting the

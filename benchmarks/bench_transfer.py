@@ -47,6 +47,8 @@ THREE_D = "mpm"
 PARTS = ("planners", "models")
 #: read the journals only, run nothing (``--journaled``: a report of what is done so far)
 JOURNALED = False
+#: run only these planners (``--planners``; empty: all): rows of one planner made again
+ONLY: tuple[str, ...] = ()
 HEIGHT_FIELD = ("default", "varied", "creep", "sticky-stiff")
 #: in table order; the ones this tree does not register are left out (and said so)
 PLANNERS = (
@@ -123,7 +125,7 @@ def world_rows(
     from pinsa.config import TaskConfig
 
     th = TaskConfig.height_threshold_m
-    planners, notes = _registered(PLANNERS)
+    planners, notes = _registered(tuple(p for p in PLANNERS if not ONLY or p in ONLY))
     predictor = earlier_predictor()
     if predictor is None:
         planners = tuple(p for p in planners if p != "nn-greedy")
@@ -307,7 +309,9 @@ if __name__ == "__main__":
     parser.add_argument("--workers", type=int, default=2)
     parser.add_argument("--worlds", nargs="*", default=())
     parser.add_argument("--parts", nargs="*", default=PARTS, choices=PARTS)
+    parser.add_argument("--planners", nargs="*", default=(), help="only these (default: all)")
     parser.add_argument("--journaled", action="store_true", help="report the journals, run none")
     args = parser.parse_args()
     JOURNALED = args.journaled
+    ONLY = tuple(args.planners)
     print(run(args.seeds, args.workers, tuple(args.worlds), tuple(args.parts)))
